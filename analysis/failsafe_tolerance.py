@@ -1,8 +1,6 @@
 """Fig 5.14: tolerated stuck angles at u_ref = 1 m/s (ungoverned vs governed) and eq 5.12."""
 import math
 
-import numpy as np
-
 from mmauv_jax.failsafe import _table, stuck_angle_limit
 
 

@@ -4,23 +4,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-import pandas as pd
 
 from mmauv_jax.stability import stability_map
-
-
-def _map(cfg, us, act, settle):
-    try:
-        return stability_map(cfg, us, (act,), settle_s=settle)
-    except Exception:
-        rows = []
-        for u in us:
-            try:
-                rows.append(stability_map(cfg, [u], (act,), settle_s=settle))
-            except Exception:
-                rows.append(pd.DataFrame([dict(actuation=act, u_ref=u, trim_found=False, max_real=np.nan,
-                                               frequency=np.nan, mode="no trim", lateral_max_real=np.nan)]))
-        return pd.concat(rows, ignore_index=True)
 
 
 def analyse(ctx):
@@ -32,10 +17,11 @@ def analyse(ctx):
     else:
         us_lin = us[:3]
     settle = 50.0 if ctx.quick else 200.0
-    st = pd.concat([_map(ctx.cfg, us_lin, a, settle) for a in ("dp", "combined")], ignore_index=True)
+    # a speed without a trim is a row with trim_found = False (stability_map does not raise for it)
+    st = stability_map(ctx.cfg, us_lin, ("dp", "combined"), settle_s=settle)
     st.to_csv(ctx.out_dir / "stability_map.csv", index=False)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 7.5), sharex=True, layout="constrained")
-    rows, sent = [], []
+    rows, sent, u_bound = [], [], {}
     for act, c in (("dp", "C0"), ("combined", "C1")):
         d = st[st["actuation"] == act]
         a1.plot(d["u_ref"], d["max_real"], "-o", color=c, ms=3, label=f"{act}: longitudinal")
@@ -50,6 +36,7 @@ def analyse(ctx):
         prev = d[d["u_ref"] < u_lin]["u_ref"].max() if np.isfinite(u_lin) else np.nan
         mode = unstable["mode"].iloc[0] if len(unstable) else "-"
         freq = float(unstable["frequency"].iloc[0]) if len(unstable) else np.nan
+        u_bound[act] = u_lin
         rows.append([act, prev, u_lin, mode, freq, u_sim, int(r["diverged"].sum()), len(r),
                      float(np.nanmin(d["lateral_max_real"])) if d["lateral_max_real"].notna().any() else np.nan])
         sent.append(f"{act}: longitudinal max Re > 0 from u_ref = {u_lin:g} m/s (last stable grid speed {prev:g}; mode {mode}, {freq:.2f} rad/s); simulated holds diverge from u_ref = {u_sim:g} m/s ({int(r['diverged'].sum())} of {len(r)}).")
@@ -68,7 +55,22 @@ def analyse(ctx):
     fig.suptitle("Stability map over u_ref: dive-planes only vs combined")
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    sent.append("The thesis (s5.2) saw the instability only near u_ref = 10 m/s and attributed it to Coriolis terms; the linearisation puts the boundary far lower, in the pitch/heave loop. The lateral block is divergent at all speeds but unexcited in symmetric runs.")
+    found = [u for u in u_bound.values() if np.isfinite(u)]
+    lat = st["lateral_max_real"].dropna()
+    if found:
+        where = ("below" if max(found) < 10.0 else "at or above")
+        sent.append(
+            f"The thesis (s5.2) saw the instability only near u_ref = 10 m/s and attributed it to Coriolis "
+            f"terms; the linearisation puts the first unstable speed {where} that, at "
+            f"{', '.join(f'{a} {u:g}' for a, u in u_bound.items())} m/s, in the mode named above.")
+    else:
+        sent.append("No unstable longitudinal trim on this grid: the thesis's divergence near u_ref = 10 m/s "
+                    "(s5.2) is not reproduced by the linearisation.")
+    if len(lat):
+        sent.append(f"The lateral block (sway, roll, yaw: no controller acts on it) has max Re between "
+                    f"{lat.min():.3g} and {lat.max():.3g} 1/s; "
+                    + ("it is divergent at every speed, but a symmetric run never excites it."
+                       if lat.min() > 0 else "it is not divergent at every speed."))
     return dict(figures=[(path, "max real part of the closed-loop exponents (top) and simulated t_diverged (bottom) over u_ref")],
                 tables=[("Boundary", ["actuation", "last stable u_ref [m/s]", "first unstable u_ref [m/s]", "mode", "frequency [rad/s]",
                                       "first diverged sim u_ref [m/s]", "diverged sims", "sims", "min lateral max Re [1/s]"], rows)],

@@ -15,9 +15,11 @@ stops; compile times are `lower().compile()` of the same function, ahead of the 
   --xla_force_host_platform_device_count=2 before jax starts). The batch rows use
   --batch-t-end (default 60 s, 6000 steps, so that the table finishes in minutes); a row at the
   full horizon checks that throughput does not depend on it;
-* flops and transcendentals per step from XLA's cost analysis of one jitted step, the
-  transcendental ops of the compiled step loop (benchmarks/hlo_ops.py), and the fraction of
-  the machine's peak, measured here with a sin loop and an FMA loop on both cores;
+* flops per step from XLA's cost analysis of one jitted step, the transcendental ops left in
+  the compiled step loop (benchmarks/hlo_ops.py; the step's sin/cos/atan2 are mmauv_jax.vmath
+  polynomials, so only square roots remain), and the fraction of the machine's flop peak,
+  measured here with an FMA loop on both cores; the same loop with jnp.sin (XLA's libm call)
+  and vmath.sin shows why the step does not use the former;
 * peak RSS of this process; float32 vs float64 and Euler vs RK4 over the 600 s baseline.
 
 The LAST line is the headline: best float64 and float32 sim-steps/s and their ratio to serial.
@@ -48,7 +50,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
 
 import hlo_ops  # noqa: E402
 import serial_numpy  # noqa: E402
-from mmauv_jax import rollout  # noqa: E402
+from mmauv_jax import rollout, vmath  # noqa: E402
 from mmauv_jax.batch import batched_simulate  # noqa: E402
 
 
@@ -90,9 +92,19 @@ def compile_batched(opts, n_dev, params_b):
     return compiled, params_b, time.perf_counter() - t0
 
 
+def cpu_ticks():
+    """(total, steal) jiffies of all CPUs from /proc/stat (Linux), or None."""
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+        return sum(v), v[7]
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 # --- machine peak ----------------------------------------------------------------------------
 def peak_rates(dtype, n=1 << 16, depth=32, reps=5):
-    """Per-second sin evaluations and flops of this machine on both host devices.
+    """Per-second sin evaluations (jnp.sin and vmath.sin) and flops on both host devices.
 
     One fused elementwise kernel per device evaluates a chain of `depth` sin(y) + 0.5 (resp.
     y * a + b) on n elements that stay in cache, so the rate is the arithmetic, not memory.
@@ -107,6 +119,11 @@ def peak_rates(dtype, n=1 << 16, depth=32, reps=5):
             y = jnp.sin(y) + 0.5
         return y
 
+    def vsin_chain(y):
+        for _ in range(depth):
+            y = vmath.sin(y) + 0.5
+        return y
+
     def fma_chain(y):
         a = jnp.asarray(0.999, y.dtype)
         b = jnp.asarray(0.001, y.dtype)
@@ -116,7 +133,7 @@ def peak_rates(dtype, n=1 << 16, depth=32, reps=5):
 
     out = {}
     x = jax.device_put(jnp.linspace(0.1, 1.0, n * n_dev, dtype=dtype), NamedSharding(mesh, spec))
-    for name, f, per in (("sin", sin_chain, 1), ("flop", fma_chain, 2)):
+    for name, f, per in (("sin", sin_chain, 1), ("vsin", vsin_chain, 1), ("flop", fma_chain, 2)):
         g = jax.jit(jax.shard_map(f, mesh=mesh, in_specs=spec, out_specs=spec))
         t = median_time(lambda: g(x), reps)
         out[name] = per * depth * n * n_dev / t
@@ -155,6 +172,7 @@ def main(argv=None):
 
     print(f"load average: {os.getloadavg()}; jax {jax.__version__}; devices {jax.local_devices()}")
     print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS')}", flush=True)
+    ticks0 = cpu_ticks()
     rows = []
 
     def row(kind, dtype, ndev, batch, t_end, compile_s, wall, steps):
@@ -183,15 +201,17 @@ def main(argv=None):
     # peak rates
     peaks = {dt: peak_rates(jnp.float64 if dt == "float64" else jnp.float32) for dt in dtypes}
     for dt, pk in peaks.items():
-        print(f"peak ({dt}, 2 devices): {pk['sin'] / 1e9:.3f} G sin/s, {pk['flop'] / 1e9:.2f} G flop/s "
-              f"(per CPU-s: {pk['sin_cpu'] / 1e9:.3f} G sin, {pk['flop_cpu'] / 1e9:.2f} G flop)")
+        print(f"peak ({dt}, 2 devices): {pk['flop'] / 1e9:.2f} G flop/s; sin: jnp.sin "
+              f"{pk['sin'] / 1e9:.3f} G/s, vmath.sin {pk['vsin'] / 1e9:.3f} G/s "
+              f"({pk['vsin'] / pk['sin']:.1f}x)")
 
     # per-step cost and compiled op counts
     cost = {}
     for dt in dtypes:
         o = mm.default_options(t_end=args.t_end, dtype=dt)
         cost[dt] = step_cost(mm.default_params(o.jnp_dtype), o)
-        print(f"cost analysis ({dt}): {cost[dt][0]:.0f} flops, {cost[dt][1]:.0f} transcendentals per step")
+        print(f"cost analysis ({dt}): {cost[dt][0]:.0f} flops, {cost[dt][1]:.0f} transcendentals "
+              "(square roots) per step")
 
     # single run, full horizon
     single = {}
@@ -247,19 +267,23 @@ def main(argv=None):
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print()
     print("| kind | dtype | devices | batch | horizon s | compile s | run s | M sim-steps/s | x serial"
-          " | M per CPU-s | transc. % peak | flops % peak |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          " | M per CPU-s | flops % peak |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        fl, tr = cost[r["dtype"]]
+        fl, _ = cost[r["dtype"]]
         pk = peaks[r["dtype"]]
         print(f"| {r['kind']} | {r['dtype']} | {r['dev']} | {r['batch']} | {r['t_end']:.0f} | "
               f"{r['compile_s']:.2f} | {r['wall']:.3f} | {r['rate'] / 1e6:.3f} | "
               f"{r['rate'] / serial:,.0f} | {r['cpu_rate'] / 1e6:.3f} | "
-              f"{100 * tr * r['rate'] / pk['sin']:.1f} | "
               f"{100 * fl * r['rate'] / pk['flop']:.1f} |")
     print(f"\nserial NumPy: {serial:,.0f} steps/s ({serial_cpu:,.0f} per CPU-s); peak RSS {rss:.0f} MB")
-    print("(% of peak: wall rate x per-step count / wall peak rate; on a loaded machine both "
-          "wall rates are deflated, possibly by different amounts)")
+    print("(flops % peak: wall rate x flops per step / wall FMA-loop rate; on a loaded machine "
+          "both are deflated, possibly by different amounts)")
+    ticks1 = cpu_ticks()
+    if ticks0 and ticks1 and ticks1[0] > ticks0[0]:
+        # a virtual machine's CPUs can be taken by the host ("steal"): then every rate is low
+        print(f"CPU steal by the hypervisor during this run: "
+              f"{100 * (ticks1[1] - ticks0[1]) / (ticks1[0] - ticks0[0]):.1f} % of CPU time")
     if acc:
         print(f"float32 vs float64 (600 s baseline, 1 Hz samples): max |dz| = {acc['f32'][0]:.3e} m, "
               f"max |dtheta| = {acc['f32'][1]:.3e} deg")

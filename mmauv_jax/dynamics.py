@@ -24,6 +24,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from . import vmath as vm
 from .kinematics import (
     Attitude,
     Stage,
@@ -31,6 +32,7 @@ from .kinematics import (
     attitude,
     body_to_ned,
     cross,
+    cross_x,
     direct,
     euler_rates,
     gravity_direction_body,
@@ -55,6 +57,7 @@ class Plant(NamedTuple):
     rho: object
     buoy: object  # rho_w V g, N
     weight_net: object  # (m_v + m_p) g - rho V g, N (tau_g of eq 4.33)
+    r_weight: tuple  # m_v g r_bg - buoy r_bb, N m: arm of the hull's weight and buoyancy
     r_bg: object  # (3,) vectors, m
     r_bb: object
     r_bl: object
@@ -65,8 +68,8 @@ class Plant(NamedTuple):
     inertia: tuple  # (I_xx, I_yy, I_zz), eq 2.25-2.27
     dstar1: tuple  # base damping D* on (u, v, w), eq 2.93
     dstar2: tuple  # base damping D* on (p, q, r)
-    kinv: object  # (6, 6) inverse of the constant vehicle block
-    bpoly: object  # (3, 3, 3): B0, B1, B2 of B(r_x) = B0 + r_x B1 + r_x^2 B2
+    kinv: tuple  # 6x6 nested tuple: inverse of the constant vehicle block
+    bpoly: tuple  # (B0, B1, B2), 3x3 nested tuples, of B(r_x) = B0 + r_x B1 + r_x^2 B2
     current_ned: object  # (3,), m/s
     A_cd: object
     A_cl: object
@@ -140,21 +143,82 @@ def mass_matrix(m_v, m_p, r_bp, r_bg, added1, added2, inertia):
     ])
 
 
+def _split(a):
+    """An (n,) array as a tuple of scalars (so that under vmap each is a contiguous (B,) array)."""
+    return tuple(a[i] for i in range(a.shape[0]))
+
+
+def _mat_mul(a, b):
+    """Product of two nested-tuple matrices (n x k)(k x m)."""
+    return tuple(tuple(sum(a[i][k] * b[k][j] for k in range(len(b))) for j in range(len(b[0])))
+                 for i in range(len(a)))
+
+
+def _mat_add(a, b, sa=1.0, sb=1.0):
+    return tuple(tuple(sa * x + sb * y for x, y in zip(ra, rb)) for ra, rb in zip(a, b))
+
+
+def _mat3_inv(a):
+    """3x3 inverse by the adjugate (nested tuples)."""
+    c00 = a[1][1] * a[2][2] - a[1][2] * a[2][1]
+    c01 = a[1][2] * a[2][0] - a[1][0] * a[2][2]
+    c02 = a[1][0] * a[2][1] - a[1][1] * a[2][0]
+    inv_det = 1.0 / (a[0][0] * c00 + a[0][1] * c01 + a[0][2] * c02)
+    return (
+        (c00 * inv_det, (a[0][2] * a[2][1] - a[0][1] * a[2][2]) * inv_det,
+         (a[0][1] * a[1][2] - a[0][2] * a[1][1]) * inv_det),
+        (c01 * inv_det, (a[0][0] * a[2][2] - a[0][2] * a[2][0]) * inv_det,
+         (a[0][2] * a[1][0] - a[0][0] * a[1][2]) * inv_det),
+        (c02 * inv_det, (a[0][1] * a[2][0] - a[0][0] * a[2][1]) * inv_det,
+         (a[0][0] * a[1][1] - a[0][1] * a[1][0]) * inv_det),
+    )
+
+
+def _skew_t(v):
+    return ((0.0, -v[2], v[1]), (v[2], 0.0, -v[0]), (-v[1], v[0], 0.0))
+
+
+def vehicle_block_inverse(m_v, r_bg, added1, added2, inertia):
+    """K^-1 of the constant 6x6 K = [[A, -m_v S], [m_v S, J]] (module docstring), nested tuples.
+
+    A = m_v I + diag(added1) and J = diag(inertia + added2) are diagonal, so the block inverse
+    needs only the 3x3 Schur complement Sc = J + m_v^2 S A^-1 S (S = S(r_bg)):
+    K^-1 = [[A^-1 - m_v^2 A^-1 S Sc^-1 S A^-1, m_v A^-1 S Sc^-1], [-m_v Sc^-1 S A^-1, Sc^-1]].
+    Written out on scalars: a few fused kernels, where `jnp.linalg.inv` of a batch of (6, 6)
+    matrices compiled an LU loop and its triangular solves (compile time), and indexing its
+    (B, 6, 6) result in the time loop read strided memory (run time).
+    """
+    a_inv = tuple(1.0 / (m_v + a) for a in added1)
+    s = _skew_t(r_bg)
+    a_inv_s = tuple(tuple(a_inv[i] * s[i][j] for j in range(3)) for i in range(3))  # A^-1 S
+    s_a_inv = tuple(tuple(s[i][j] * a_inv[j] for j in range(3)) for i in range(3))  # S A^-1
+    sas = _mat_mul(s, a_inv_s)
+    sc = tuple(tuple((inertia[i] + added2[i] if i == j else 0.0) + m_v * m_v * sas[i][j]
+                     for j in range(3)) for i in range(3))
+    q22 = _mat3_inv(sc)
+    q12 = tuple(tuple(m_v * x for x in row) for row in _mat_mul(a_inv_s, q22))
+    q21 = tuple(tuple(-m_v * x for x in row) for row in _mat_mul(q22, s_a_inv))
+    corr = _mat_mul(q12, s_a_inv)  # m_v A^-1 S Sc^-1 S A^-1
+    q11 = tuple(tuple((a_inv[i] if i == j else 0.0) - m_v * corr[i][j] for j in range(3))
+                for i in range(3))
+    return q11, q12, q21, q22
+
+
 def plant_constants(params, damping_vehicle_rows_only: bool = False) -> Plant:
     """Derived plant constants of one run (call inside jit, outside the scan)."""
     vp, ep = params.vehicle, params.environment
     inertia = box_inertia(vp.m_v, vp.length, vp.width, vp.height)
     added1 = (vp.X_udot, vp.Y_vdot, vp.Z_wdot)
     added2 = (vp.K_pdot, vp.M_qdot, vp.N_rdot)
-    kmat = vehicle_block(vp.m_v, vp.r_bg, added1, added2, inertia)
-    kinv = jnp.linalg.inv(kmat)
-    kinv = 0.5 * (kinv + kinv.T)  # K is symmetric; keep its inverse exactly so
+    r_bg = _split(vp.r_bg)
+    q11, q12, q21, q22 = vehicle_block_inverse(vp.m_v, r_bg, added1, added2, inertia)
+    kinv = tuple(a + b for a, b in zip(q11, q12)) + tuple(a + b for a, b in zip(q21, q22))
     # B(r) = I/m_p + [I, -S(r)] K^-1 [I; S(r)] with S(r) = r_x E, E = S(e_x)
-    q11, q12, q21, q22 = kinv[:3, :3], kinv[:3, 3:], kinv[3:, :3], kinv[3:, 3:]
-    e = skew(jnp.array([1.0, 0.0, 0.0], dtype=kmat.dtype))
-    b0 = jnp.eye(3, dtype=kmat.dtype) / vp.m_p + q11
-    b1 = q12 @ e - e @ q21
-    b2 = -e @ q22 @ e
+    e = _skew_t((1.0, 0.0, 0.0))
+    b0 = tuple(tuple((1.0 / vp.m_p if i == j else 0.0) + q11[i][j] for j in range(3))
+               for i in range(3))
+    b1 = _mat_add(_mat_mul(q12, e), _mat_mul(e, q21), 1.0, -1.0)
+    b2 = tuple(tuple(-x for x in row) for row in _mat_mul(_mat_mul(e, q22), e))
     volume = jnp.where(vp.neutral_buoyancy > 0.5, (vp.m_v + vp.m_p) / ep.rho_w,
                        vp.length * vp.width * vp.height)
     buoy = ep.rho_w * volume * ep.g
@@ -163,13 +227,15 @@ def plant_constants(params, damping_vehicle_rows_only: bool = False) -> Plant:
     return Plant(
         m_v=vp.m_v, m_p=vp.m_p, g=ep.g, rho=ep.rho_w, buoy=buoy,
         weight_net=(vp.m_v + vp.m_p) * ep.g - buoy,
-        r_bg=vp.r_bg, r_bb=vp.r_bb, r_bl=vp.r_bl, r_bdp=vp.r_bdp, r_max=vp.r_max, added1=added1, added2=added2,
+        r_weight=_split(vp.m_v * ep.g * vp.r_bg - buoy * vp.r_bb),
+        r_bg=r_bg, r_bb=_split(vp.r_bb), r_bl=_split(vp.r_bl), r_bdp=_split(vp.r_bdp),
+        r_max=vp.r_max, added1=added1, added2=added2,
         inertia=inertia, dstar1=d1, dstar2=d2,
         # kept as arrays (and r_bg, ... as (3,) arrays): the step indexes them where it uses
         # them; splitting them into scalars here made ~80 tiny kernels outside the time loop
         # (compile time) for no run-time gain
-        kinv=kinv, bpoly=jnp.stack([b0, b1, b2]),
-        current_ned=ep.current_ned,
+        kinv=kinv, bpoly=(b0, b1, b2),
+        current_ned=_split(ep.current_ned),
         A_cd=vp.A_cd, A_cl=vp.A_cl, Cd=vp.Cd, Cl_max=vp.Cl_max,
         alpha_stall=alpha_stall, alpha_max=alpha_max,
         A_dp=vp.A_dp, C_dp=vp.C_dp,
@@ -203,22 +269,20 @@ class Velocities(NamedTuple):
 def velocities(c: Plant, P, r_x) -> Velocities:
     """nu = M(r_bp)^-1 P (eq 2.34) by the structured solve; P is a 9-tuple."""
     pp, pv, h = P[0:3], P[3:6], P[6:9]
-    r = (r_x, 0.0 * r_x, 0.0 * r_x)
-    rhs = sub(pv, pp) + sub(h, cross(r, pp))
+    rhs = sub(pv, pp) + sub(h, cross_x(r_x, pp))
     nuv = _kinv_apply(c.kinv, rhs)
     nu1, nu2 = nuv[0:3], nuv[3:6]
-    v_bp = add(scale(c.inv_m_p, pp), scale(-1.0, nu1), cross(r, nu2))
+    v_bp = add(sub(scale(c.inv_m_p, pp), nu1), cross_x(r_x, nu2))
     return Velocities(v_bp, nu1, nu2)
 
 
 def momenta(c: Plant, v_bp, nu1, nu2, r_x):
     """P = M(r_bp) nu (eq 2.28), written out by blocks of eq 2.17; returns a 9-tuple."""
-    r = (r_x, 0.0 * r_x, 0.0 * r_x)
     m_p, m_v = c.m_p, c.m_v
-    pp = scale(m_p, add(v_bp, nu1, scale(-1.0, cross(r, nu2))))
+    pp = scale(m_p, sub(add(v_bp, nu1), cross_x(r_x, nu2)))
     pv = add(pp, scale(m_v, nu1), tuple(a * n for a, n in zip(c.added1, nu1)),
              scale(-m_v, cross(c.r_bg, nu2)))
-    h = add(cross(r, pp), scale(m_v, cross(c.r_bg, nu1)),
+    h = add(cross_x(r_x, pp), scale(m_v, cross(c.r_bg, nu1)),
             tuple((i + a) * n for i, a, n in zip(c.inertia, c.added2, nu2)))
     return pp + pv + h
 
@@ -266,7 +330,7 @@ def relative_flow(nu_r1) -> Flow:
     sa = jnp.where(uw_ok, w * inv_uw, 0.0)
     cb = jnp.where(U_ok, uw * inv_U, 1.0)
     sb = jnp.where(U_ok, v * inv_U, 0.0)
-    alpha = jnp.where(uw_ok, jnp.arctan2(jnp.where(uw_ok, w, 0.0), jnp.where(uw_ok, u, 1.0)), 0.0)
+    alpha = jnp.where(uw_ok, vm.atan2(jnp.where(uw_ok, w, 0.0), jnp.where(uw_ok, u, 1.0)), 0.0)
     return Flow(U2, alpha, ca, sa, cb, sb)
 
 
@@ -338,7 +402,7 @@ def measure(c: Plant, x, smooth: bool = False, sincos=None, stage: Stage = direc
     """
     eta = x[10:16]
     if sincos is None:
-        att = stage(lambda: attitude(eta[3], eta[4], eta[5]))
+        att = attitude(eta[3], eta[4], eta[5], stage=stage)
     else:
         att = attitude(eta[3], eta[4], eta[5], sincos)
 
@@ -358,27 +422,27 @@ def forces(c: Plant, x, m: Measurement, u: Controls) -> Forces:
     r_x = x[9]
     pp, pv, h = P[0:3], P[3:6], P[6:9]
     v_bp, nu1, nu2 = m.vel
-    r = (r_x, 0.0 * r_x, 0.0 * r_x)
     # Coriolis and centripetal terms, eq 2.42
     cor = scale(-1.0, cross(nu2, pp)) + scale(-1.0, cross(nu2, pv)) + scale(
         -1.0, add(cross(nu1, pv), cross(nu2, h)))
     # restoring forces in component form (DESIGN choice 7), eq 2.38-2.40
+    # f_p, f_g, f_b are multiples of the down axis: their moments about CO are one cross product
+    # with the per-run weighted arm c.r_weight = m_v g r_bg - buoy r_bb, plus the mass's own
     down = gravity_direction_body(m.att)
     f_p = scale(c.m_p * c.g, down)
-    f_g = scale(c.m_v * c.g, down)
-    f_b = scale(-c.buoy, down)
-    rest = f_p + add(f_p, f_g, f_b) + add(cross(r, f_p), cross(c.r_bg, f_g), cross(c.r_bb, f_b))
+    f_v = scale(c.weight_net, down)  # f_p + f_g + f_b = ((m_v + m_p) g - buoy) down
+    rest = f_p + f_v + add(cross_x(r_x, f_p), cross(c.r_weight, down))
     # damping D nu_r with D = M(r_bp) D* (eq 2.93-2.95), on the velocity relative to the water
     a1 = tuple(d * n for d, n in zip(c.dstar1, m.nu_r1))
     a2 = tuple(d * n for d, n in zip(c.dstar2, nu2))
-    dmp = momenta(c, (0.0 * r_x,) * 3, a1, a2, r_x)
+    dmp = momenta(c, (0.0, 0.0, 0.0), a1, a2, r_x)
     if c.damping_vehicle_rows_only:
-        dmp = (0.0 * r_x,) * 3 + dmp[3:]
+        dmp = (0.0, 0.0, 0.0) + dmp[3:]
     dmp = tuple(-d for d in dmp)
     # lift and drag (eq 2.48-2.53) and dive-planes (eq 2.101), all at the relative flow
     env = flow_to_body(m.flow, -m.hull_drag, -m.hull_lift)
     dp, dp_drag, dp_lift = dive_plane_force(c, m.flow, u.delta)
-    thrust = (u.thrust, 0.0 * r_x, 0.0 * r_x)
+    thrust = (u.thrust, 0.0, 0.0)
     return Forces(cor, rest, dmp, env, dp, thrust, u.tau_p, m.hull_drag, m.hull_lift,
                   dp_drag, dp_lift)
 
@@ -397,12 +461,11 @@ def velocity_rates(c: Plant, x, vel: Velocities, Pdot):
     r_x = x[9]
     pp = P[0:3]
     ppd, pvd, hd = Pdot[0:3], Pdot[3:6], Pdot[6:9]
-    r = (r_x, 0.0 * r_x, 0.0 * r_x)
-    rd = (vel.v_bp[0], 0.0 * r_x, 0.0 * r_x)
-    rhs = sub(pvd, ppd) + sub(hd, add(cross(rd, pp), cross(r, ppd)))
+    rd = vel.v_bp[0]
+    rhs = sub(pvd, ppd) + sub(hd, add(cross_x(rd, pp), cross_x(r_x, ppd)))
     nuvd = _kinv_apply(c.kinv, rhs)
     nu1d, nu2d = nuvd[0:3], nuvd[3:6]
-    vd = add(scale(c.inv_m_p, ppd), scale(-1.0, nu1d), cross(rd, vel.nu2), cross(r, nu2d))
+    vd = add(sub(scale(c.inv_m_p, ppd), nu1d), cross_x(rd, vel.nu2), cross_x(r_x, nu2d))
     return vd + nu1d + nu2d
 
 

@@ -8,17 +8,30 @@ tests/test_transcendentals.py).
 """
 from __future__ import annotations
 
-from typing import Any, Callable, NamedTuple, Tuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-Vec3 = Tuple  # (x, y, z) of scalars
+from .vmath import sin_cos_many
+
+Vec3 = tuple  # (x, y, z) of scalars
 
 
 def cross(a: Vec3, b: Vec3) -> Vec3:
     """a x b = S(a) b (Fossen's Smtrx)."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def cross_x(a, b: Vec3) -> Vec3:
+    """(a, 0, 0) x b for a vector along x_b (the rail): (0, -a b_z, a b_y).
+
+    The x-component is the Python literal 0.0, which XLA folds out of the sums it enters; a
+    traced zero (0 * a) would cost a multiply per use, since x * 0 cannot be folded in floating
+    point. Callers only add or subtract it.
+    """
+    return (0.0, -a * b[2], a * b[1])
 
 
 def add(*vs: Vec3) -> Vec3:
@@ -48,11 +61,13 @@ class Attitude(NamedTuple):
     cpsi: object
 
 
-def attitude(phi, theta, psi, sincos=None) -> Attitude:
-    """Trig of (phi, theta, psi). `sincos` may be supplied to share/deduplicate the calls."""
+def attitude(phi, theta, psi, sincos=None, stage=None) -> Attitude:
+    """Trig of (phi, theta, psi). `sincos` may be supplied to share/deduplicate the calls;
+    `stage` (see `make_stage`) evaluates the three sin/cos polynomials as one unit."""
     if sincos is None:
-        return Attitude(jnp.sin(phi), jnp.cos(phi), jnp.sin(theta), jnp.cos(theta),
-                        jnp.sin(psi), jnp.cos(psi))
+        st = direct if stage is None else stage
+        (sphi, cphi), (sth, cth), (spsi, cpsi) = sin_cos_many((phi, theta, psi), st)
+        return Attitude(sphi, cphi, sth, cth, spsi, cpsi)
     return Attitude(*sincos)
 
 

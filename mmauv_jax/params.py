@@ -124,9 +124,16 @@ assert set(_OPTION_KEYS) == set(schema.STATIC_KEYS)
 def resolve_derived(values: Mapping[str, Any]) -> dict[str, Any]:
     """Fill the derived defaults of one run or of a batch (numpy arrays with a leading axis).
 
-    Returns a new dict; `vehicle.sigma_p`, if present, is turned into `vehicle.m_p`.
+    Returns a new dict; `vehicle.sigma_p`, if present, is turned into `vehicle.m_p`, and
+    `environment.current_speed` / `current_dir_deg` into `environment.current_ned`.
     """
     out = dict(values)
+    if any(k in out for k in ("environment.current_speed", "environment.current_dir_deg")):
+        speed = np.asarray(out.pop("environment.current_speed", 0.0), float)
+        direction = np.deg2rad(np.asarray(out.pop("environment.current_dir_deg", 0.0), float))
+        speed, direction = np.broadcast_arrays(speed, direction)
+        out["environment.current_ned"] = np.stack(
+            [speed * np.cos(direction), speed * np.sin(direction), np.zeros_like(speed)], axis=-1)
     if "vehicle.sigma_p" in out:
         out["vehicle.m_p"] = np.asarray(out.pop("vehicle.sigma_p"), float) * np.asarray(
             out["vehicle.m_v"], float

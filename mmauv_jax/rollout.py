@@ -10,7 +10,7 @@ accumulated in the carry over every step, with e_z = z_d - z and z_d the referen
 Speed (DESIGN.md "Numerics and speed", benchmarks/throughput.py): the step is cut into
 `kinematics.make_stage` units so that XLA:CPU evaluates each shared value (trig, flow, theta_d,
 momentum rates) once; per-run constants are computed once in `prepare`; and importing this
-module lets XLA compile each while loop as one kernel (`_set_xla_defaults`).
+module sets the XLA:CPU options of `xla_defaults` (one kernel per while loop, 512-bit vectors).
 
 A run diverges when its state is not finite or a speed/rate bound of `scenario.max_speed`,
 `scenario.max_rate` is exceeded: from that step on the run stops changing, `diverged` is set
@@ -20,35 +20,11 @@ from __future__ import annotations
 
 import functools
 import operator
-import os
 from typing import NamedTuple
 
-# XLA:CPU runs a while loop either as a sequence of "thunks" (one call per fused kernel, ~50 ns
-# to several us each, dispatched concurrently once buffers exceed 512 bytes) or, when the loop
-# accesses fewer bytes than `xla_cpu_small_while_loop_byte_threshold` (1 kB by default), as ONE
-# compiled kernel with native control flow. Our step is ~150 small kernels, so the thunk path
-# is dispatch-bound: raising the threshold made one run ~10x faster (0.04 -> 0.5-1 M steps/s)
-# and batches 1.5x faster per core (benchmarks/throughput.py). XLA reads XLA_FLAGS once, when
-# the backend starts, so this must happen before the first computation; importing mmauv_jax
-# does it unless XLA_FLAGS already sets the option or MMAUV_XLA_DEFAULTS=0.
-SMALL_LOOP_FLAG = "xla_cpu_small_while_loop_byte_threshold"
-SMALL_LOOP_BYTES = 10**15
+from .xla_defaults import set_xla_defaults
 
-
-def _set_xla_defaults():
-    flags = os.environ.get("XLA_FLAGS", "")
-    if os.environ.get("MMAUV_XLA_DEFAULTS", "1") == "0" or SMALL_LOOP_FLAG in flags:
-        return
-    opt = f"--xla_backend_extra_options={SMALL_LOOP_FLAG}={SMALL_LOOP_BYTES}"
-    if "--xla_backend_extra_options=" in flags:  # extend the user's map instead of replacing it
-        flags = flags.replace("--xla_backend_extra_options=",
-                              f"--xla_backend_extra_options={SMALL_LOOP_FLAG}={SMALL_LOOP_BYTES},", 1)
-    else:
-        flags = (flags + " " + opt).strip()
-    os.environ["XLA_FLAGS"] = flags
-
-
-_set_xla_defaults()
+set_xla_defaults()  # before jax starts its backend (see xla_defaults.py)
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

@@ -216,6 +216,18 @@ del F
 FIELD_BY_KEY: dict[str, Field] = {f.key: f for f in FIELDS}
 SECTIONS: tuple[str, ...] = tuple(dict.fromkeys(f.section for f in FIELDS))
 # Keys accepted in configs that are not fields but are translated into fields.
-ALIASES = {"vehicle.sigma_p": "mass ratio m_p/m_v; sets vehicle.m_p = sigma_p * m_v"}
+ALIASES = {
+    "vehicle.sigma_p": "mass ratio m_p/m_v; sets vehicle.m_p = sigma_p * m_v",
+    "environment.current_speed": "horizontal current speed, m/s; with current_dir_deg sets "
+                                 "current_ned = speed (cos dir, sin dir, 0)",
+    "environment.current_dir_deg": "direction the current flows towards, deg clockwise from north "
+                                   "(0: along the track, 90: from port to starboard); default 0",
+}
+# (lo, hi) of each alias, closed
+ALIAS_RANGES = {"vehicle.sigma_p": (0.0, 1.0), "environment.current_speed": (0.0, 5.0),
+                "environment.current_dir_deg": (-360.0, 360.0)}
+ALIAS_UNITS = {"vehicle.sigma_p": "-", "environment.current_speed": "m/s",
+               "environment.current_dir_deg": "deg"}
+CURRENT_ALIASES = ("environment.current_speed", "environment.current_dir_deg")
 CONTINUOUS_KEYS = tuple(f.key for f in FIELDS if not f.is_static)
 STATIC_KEYS = tuple(f.key for f in FIELDS if f.is_static)

@@ -87,7 +87,11 @@ def settle(s0, params, opts: Options, with_zint: bool, n_steps: int):
 
 @functools.partial(jax.jit, static_argnums=(2, 3, 4))
 def newton_trim(s0, params, opts: Options, with_zint: bool, iters: int = 40):
-    """Fixed point of F by Newton's method on F(s) - s; returns (s, |F(s) - s|)."""
+    """Fixed point of F by Newton's method on F(s) - s.
+
+    Returns (s, |F(s) - s|, dF/ds at s): the step Jacobian at the trim comes with the solve, so
+    the map compiles one forward-mode program per actuation mode, not two.
+    """
     F = lambda s: closed_loop_step(s, params, opts, with_zint)  # noqa: E731
     jac = jax.jacfwd(F)
     eye = jnp.eye(s0.shape[0], dtype=s0.dtype)
@@ -97,13 +101,7 @@ def newton_trim(s0, params, opts: Options, with_zint: bool, iters: int = 40):
         return s + ds
 
     s = jax.lax.fori_loop(0, iters, body, s0)
-    return s, jnp.linalg.norm(F(s) - s)
-
-
-@functools.partial(jax.jit, static_argnums=(2, 3))
-def step_jacobian(s, params, opts: Options, with_zint: bool):
-    """dF/ds at s (n x n)."""
-    return jax.jacfwd(closed_loop_step)(s, params, opts, with_zint)
+    return s, jnp.linalg.norm(F(s) - s), jac(s)
 
 
 LATERAL = ("P_p,y", "P_v,y", "H_x", "H_z", "phi")
@@ -161,13 +159,13 @@ def stability_map(cfg: Config, u_values: Sequence[float], actuations: Sequence[s
             names = state_names(zi)
             theta_i = names.index("theta")
 
-            def solve(guess, params=params, opts=opts, zi=zi):
+            def solve(guess, params=params, opts=opts, zi=zi, theta_i=theta_i):
                 if guess is None or not bool(jnp.all(jnp.isfinite(guess))):
                     return None
-                s, res = newton_trim(guess, params, opts, zi)
+                s, res, jac = newton_trim(guess, params, opts, zi)
                 ok = (bool(jnp.isfinite(res)) and float(res) < 1e-9 * (1.0 + float(jnp.linalg.norm(guess)))
                       and abs(float(s[theta_i])) < np.deg2rad(80.0))
-                return (s, float(res)) if ok else None
+                return (s, float(res), jac) if ok else None
 
             start = settle(rest_state(params, opts, zi), params, opts, zi, int(round(settle_s / opts.dt)))
             settled = bool(jnp.all(jnp.isfinite(start))) and float(
@@ -189,9 +187,9 @@ def stability_map(cfg: Config, u_values: Sequence[float], actuations: Sequence[s
                                  lateral_max_real=np.nan, lateral_mode="", residual=np.nan,
                                  trim_theta_deg=np.nan, trim_u=np.nan))
                 continue
-            s, res = found
+            s, res, jac = found
             s_prev, u_prev = s, float(u)
-            lin = linearise(step_jacobian(s, params, opts, zi), s, names, opts.dt, res)
+            lin = linearise(jac, s, names, opts.dt, res)
             rows.append(dict(actuation=actuation, u_ref=float(u), trim_found=True,
                              max_real=lin.max_real, frequency=lin.frequency, mode=lin.mode,
                              lateral_max_real=lin.lateral_max_real, lateral_mode=lin.lateral_mode,

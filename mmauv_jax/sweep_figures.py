@@ -50,7 +50,7 @@ CHANNEL_UNITS = {
 def axis_label(column: str) -> str:
     base = column.split("[", 1)[0]
     f = schema.FIELD_BY_KEY.get(base)
-    unit = f.unit if f is not None else "-"
+    unit = f.unit if f is not None else schema.ALIAS_UNITS.get(base, "-")
     return f"{column} [{unit}]" if unit != "-" else column
 
 

@@ -665,6 +665,13 @@ def _check_axis_set(cfg: Config, axes: Sequence[Axis]) -> None:
     if "vehicle.m_p" in keys and "vehicle.sigma_p" in cfg.values:
         raise ConfigError("sweep axis 'vehicle.m_p': vehicle.sigma_p is set in the config: "
                           "give one of them")
+    cur = [k for k in schema.CURRENT_ALIASES if k in keys]
+    if cur and ("environment.current_ned" in keys or "environment.current_ned" in cfg.explicit):
+        raise ConfigError(f"sweep axis {cur[0]!r}: environment.current_ned is also set or swept: "
+                          "give the current one way")
+    if "environment.current_ned" in keys and any(k in cfg.values for k in schema.CURRENT_ALIASES):
+        raise ConfigError("sweep axis 'environment.current_ned': environment.current_speed/"
+                          "current_dir_deg is set in the config: give the current one way")
 
 
 def _base_value(cfg: Config, axis: Axis) -> np.ndarray:
@@ -674,6 +681,11 @@ def _base_value(cfg: Config, axis: Axis) -> np.ndarray:
         v = cfg.values.get("vehicle.sigma_p")
         if v is None:
             v = res["vehicle.m_p"] / res["vehicle.m_v"]
+    elif axis.base == "environment.current_speed":
+        v = np.hypot(*np.asarray(res["environment.current_ned"], float)[:2])
+    elif axis.base == "environment.current_dir_deg":
+        n, e = np.asarray(res["environment.current_ned"], float)[:2]
+        v = np.degrees(np.arctan2(e, n))
     else:
         v = res[axis.base]
     v = np.asarray(v, float)
@@ -713,8 +725,9 @@ def _resolve_runs(cfg: Config, static: Mapping[str, Any], cont: Sequence[Axis],
     for a in cont:
         if a.component is None:
             values[a.base] = design[a.key]
-    if values.get("vehicle.sigma_p") is not None:
-        values["vehicle.sigma_p"] = np.asarray(values["vehicle.sigma_p"], float)
+    for k in schema.ALIASES:
+        if values.get(k) is not None:
+            values[k] = np.asarray(values[k], float)
     values = resolve_derived(values)
     for f in schema.FIELDS:
         if f.is_static:

@@ -1,6 +1,7 @@
 """Config loading, overrides and validation: every bad input is refused before compute, naming the key."""
 import math
 
+import numpy as np
 import pytest
 
 from mmauv_jax import ConfigError, load_config
@@ -44,6 +45,17 @@ def test_mass_ratio_alias():
     assert v["vehicle.m_p"] == pytest.approx(4.0)
     with pytest.raises(ConfigError, match="sigma_p and vehicle.m_p"):
         load_config(None, ["vehicle.sigma_p=0.05", "vehicle.m_p=2"])
+
+
+def test_current_speed_and_direction_alias():
+    v = load_config(None, ["environment.current_speed=0.2", "environment.current_dir_deg=90"]).resolved()
+    np.testing.assert_allclose(v["environment.current_ned"], [0.0, 0.2, 0.0], atol=1e-15)
+    v = load_config(None, ["environment.current_speed=0.1"]).resolved()  # direction 0: along track
+    np.testing.assert_allclose(v["environment.current_ned"], [0.1, 0.0, 0.0])
+    with pytest.raises(ConfigError, match=r"environment.current_speed = -0.1 is out of range: allowed \[0, 5\]"):
+        load_config(None, ["environment.current_speed=-0.1"])
+    with pytest.raises(ConfigError, match="current one way"):
+        load_config(None, ["environment.current_speed=0.1", "environment.current_ned=[0.1, 0, 0]"])
 
 
 def test_override_parsing():

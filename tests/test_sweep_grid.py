@@ -65,6 +65,18 @@ def test_vec3_components_whole_vectors_and_sigma_alias():
     assert "vehicle.sigma_p" not in v
 
 
+def test_current_speed_by_direction_axes():
+    p = plan_of({"environment.current_speed": [0.0, 0.1], "environment.current_dir_deg": [0.0, 90.0, 180.0]})
+    c = cols(p)
+    assert set(c) == {"environment.current_speed", "environment.current_dir_deg"}
+    v = p.chunk_values(p.variants[0], np.arange(p.n_runs))
+    np.testing.assert_allclose(v["environment.current_ned"][3:], [[0.1, 0, 0], [0, 0.1, 0], [-0.1, 0, 0]],
+                               atol=1e-15)
+    assert not np.any(v["environment.current_ned"][:3])
+    with pytest.raises(ConfigError, match="current one way"):
+        plan_of({"environment.current_speed": [0.1], "environment.current_ned[0]": [0.1]})
+
+
 def test_derived_defaults_follow_a_swept_length_unless_set():
     p = plan_of({"vehicle.length": [1.0, 3.0]})
     v = p.chunk_values(p.variants[0], np.arange(2))

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from .. import vmath as vm
+
 
 def mma_weight(U2, u_blend):
     """w(U_r) = 1 / (1 + U_r^2 / U_blend^2): the mass's share of the pitch moment."""
@@ -34,7 +36,7 @@ def allocate(tau_d, weight, cap_mma, cap_dp):
 
 def pitch_moment_demand(theta_d, theta, q, m_v, r_bg_z, g, kp, kd):
     """tau_d of the module docstring, N m."""
-    return g * m_v * r_bg_z * jnp.sin(theta_d) + kp * (theta_d - theta) - kd * q
+    return g * m_v * r_bg_z * vm.sin(theta_d) + kp * (theta_d - theta) - kd * q
 
 
 def mass_position_for_moment(tau_mma, cos_theta, m_p, g, r_max):

@@ -10,6 +10,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from .. import vmath as vm
 from ..dynamics import Controls, Measurement, Plant, dive_plane_pressure
 from ..kinematics import Stage, direct, gravity_direction_body
 from . import allocation, depth, diveplane, governor, mma, surge
@@ -148,7 +149,7 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
         drag=m.hull_drag + dp_prev_drag, lift=m.hull_lift - dp_prev_lift, tau_g=c.weight_net)
     def pitch_reference():
         if opts.reference == "pitch_sine":
-            return jnp.deg2rad(sp.pitch_amp_deg) * jnp.sin(2.0 * jnp.pi * t / sp.pitch_period_s)
+            return jnp.deg2rad(sp.pitch_amp_deg) * vm.sin(2.0 * jnp.pi * t / sp.pitch_period_s)
         if opts.reference == "pitch_const":
             return jnp.deg2rad(sp.pitch_cmd_deg) + 0.0 * t
         return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz)
@@ -179,7 +180,7 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
             return allocated()
         # moving mass
         if opts.actuation in ("mma", "combined"):
-            sat = lambda a, lim: saturate(a, lim, smooth)  # noqa: E731
+            sat = lambda a, lim: saturate(a, lim, smooth)
             r_d = mma.mass_reference(theta_d, k.theta_max_mma, c.m_v, c.m_p, c.r_bg[2], sat)
         elif opts.actuation == "manual":
             r_d = jnp.clip(mp.r_px, -c.r_max, c.r_max) + 0.0 * t

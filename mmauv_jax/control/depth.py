@@ -33,6 +33,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .. import vmath as vm
+
 HALF_PI = 0.5 * jnp.pi
 _EPS = 1e-6
 
@@ -58,7 +60,7 @@ def _safe(x):
 def vertical_force_phase(thrust, drag, lift):
     """(A_z, phi_z) of eq 3.51-3.52 with phi_z = -atan2(F_lift, F_thrust - F_drag)."""
     b = thrust - drag
-    return jnp.sqrt(b * b + lift * lift), -jnp.arctan2(lift, b)
+    return jnp.sqrt(b * b + lift * lift), -vm.atan2(lift, b)
 
 
 def linear_pitch(tau_zd, inp: DepthInputs):
@@ -85,20 +87,20 @@ def pitch_demand(law: str, inp: DepthInputs, kp, kd, ki):
     if law == "sat_p":
         theta = -kp * e - kd * inp.zdot
     elif law == "atan_p":
-        theta = -jnp.arctan(kp * e)
+        theta = -vm.arctan(kp * e)
     elif law == "theta_max_atan":
-        theta = inp.theta_max * (2.0 / jnp.pi) * (-jnp.arctan(kp * e))
+        theta = inp.theta_max * (2.0 / jnp.pi) * (-vm.arctan(kp * e))
     elif law == "linear":
         theta = linear_pitch(kp * e, inp)
     elif law == "quadratic":
         theta = quadratic_pitch(kp * e, inp)
     elif law == "los":
-        theta = vertical_force_phase(inp.thrust, inp.drag, inp.lift)[1] - jnp.arctan(kp * e)
+        theta = vertical_force_phase(inp.thrust, inp.drag, inp.lift)[1] - vm.arctan(kp * e)
     elif law == "ilos":
         phase = vertical_force_phase(inp.thrust, inp.drag, inp.lift)[1]
-        theta = phase - jnp.arctan(kp * e + ki * inp.z_int)
+        theta = phase - vm.arctan(kp * e + ki * inp.z_int)
     elif law == "pi_sat":
-        theta = -inp.theta_max * (2.0 / jnp.pi) * jnp.arctan(kp * e + ki * inp.z_int)
+        theta = -inp.theta_max * (2.0 / jnp.pi) * vm.arctan(kp * e + ki * inp.z_int)
     else:  # validated before compute; kept for direct library use
         raise ValueError(f"unknown depth law {law!r}")
     return jnp.clip(theta, -HALF_PI, HALF_PI)

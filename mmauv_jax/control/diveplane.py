@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from .. import vmath as vm
+
 _EPS = 1e-9
 
 
 def restoring_moment_needed(theta, r_x, m_v, m_p, r_bg_z, g):
     """A_theta(r) sin(theta - phi_theta(r)) (eq 3.22-3.24): moment to hold theta, N m."""
-    return g * (m_p * r_x * jnp.cos(theta) + m_v * r_bg_z * jnp.sin(theta))
+    s, c = vm.sin_cos(theta)
+    return g * (m_p * r_x * c + m_v * r_bg_z * s)
 
 
 def plane_authority(q_dp, r_dp_x):

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from .. import vmath as vm
+
 
 def pole_placement(mass, omega_b, zeta):
     """PD gains of the box under eq 3.19 (Fossen s15.3, k = d = 0): (K_p, K_d)."""
@@ -23,7 +25,7 @@ def theta_max_mma(m_v, m_p, r_max, r_bg_z):
 def mass_reference(theta_d, theta_max, m_v, m_p, r_bg_z, saturate):
     """r_bp,x,d = -(1/sigma_p) r_bg,z tan(sat(theta_d, +-theta_max)) (eq 3.16-3.17), m."""
     theta_bar = saturate(theta_d, theta_max)
-    return -(m_v / m_p) * r_bg_z * jnp.tan(theta_bar)
+    return -(m_v / m_p) * r_bg_z * vm.tan(theta_bar)
 
 
 def mass_force(r_d, r_x, v_x, kp, kd, m_p, g, down):

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from .. import vmath as vm
+
 
 def theta_max(m_v, m_p, r_bg_z, r_ext, f_dp_max, r_dp_x, g):
     """Eq 3.31-3.34 with the mass at r_ext and the planes giving f_dp_max, rad.
@@ -37,4 +39,4 @@ def _asin_clipped(x):
     """asin(clip(x, -1, 1)) with finite gradients: 0 beyond +-1 (the double-where guard; a bare
     asin(clip) gives 0 * inf = NaN there, e.g. theta_max at U_r above ~1.6 m/s). Same values."""
     inside = jnp.abs(x) < 1.0
-    return jnp.where(inside, jnp.arcsin(jnp.where(inside, x, 0.0)), jnp.sign(x) * (0.5 * jnp.pi))
+    return jnp.where(inside, vm.arcsin(jnp.where(inside, x, 0.0)), jnp.sign(x) * (0.5 * jnp.pi))
