@@ -40,14 +40,21 @@ def analyse(ctx):
         rows.append([act, prev, u_lin, mode, freq, u_sim, int(r["diverged"].sum()), len(r),
                      float(np.nanmin(d["lateral_max_real"])) if d["lateral_max_real"].notna().any() else np.nan])
         sent.append(f"{act}: longitudinal max Re > 0 from u_ref = {u_lin:g} m/s (last stable grid speed {prev:g}; mode {mode}, {freq:.2f} rad/s); simulated holds diverge from u_ref = {u_sim:g} m/s ({int(r['diverged'].sum())} of {len(r)}).")
+    for act, c in (("dp", "C0"), ("combined", "C1")):
+        none = st[(st["actuation"] == act) & ~st["trim_found"].astype(bool)]
+        if len(none):
+            a1.plot(none["u_ref"], np.zeros(len(none)), "x", color=c, ms=7, label=f"{act}: no trim found")
     a1.axhline(0, color="k", lw=0.8)
-    a1.set_ylabel("max Re(sigma) [1/s]")
-    a1.set_ylim(-0.5, 1.0)
+    # symlog: the lateral exponents (up to ~13 1/s) and the small longitudinal ones near the
+    # boundary (+-0.05 1/s) on one axis
+    a1.set_yscale("symlog", linthresh=0.1)
+    a1.set_ylabel("max Re(sigma) [1/s] (symlog)")
     a1.legend(fontsize=8)
     a1.grid(alpha=0.3)
     a1.set_title("Linearised closed loop at the trim (hold, z_ref = 0)", fontsize=10)
     a2.set_ylabel("t_diverged [s] (none: stable for 600 s)")
     a2.set_xlabel("control.u_ref [m/s]")
+    a2.set_xlim(-0.3, float(us.max()) + 0.3)
     a2.legend(fontsize=8)
     a2.grid(alpha=0.3)
     a2.set_title("Simulated divergence time of the hold manoeuvre", fontsize=10)

@@ -18,8 +18,9 @@ stops; compile times are `lower().compile()` of the same function, ahead of the 
 * flops per step from XLA's cost analysis of one jitted step, the transcendental ops left in
   the compiled step loop (benchmarks/hlo_ops.py; the step's sin/cos/atan2 are mmauv_jax.vmath
   polynomials, so only square roots remain), and the fraction of the machine's flop peak,
-  measured here with an FMA loop on both cores; the same loop with jnp.sin (XLA's libm call)
-  and vmath.sin shows why the step does not use the former;
+  measured here as NumPy's BLAS matrix product (2048^2, both cores: the fastest flops this
+  machine does); a chain of sin on both devices with jnp.sin (XLA's libm call) and with
+  vmath.sin shows why the step does not use the former;
 * peak RSS of this process; float32 vs float64 and Euler vs RK4 over the 600 s baseline.
 
 The LAST line is the headline: best float64 and float32 sim-steps/s and their ratio to serial.
@@ -124,20 +125,18 @@ def peak_rates(dtype, n=1 << 16, depth=32, reps=5):
             y = vmath.sin(y) + 0.5
         return y
 
-    def fma_chain(y):
-        a = jnp.asarray(0.999, y.dtype)
-        b = jnp.asarray(0.001, y.dtype)
-        for _ in range(depth):
-            y = y * a + b
-        return y
-
     out = {}
     x = jax.device_put(jnp.linspace(0.1, 1.0, n * n_dev, dtype=dtype), NamedSharding(mesh, spec))
-    for name, f, per in (("sin", sin_chain, 1), ("vsin", vsin_chain, 1), ("flop", fma_chain, 2)):
+    for name, f, per in (("sin", sin_chain, 1), ("vsin", vsin_chain, 1)):
         g = jax.jit(jax.shard_map(f, mesh=mesh, in_specs=spec, out_specs=spec))
         t = median_time(lambda: g(x), reps)
         out[name] = per * depth * n * n_dev / t
         out[name + "_cpu"] = per * depth * n * n_dev / float(np.median(CPU_TIMES))
+    # flop peak: BLAS gemm reaches the vector FMA units on all cores (XLA's elementwise loops,
+    # compiled without unrolling, are latency-bound and would understate it)
+    a = np.random.default_rng(0).standard_normal((2048, 2048)).astype(np.dtype(dtype))
+    t = median_time(lambda: a @ a, reps)
+    out["flop"] = 2.0 * 2048**3 / t
     return out
 
 
@@ -201,7 +200,7 @@ def main(argv=None):
     # peak rates
     peaks = {dt: peak_rates(jnp.float64 if dt == "float64" else jnp.float32) for dt in dtypes}
     for dt, pk in peaks.items():
-        print(f"peak ({dt}, 2 devices): {pk['flop'] / 1e9:.2f} G flop/s; sin: jnp.sin "
+        print(f"peak ({dt}, both cores): {pk['flop'] / 1e9:.2f} G flop/s (BLAS gemm); sin: jnp.sin "
               f"{pk['sin'] / 1e9:.3f} G/s, vmath.sin {pk['vsin'] / 1e9:.3f} G/s "
               f"({pk['vsin'] / pk['sin']:.1f}x)")
 
@@ -277,8 +276,8 @@ def main(argv=None):
               f"{r['rate'] / serial:,.0f} | {r['cpu_rate'] / 1e6:.3f} | "
               f"{100 * fl * r['rate'] / pk['flop']:.1f} |")
     print(f"\nserial NumPy: {serial:,.0f} steps/s ({serial_cpu:,.0f} per CPU-s); peak RSS {rss:.0f} MB")
-    print("(flops % peak: wall rate x flops per step / wall FMA-loop rate; on a loaded machine "
-          "both are deflated, possibly by different amounts)")
+    print("(flops % peak: wall rate x XLA cost-analysis flops per step / BLAS gemm flop rate; the "
+          "cost analysis counts every elementwise op, selects and compares included, as a flop)")
     ticks1 = cpu_ticks()
     if ticks0 and ticks1 and ticks1[0] > ticks0[0]:
         # a virtual machine's CPUs can be taken by the host ("steal"): then every rate is low

@@ -6,6 +6,7 @@ validated before any compute, and a bad one exits with code 2 and a message nami
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -100,6 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="report", help="output folder (default ./report)")
     p.add_argument("--only", nargs="+", default=None, metavar="NAME", help="studies to run")
     p.add_argument("--quick", action="store_true", help="reduced grids and horizons (for tests)")
+    p.add_argument("--reuse", action="store_true",
+                   help="keep each study's finished sweep in --out (summary.parquet) and redo only "
+                        "its figures, tables and analysis; a study whose config changed needs its "
+                        "folder removed first")
     p.add_argument("--sweeps", default="sweeps", help="folder of study configs (default ./sweeps)")
     p.add_argument("--analysis", default="analysis", help="folder of study analysis code")
     p.set_defaults(func=_lazy("report", "cmd_report"))
@@ -109,9 +114,33 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def enable_compilation_cache() -> str | None:
+    """Persist compiled programs across `mmauv` runs (JAX's compilation cache).
+
+    Compiling the batched simulate takes 10-20 s here, and a sweep, study or tuning run with the
+    same options compiles the same program again; with the cache, a repeated configuration
+    loads it in well under a second. The cache is keyed by the program, the XLA flags and the
+    jax version, so a stale entry is never used. Location: $MMAUV_CACHE_DIR, default
+    ~/.cache/mmauv_jax/xla; MMAUV_CACHE_DIR=off disables it. An explicit
+    JAX_COMPILATION_CACHE_DIR is left as the user set it.
+    """
+    import jax
+
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return os.environ["JAX_COMPILATION_CACHE_DIR"]
+    where = os.environ.get("MMAUV_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache",
+                                                           "mmauv_jax", "xla"))
+    if where.lower() in ("off", "0", "none", ""):
+        return None
+    jax.config.update("jax_compilation_cache_dir", where)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return where
+
+
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
+    enable_compilation_cache()
     try:
         return int(args.func(args) or 0)
     except ConfigError as exc:

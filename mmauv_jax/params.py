@@ -132,8 +132,11 @@ def resolve_derived(values: Mapping[str, Any]) -> dict[str, Any]:
         speed = np.asarray(out.pop("environment.current_speed", 0.0), float)
         direction = np.deg2rad(np.asarray(out.pop("environment.current_dir_deg", 0.0), float))
         speed, direction = np.broadcast_arrays(speed, direction)
-        out["environment.current_ned"] = np.stack(
-            [speed * np.cos(direction), speed * np.sin(direction), np.zeros_like(speed)], axis=-1)
+        # exact zeros at multiples of 90 deg: sin(pi) = 1.2e-16 would be a cross-track current
+        # that excites the (unstable, uncontrolled) lateral mode of a head-on run
+        c, sn = np.cos(direction), np.sin(direction)
+        c, sn = np.where(np.abs(c) < 1e-12, 0.0, c), np.where(np.abs(sn) < 1e-12, 0.0, sn)
+        out["environment.current_ned"] = np.stack([speed * c, speed * sn, np.zeros_like(speed)], axis=-1)
     if "vehicle.sigma_p" in out:
         out["vehicle.m_p"] = np.asarray(out.pop("vehicle.sigma_p"), float) * np.asarray(
             out["vehicle.m_v"], float

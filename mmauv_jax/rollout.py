@@ -10,7 +10,7 @@ accumulated in the carry over every step, with e_z = z_d - z and z_d the referen
 Speed (DESIGN.md "Numerics and speed", benchmarks/throughput.py): the step is cut into
 `kinematics.make_stage` units so that XLA:CPU evaluates each shared value (trig, flow, theta_d,
 momentum rates) once; per-run constants are computed once in `prepare`; and importing this
-module sets the XLA:CPU options of `xla_defaults` (one kernel per while loop, 512-bit vectors).
+module sets the XLA:CPU option of `xla_defaults` (one kernel per while loop).
 
 A run diverges when its state is not finite or a speed/rate bound of `scenario.max_speed`,
 `scenario.max_rate` is exceeded: from that step on the run stops changing, `diverged` is set

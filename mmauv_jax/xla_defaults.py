@@ -2,21 +2,24 @@
 
 XLA reads XLA_FLAGS once, when the backend starts, so this runs on import of mmauv_jax (from
 `rollout`), before the first computation. An option the user already set in XLA_FLAGS is left as
-given; MMAUV_XLA_DEFAULTS=0 disables all of them. Each was measured with
+given; MMAUV_XLA_DEFAULTS=0 disables them. Each was measured with
 benchmarks/throughput.py on the 2-core AVX-512 machine of this project (4096 runs, 60 s):
 
 * `xla_cpu_small_while_loop_byte_threshold` (backend option): XLA:CPU runs a while loop either
   as "thunks" (one call per fused kernel, ~50 ns to several us each) or, below this many bytes,
   as ONE compiled kernel with native control flow. Our step is ~190 small kernels, so the thunk
   path is dispatch-bound: one run ~10x faster (0.04 -> 0.5-1 M steps/s), batches 1.5x faster.
-* `xla_cpu_prefer_vector_width=512` (only where /proc/cpuinfo lists avx512f): LLVM's default
-  for x86 is 256-bit vectors; the batch loops of the step vectorise over runs, and 512-bit
-  vectors gave 1.6x (float64, 8.3 -> 13 M sim-steps/s on two devices) and 1.8x (float32).
-  Results are bit-identical (elementwise code, no reassociation).
-* `xla_cpu_disable_loop_unrolling` (backend option): LLVM unrolled each of the ~190 per-kernel
-  loops; that was ~12 % of compile time (LLVM LoopUnrollPass in a perf profile) and the whole
-  compile went from ~17.6 to ~11 s for ~10 % less run-time throughput. Compile time is paid by
-  every new configuration of a sweep, report study and test, so it wins.
+
+Not set, on purpose (measured, then rejected):
+
+* `xla_cpu_disable_loop_unrolling`: with 512-bit vectors (below) it cut compile time from
+  ~17.6 to ~11 s; with the default 256-bit vectors it saves nothing measurable (9-12 s either
+  way) and costs 25 % (float64) to 55 % (float32) of the batched throughput.
+* `--xla_cpu_prefer_vector_width=512`: on this AVX-512 machine it made the batched step
+  1.6-1.8x faster, but XLA's own vectorised atan2 (jnp.arctan, jnp.arctan2) then returns wrong
+  values in whole 8- or 16-lane vectors (jax 0.10.2: jnp.arctan(linspace(0.1, 0.9, 16)) off by
+  up to 0.73 rad), which broke theta_max in every 8th run of a sweep (tests/test_batch_lanes.py
+  guards this). XLA_FLAGS is process-wide, so it would also break the user's own JAX code.
 """
 from __future__ import annotations
 
@@ -24,37 +27,21 @@ import os
 
 SMALL_LOOP_FLAG = "xla_cpu_small_while_loop_byte_threshold"
 SMALL_LOOP_BYTES = 10**15
-UNROLL_FLAG = "xla_cpu_disable_loop_unrolling"
-VECTOR_FLAG = "--xla_cpu_prefer_vector_width"
 EXTRA = "--xla_backend_extra_options="
 
 
-def cpu_has_avx512() -> bool:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("flags"):
-                    return " avx512f" in line
-    except OSError:
-        pass
-    return False
-
-
-def with_defaults(flags: str, avx512: bool) -> str:
+def with_defaults(flags: str) -> str:
     """XLA_FLAGS `flags` with the simulator's options added where the user did not set them."""
-    extra = [f"{k}={v}" for k, v in ((SMALL_LOOP_FLAG, SMALL_LOOP_BYTES), (UNROLL_FLAG, "true"))
-             if k not in flags]
+    extra = [f"{k}={v}" for k, v in ((SMALL_LOOP_FLAG, SMALL_LOOP_BYTES),) if k not in flags]
     if extra:
         if EXTRA in flags:  # extend the user's map instead of replacing it
             flags = flags.replace(EXTRA, EXTRA + ",".join(extra) + ",", 1)
         else:
             flags = f"{flags} {EXTRA}{','.join(extra)}"
-    if avx512 and VECTOR_FLAG not in flags:
-        flags = f"{flags} {VECTOR_FLAG}=512"
     return flags.strip()
 
 
 def set_xla_defaults() -> None:
     if os.environ.get("MMAUV_XLA_DEFAULTS", "1") == "0":
         return
-    os.environ["XLA_FLAGS"] = with_defaults(os.environ.get("XLA_FLAGS", ""), cpu_has_avx512())
+    os.environ["XLA_FLAGS"] = with_defaults(os.environ.get("XLA_FLAGS", ""))

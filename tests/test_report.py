@@ -40,3 +40,12 @@ def test_report_quick(tmp_path):
     assert (out / "fig5_1_actuation" / "fig5_1.png").is_file()
     assert (out / "fig4_14_saturation" / "fig4_14.png").is_file()
     assert "Reproduced within 1 %" in md
+    # --reuse keeps the finished sweep (same summary file, not rewritten) and redraws the figures
+    summary = out / "fig5_1_actuation" / "summary.parquet"
+    stamp = summary.stat().st_mtime_ns
+    (out / "fig5_1_actuation" / "fig5_1.png").unlink()
+    rc = main(["report", "--quick", "--reuse", "--out", str(out), "--sweeps", str(ROOT / "sweeps"),
+               "--analysis", str(ROOT / "analysis"), "--only", "fig5_1_actuation"])
+    assert rc == 0
+    assert summary.stat().st_mtime_ns == stamp
+    assert (out / "fig5_1_actuation" / "fig5_1.png").is_file()

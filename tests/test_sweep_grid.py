@@ -73,6 +73,8 @@ def test_current_speed_by_direction_axes():
     np.testing.assert_allclose(v["environment.current_ned"][3:], [[0.1, 0, 0], [0, 0.1, 0], [-0.1, 0, 0]],
                                atol=1e-15)
     assert not np.any(v["environment.current_ned"][:3])
+    # exactly head-on: no 1e-17 cross-track residue of sin(pi) to excite the lateral mode
+    assert v["environment.current_ned"][5, 1] == 0.0 and v["environment.current_ned"][4, 0] == 0.0
     with pytest.raises(ConfigError, match="current one way"):
         plan_of({"environment.current_speed": [0.1], "environment.current_ned[0]": [0.1]})
 

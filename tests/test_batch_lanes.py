@@ -1,0 +1,38 @@
+"""Every run of a batch equals the same run simulated alone (lane by lane), and XLA's own
+vectorised atan is correct under the XLA options mmauv_jax sets.
+
+Guards a real failure: with --xla_cpu_prefer_vector_width=512, XLA:CPU's vectorised atan2 gave
+wrong values in whole 8-lane vectors, so every 8th run of a sweep had a wrong theta_max and a
+different trajectory, while single runs and batches of 4 were right (mmauv_jax/xla_defaults.py).
+"""
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import mmauv_jax as mm
+from mmauv_jax.batch import batched_simulate, stack_params
+
+
+def test_xla_vectorised_atan_is_correct_in_every_lane():
+    for n in (16, 64, 256, 1000):
+        x = np.linspace(0.1, 0.9, n)
+        for dtype, tol in ((np.float64, 1e-15), (np.float32, 1e-6)):
+            y = np.asarray(jax.jit(jnp.arctan)(jnp.asarray(x, dtype)), np.float64)
+            np.testing.assert_allclose(y, np.arctan(x.astype(dtype).astype(np.float64)), rtol=0, atol=tol,
+                                       err_msg=f"jnp.arctan of {n} {dtype.__name__} values")
+
+
+def test_each_lane_of_a_batch_equals_its_single_run():
+    # failsafe runs (MMA only, planes stuck from t = 0) at 67 stuck angles: theta_max of the mass
+    # (an atan per run) sets each trajectory; 67 runs fill several vectors and a remainder
+    cfg = mm.load_config(None, ["control.actuation=mma", "failure.stuck_from_s=0", "scenario.t_end=40"])
+    angles = np.linspace(-30.0, 30.0, 67)
+    runs = [cfg.with_values({"failure.stuck_dp_deg": float(a)}) for a in angles]
+    opts = cfg.options()
+    _, batch = batched_simulate(opts, 1)(stack_params([r.params() for r in runs]))
+    single = mm.simulate_jit(opts)
+    for i, r in enumerate(runs):
+        _, m = single(r.params())
+        for k in ("rms_e_z", "max_abs_theta_deg", "final_z"):
+            assert abs(float(batch[k][i]) - float(m[k])) <= 1e-9 * (1 + abs(float(m[k]))), (
+                f"run {i} (stuck {angles[i]:g} deg): batched {k} = {float(batch[k][i])}, alone {float(m[k])}")
