@@ -288,5 +288,5 @@ def describe_fields() -> str:
     for k, doc in schema.ALIASES.items():
         lo, hi = schema.ALIAS_RANGES[k]
         rng = "(0, 1]" if k == "vehicle.sigma_p" else f"[{lo:g}, {hi:g}]"
-        lines.append(f"{k:32s} {'-':>14s}  {'-':8s} {rng:28s} {doc}")
+        lines.append(f"{k:32s} {'-':>14s}  {schema.ALIAS_UNITS.get(k, '-'):8s} {rng:28s} {doc}")
     return "\n".join(lines)

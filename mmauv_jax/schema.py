@@ -218,7 +218,7 @@ SECTIONS: tuple[str, ...] = tuple(dict.fromkeys(f.section for f in FIELDS))
 # Keys accepted in configs that are not fields but are translated into fields.
 ALIASES = {
     "vehicle.sigma_p": "mass ratio m_p/m_v; sets vehicle.m_p = sigma_p * m_v",
-    "environment.current_speed": "horizontal current speed, m/s; with current_dir_deg sets "
+    "environment.current_speed": "horizontal current speed; with current_dir_deg sets "
                                  "current_ned = speed (cos dir, sin dir, 0)",
     "environment.current_dir_deg": "direction the current flows towards, deg clockwise from north "
                                    "(0: along the track, 90: from port to starboard); default 0",
