@@ -25,15 +25,12 @@ from types import SimpleNamespace
 
 import numpy as np
 
+# output labels only (the physics below is NumPy, independent of the package)
+from mmauv_jax.rollout import TRACE_CHANNELS as CHANNELS
+
 RAIL_RATE = 10.0
 TINY = 1e-12
 RAD2DEG = 180.0 / math.pi
-CHANNELS = (
-    "t", "x_n", "y_n", "z", "z_ref", "z_d", "e_z", "zdot",
-    "theta_deg", "theta_d_deg", "theta_max_deg", "phi_deg", "psi_deg",
-    "u", "v", "w", "p", "q", "r", "U_r",
-    "r_px", "v_px", "r_d", "delta_dp_deg", "thrust_N", "dp_drag_N", "z_int",
-)
 
 
 def _ns(section):

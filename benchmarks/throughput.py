@@ -107,9 +107,9 @@ def cpu_ticks():
 def peak_rates(dtype, n=1 << 16, depth=32, reps=5):
     """Per-second sin evaluations (jnp.sin and vmath.sin) and flops on both host devices.
 
-    One fused elementwise kernel per device evaluates a chain of `depth` sin(y) + 0.5 (resp.
-    y * a + b) on n elements that stay in cache, so the rate is the arithmetic, not memory.
-    Returns wall rates and per-CPU-second rates (x 2 cores = the idle-machine estimate).
+    One fused elementwise kernel per device evaluates a chain of `depth` sin(y) + 0.5 on n
+    elements that stay in cache, so the rate is the arithmetic, not memory.
+    Returns wall rates: sin and vsin (evaluations/s), flop (BLAS gemm flop/s).
     """
     n_dev = min(2, len(jax.local_devices()))
     mesh = Mesh(np.array(jax.local_devices()[:n_dev]), ("d",))
@@ -127,11 +127,10 @@ def peak_rates(dtype, n=1 << 16, depth=32, reps=5):
 
     out = {}
     x = jax.device_put(jnp.linspace(0.1, 1.0, n * n_dev, dtype=dtype), NamedSharding(mesh, spec))
-    for name, f, per in (("sin", sin_chain, 1), ("vsin", vsin_chain, 1)):
+    for name, f in (("sin", sin_chain), ("vsin", vsin_chain)):
         g = jax.jit(jax.shard_map(f, mesh=mesh, in_specs=spec, out_specs=spec))
         t = median_time(lambda: g(x), reps)
-        out[name] = per * depth * n * n_dev / t
-        out[name + "_cpu"] = per * depth * n * n_dev / float(np.median(CPU_TIMES))
+        out[name] = depth * n * n_dev / t
     # flop peak: BLAS gemm reaches the vector FMA units on all cores (XLA's elementwise loops,
     # compiled without unrolling, are latency-bound and would understate it)
     a = np.random.default_rng(0).standard_normal((2048, 2048)).astype(np.dtype(dtype))

@@ -59,16 +59,13 @@ def check_value(key: str, value: Any) -> Any:
 
     Returns the value normalised (floats for numbers, tuple for vec3). Raises ConfigError.
     """
-    if key == "vehicle.sigma_p":
-        arr = _as_float_array(key, value, "a number in (0, 1]")
-        if np.any(~(arr > 0)) or np.any(arr > 1):
-            raise ConfigError(f"vehicle.sigma_p = {_show(value)} is out of range: allowed (0, 1]")
-        return arr if arr.ndim else float(arr)
     if key in schema.ALIAS_RANGES:
-        lo, hi = schema.ALIAS_RANGES[key]
-        arr = _as_float_array(key, value, f"a number in [{lo:g}, {hi:g}]")
-        if np.any(~(arr >= lo)) or np.any(arr > hi):
-            raise ConfigError(f"{key} = {_show(value)} is out of range: allowed [{lo:g}, {hi:g}]")
+        lo, hi, lo_open = schema.ALIAS_RANGES[key]
+        allowed = schema.alias_range_text(key)
+        arr = _as_float_array(key, value, f"a number in {allowed}")
+        above_lo = arr > lo if lo_open else arr >= lo
+        if np.any(~above_lo) or np.any(arr > hi):
+            raise ConfigError(f"{key} = {_show(value)} is out of range: allowed {allowed}")
         return arr if arr.ndim else float(arr)
     f = schema.FIELD_BY_KEY.get(key)
     if f is None:
@@ -257,12 +254,9 @@ def config_from_dict(raw: Mapping[str, Any], overrides: Iterable[str] = (),
             continue
         values[key] = check_value(key, v)
         explicit.add(key)
-    if "vehicle.sigma_p" in values:
-        if "vehicle.m_p" in explicit:
-            raise ConfigError("vehicle.sigma_p and vehicle.m_p are both set: give one of them")
-    if any(k in values for k in schema.CURRENT_ALIASES) and "environment.current_ned" in explicit:
-        raise ConfigError("environment.current_speed/current_dir_deg and environment.current_ned are "
-                          "both set: give the current one way")
+    for alias, field in schema.ALIAS_FIELD.items():
+        if alias in values and field in explicit:
+            raise ConfigError(f"{alias} and {field} are both set: give one of them")
     check_consistency(resolve_derived(values))
     return Config(values, tables, source, frozenset(explicit))
 
@@ -286,7 +280,6 @@ def describe_fields() -> str:
             else repr(f.default))
         lines.append(f"{f.key:32s} {default:>14s}  {f.unit:8s} {f.range_text():28s} {f.doc}")
     for k, doc in schema.ALIASES.items():
-        lo, hi = schema.ALIAS_RANGES[k]
-        rng = "(0, 1]" if k == "vehicle.sigma_p" else f"[{lo:g}, {hi:g}]"
-        lines.append(f"{k:32s} {'-':>14s}  {schema.ALIAS_UNITS.get(k, '-'):8s} {rng:28s} {doc}")
+        lines.append(f"{k:32s} {'-':>14s}  {schema.ALIAS_UNITS.get(k, '-'):8s} "
+                     f"{schema.alias_range_text(k):28s} {doc}")
     return "\n".join(lines)

@@ -393,7 +393,7 @@ class Measurement(NamedTuple):
     hull_lift: object  # N
 
 
-def measure(c: Plant, x, smooth: bool = False, sincos=None, stage: Stage = direct) -> Measurement:
+def measure(c: Plant, x, smooth: bool = False, stage: Stage = direct) -> Measurement:
     """Velocities, attitude trig, relative flow and hull lift/drag at state x.
 
     `stage` (see `kinematics.make_stage`) evaluates the attitude trig, then everything else, as
@@ -401,10 +401,7 @@ def measure(c: Plant, x, smooth: bool = False, sincos=None, stage: Stage = direc
     6x6 solve, the two norms and atan2(w_r, u_r) are shared by nearly every output of the step.
     """
     eta = x[10:16]
-    if sincos is None:
-        att = attitude(eta[3], eta[4], eta[5], stage=stage)
-    else:
-        att = attitude(eta[3], eta[4], eta[5], sincos)
+    att = attitude(eta[3], eta[4], eta[5], stage=stage)
 
     def rest():
         vel = velocities(c, x[0:9], x[9])

@@ -61,14 +61,11 @@ class Attitude(NamedTuple):
     cpsi: object
 
 
-def attitude(phi, theta, psi, sincos=None, stage=None) -> Attitude:
-    """Trig of (phi, theta, psi). `sincos` may be supplied to share/deduplicate the calls;
-    `stage` (see `make_stage`) evaluates the three sin/cos polynomials as one unit."""
-    if sincos is None:
-        st = direct if stage is None else stage
-        (sphi, cphi), (sth, cth), (spsi, cpsi) = sin_cos_many((phi, theta, psi), st)
-        return Attitude(sphi, cphi, sth, cth, spsi, cpsi)
-    return Attitude(*sincos)
+def attitude(phi, theta, psi, stage=None) -> Attitude:
+    """Trig of (phi, theta, psi); `stage` (see `make_stage`) evaluates the three sin/cos
+    polynomials as one unit."""
+    (sphi, cphi), (sth, cth), (spsi, cpsi) = sin_cos_many((phi, theta, psi), stage or direct)
+    return Attitude(sphi, cphi, sth, cth, spsi, cpsi)
 
 
 # --- fusion barriers ---------------------------------------------------------------------------

@@ -181,7 +181,7 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     rate_ok = (jnp.abs(nu2[0]) < sp.max_rate) & (jnp.abs(nu2[1]) < sp.max_rate) & (
         jnp.abs(nu2[2]) < sp.max_rate)
     # |theta| near 90 deg is the Euler-angle singularity: a tumbling vehicle is a failed run
-    pitch_ok = jnp.abs(x[14]) < jnp.deg2rad(sp.max_pitch_deg)
+    pitch_ok = jnp.abs(x[14]) < k.max_pitch
     bad = ~(finite & speed_ok & rate_ok & pitch_ok)
     newly = bad & ~carry.diverged
     diverged = carry.diverged | bad

@@ -223,11 +223,18 @@ ALIASES = {
     "environment.current_dir_deg": "direction the current flows towards, deg clockwise from north "
                                    "(0: along the track, 90: from port to starboard); default 0",
 }
-# (lo, hi) of each alias, closed
-ALIAS_RANGES = {"vehicle.sigma_p": (0.0, 1.0), "environment.current_speed": (0.0, 5.0),
-                "environment.current_dir_deg": (-360.0, 360.0)}
+# (lo, hi, lo_open) of each alias (hi is closed)
+ALIAS_RANGES = {"vehicle.sigma_p": (0.0, 1.0, True), "environment.current_speed": (0.0, 5.0, False),
+                "environment.current_dir_deg": (-360.0, 360.0, False)}
+# the field each alias sets: giving both, in a config or as sweep axes, is an error
+ALIAS_FIELD = {"vehicle.sigma_p": "vehicle.m_p", "environment.current_speed": "environment.current_ned",
+               "environment.current_dir_deg": "environment.current_ned"}
+
+
+def alias_range_text(key: str) -> str:
+    lo, hi, lo_open = ALIAS_RANGES[key]
+    return f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
 ALIAS_UNITS = {"vehicle.sigma_p": "-", "environment.current_speed": "m/s",
                "environment.current_dir_deg": "deg"}
-CURRENT_ALIASES = ("environment.current_speed", "environment.current_dir_deg")
 CONTINUOUS_KEYS = tuple(f.key for f in FIELDS if not f.is_static)
 STATIC_KEYS = tuple(f.key for f in FIELDS if f.is_static)

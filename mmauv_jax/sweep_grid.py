@@ -659,19 +659,11 @@ def _check_axis_set(cfg: Config, axes: Sequence[Axis]) -> None:
                 raise _axis_error(a.key, "given twice")
             seen_comp.add((a.base, a.component))
     keys = {a.base for a in axes}
-    if "vehicle.sigma_p" in keys and ("vehicle.m_p" in keys or "vehicle.m_p" in cfg.explicit):
-        raise ConfigError("sweep axis 'vehicle.sigma_p': vehicle.m_p is also set or swept: "
-                          "give one of them")
-    if "vehicle.m_p" in keys and "vehicle.sigma_p" in cfg.values:
-        raise ConfigError("sweep axis 'vehicle.m_p': vehicle.sigma_p is set in the config: "
-                          "give one of them")
-    cur = [k for k in schema.CURRENT_ALIASES if k in keys]
-    if cur and ("environment.current_ned" in keys or "environment.current_ned" in cfg.explicit):
-        raise ConfigError(f"sweep axis {cur[0]!r}: environment.current_ned is also set or swept: "
-                          "give the current one way")
-    if "environment.current_ned" in keys and any(k in cfg.values for k in schema.CURRENT_ALIASES):
-        raise ConfigError("sweep axis 'environment.current_ned': environment.current_speed/"
-                          "current_dir_deg is set in the config: give the current one way")
+    for alias, field in schema.ALIAS_FIELD.items():
+        if alias in keys and (field in keys or field in cfg.explicit):
+            raise ConfigError(f"sweep axis {alias!r}: {field} is also set or swept: give one of them")
+        if field in keys and alias in cfg.values:
+            raise ConfigError(f"sweep axis {field!r}: {alias} is set in the config: give one of them")
 
 
 def _base_value(cfg: Config, axis: Axis) -> np.ndarray:

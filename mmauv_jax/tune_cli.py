@@ -28,7 +28,7 @@ def _set_devices(n: int) -> int:
     try:
         jax.config.update("jax_num_cpu_devices", n)
         have = len(jax.devices("cpu"))
-    except Exception:  # noqa: BLE001  (the backend was started before, e.g. in a test process)
+    except RuntimeError:  # the backend was started before (e.g. in a test process): keep its devices
         have = len(jax.devices("cpu"))
     if have < n:
         print(f"mmauv tune: tune.devices = {n} but {have} CPU device(s) are available; using {have}",

@@ -5,9 +5,9 @@ Profiling the batched step (perf, 1024 runs, float64) put ~45 % of the time in l
 (__ieee754_atan2_fma 20 %, __sincos_fma, __sin_fma, __cos_fma), against ~15 such calls in a
 ~1,100-flop step. These versions are plain multiplies, adds, one or two divisions and selects,
 which XLA fuses and vectorises like the rest of the step (benchmarks/throughput.py measures the
-gain). Accuracy: within 2 ulp of numpy over the tested ranges (tests/test_vmath.py); NaN in, NaN
-out. Derivatives are the exact formulas (custom_jvp), so gradients do not differentiate the
-polynomial or its branch selects.
+gain). Accuracy: within 2 (sin/cos) and 3 (atan2) machine epsilons of numpy over the tested
+ranges (tests/test_vmath.py); NaN in, NaN out. Derivatives are the exact formulas (custom_jvp),
+so gradients do not differentiate the polynomial or its branch selects.
 
 Algorithms (S. L. Moshier, Cephes Math Library, sin.c / atan.c, public domain):
 * sin/cos: n = round(x 2/pi), r = x - n pi/2 in three parts (Cody-Waite), r in [-pi/4, pi/4],

@@ -1,4 +1,4 @@
-"""XLA:CPU options the simulator needs, set in XLA_FLAGS before jax starts its backend.
+"""The XLA:CPU option the simulator needs, set in XLA_FLAGS before jax starts its backend.
 
 XLA reads XLA_FLAGS once, when the backend starts, so this runs on import of mmauv_jax (from
 `rollout`), before the first computation. An option the user already set in XLA_FLAGS is left as
@@ -31,14 +31,13 @@ EXTRA = "--xla_backend_extra_options="
 
 
 def with_defaults(flags: str) -> str:
-    """XLA_FLAGS `flags` with the simulator's options added where the user did not set them."""
-    extra = [f"{k}={v}" for k, v in ((SMALL_LOOP_FLAG, SMALL_LOOP_BYTES),) if k not in flags]
-    if extra:
-        if EXTRA in flags:  # extend the user's map instead of replacing it
-            flags = flags.replace(EXTRA, EXTRA + ",".join(extra) + ",", 1)
-        else:
-            flags = f"{flags} {EXTRA}{','.join(extra)}"
-    return flags.strip()
+    """XLA_FLAGS `flags` with the simulator's option added unless the user set it."""
+    if SMALL_LOOP_FLAG in flags:
+        return flags
+    opt = f"{SMALL_LOOP_FLAG}={SMALL_LOOP_BYTES}"
+    if EXTRA in flags:  # extend the user's map instead of replacing it
+        return flags.replace(EXTRA, f"{EXTRA}{opt},", 1)
+    return f"{flags} {EXTRA}{opt}".strip()
 
 
 def set_xla_defaults() -> None:

@@ -54,7 +54,7 @@ def test_current_speed_and_direction_alias():
     np.testing.assert_allclose(v["environment.current_ned"], [0.1, 0.0, 0.0])
     with pytest.raises(ConfigError, match=r"environment.current_speed = -0.1 is out of range: allowed \[0, 5\]"):
         load_config(None, ["environment.current_speed=-0.1"])
-    with pytest.raises(ConfigError, match="current one way"):
+    with pytest.raises(ConfigError, match="current_speed and environment.current_ned are both set"):
         load_config(None, ["environment.current_speed=0.1", "environment.current_ned=[0.1, 0, 0]"])
 
 

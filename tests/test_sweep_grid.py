@@ -75,7 +75,7 @@ def test_current_speed_by_direction_axes():
     assert not np.any(v["environment.current_ned"][:3])
     # exactly head-on: no 1e-17 cross-track residue of sin(pi) to excite the lateral mode
     assert v["environment.current_ned"][5, 1] == 0.0 and v["environment.current_ned"][4, 0] == 0.0
-    with pytest.raises(ConfigError, match="current one way"):
+    with pytest.raises(ConfigError, match="'environment.current_speed': environment.current_ned is also set"):
         plan_of({"environment.current_speed": [0.1], "environment.current_ned[0]": [0.1]})
 
 

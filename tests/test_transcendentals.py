@@ -13,7 +13,8 @@ Two regressions are guarded:
   plane law (1). The multiply count bounds everything else (measured 708, jax 0.10.2).
 
 The remaining transcendentals are square roots: |(u, w)| and 1/U_r (sqrt, rsqrt) for the
-relative flow, and sqrt(1 - x^2) of the asin in theta_max.
+relative flow, and sqrt(1 - x^2) of the asin in theta_max. In the whole module, libm trig is
+left only in the per-run constants (two atan2: theta_max of the mass and the phase of eq 3.33).
 """
 import functools
 import sys
@@ -32,14 +33,22 @@ import hlo_ops  # noqa: E402
 STEP_BOUND = {"sqrt": 2, "rsqrt": 1}  # the only transcendentals left in the step loop
 SIN_COS_PER_STEP = 5
 STEP_MULTIPLY_BOUND = 780
+# whole module (jax 0.10.2, measured): step + the sample observation (5 sin/cos each) and the
+# per-run constants: atan2 2, sqrt 10, rsqrt 3
+MODULE_BOUND = {"atan2": 2, "sqrt": 10, "rsqrt": 3}
 
 
 @pytest.fixture(scope="module")
-def step_counts():
+def compiled_text():
     opts = default_options(t_end=2.0)
     params = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (4,) + x.shape), default_params())
     fn = jax.jit(jax.vmap(functools.partial(simulate, opts=opts)))
-    return hlo_ops.step_loop_counts(fn.lower(params).compile().as_text())
+    return fn.lower(params).compile().as_text()
+
+
+@pytest.fixture(scope="module")
+def step_counts(compiled_text):
+    return hlo_ops.step_loop_counts(compiled_text)
 
 
 def test_step_loop_has_no_libm_transcendentals(step_counts):
@@ -57,3 +66,13 @@ def test_step_loop_evaluates_each_sin_cos_once(step_counts):
         "a stage was removed (duplication) or simplified away")
     assert step_counts["multiply"] <= STEP_MULTIPLY_BOUND, (
         f"{step_counts['multiply']} multiplies per step (bound {STEP_MULTIPLY_BOUND}): duplicated work?")
+
+
+def test_module_transcendentals_only_in_the_per_run_constants(compiled_text):
+    counts = hlo_ops.module_counts(compiled_text)
+    found = hlo_ops.transcendentals(counts)
+    extra = set(found) - set(MODULE_BOUND)
+    assert not extra, f"unexpected transcendentals in the module: {found}"
+    for op, bound in MODULE_BOUND.items():
+        assert counts[op] <= bound, f"module has {counts[op]} {op} ops (bound {bound}): {found}"
+    assert counts["floor"] == 2 * SIN_COS_PER_STEP, f"{counts['floor']} sin/cos evaluations in the module"

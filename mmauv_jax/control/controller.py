@@ -37,6 +37,14 @@ class Gains(NamedTuple):
     kp_al: object = None  # pitch PD of the weighted allocation (control/allocation.py), N m/rad
     kd_al: object = None  # N m s/rad
     u_gov: object = None  # governed surge reference after the failure (eq 5.16), m/s
+    # the degree-valued settings the step uses, in rad (converted once per run, not per step)
+    delta_stuck: object = None  # failure.stuck_dp_deg
+    theta_cap: object = None  # control.theta_cap_deg
+    max_pitch: object = None  # scenario.max_pitch_deg (divergence bound of the rollout)
+    pitch_amp: object = None  # scenario.pitch_amp_deg
+    pitch_omega: object = None  # 2 pi / scenario.pitch_period_s, rad/s
+    pitch_cmd: object = None  # scenario.pitch_cmd_deg
+    delta_manual: object = None  # manual.delta_dp_deg
 
 
 class ControllerState(NamedTuple):
@@ -61,7 +69,8 @@ class ControlOutput(NamedTuple):
 
 
 def gains(params, c: Plant, opts) -> Gains:
-    cp, vp = params.control, params.vehicle
+    cp, vp, sp = params.control, params.vehicle, params.scenario
+    delta_stuck = jnp.deg2rad(params.failure.stuck_dp_deg)
     kp_u, ki_u = surge.surge_gains(vp.m_v, cp.omega_u)
     mma_mass = vp.m_p if opts.mma_gain_mass == "m_p" else vp.m_v
     kp_mm, kd_mm = mma.pole_placement(mma_mass, cp.omega_mma, cp.zeta_mma)
@@ -79,8 +88,12 @@ def gains(params, c: Plant, opts) -> Gains:
     return Gains(kp_u, ki_u, kp_mm, kd_mm, kp_th, kd_th, th_mma, z0, delta_max,
                  theta_max_coef=coef, theta_max_phase=phase, kp_al=kp_al, kd_al=kd_al,
                  u_gov=governor.governed_speed(
-                     cp.u_ref, jnp.deg2rad(params.failure.stuck_dp_deg), cp.governor_margin,
-                     vp.m_p, c.g, vp.r_max, c.rho, c.A_dp, c.C_dp, c.r_bdp[0], cp.governor_reserve))
+                     cp.u_ref, delta_stuck, cp.governor_margin,
+                     vp.m_p, c.g, vp.r_max, c.rho, c.A_dp, c.C_dp, c.r_bdp[0], cp.governor_reserve),
+                 delta_stuck=delta_stuck, theta_cap=jnp.deg2rad(cp.theta_cap_deg),
+                 max_pitch=jnp.deg2rad(sp.max_pitch_deg), pitch_amp=jnp.deg2rad(sp.pitch_amp_deg),
+                 pitch_omega=2.0 * jnp.pi / sp.pitch_period_s, pitch_cmd=jnp.deg2rad(sp.pitch_cmd_deg),
+                 delta_manual=jnp.deg2rad(params.manual.delta_dp_deg))
 
 
 def initial_controller_state(k: Gains, z0):
@@ -101,9 +114,9 @@ def actuator_theta_max(actuation, c: Plant, k: Gains, m: Measurement, q_dp, form
     f_dp = q_dp delta_max cos(alpha). With the mass alone f_dp = 0 and asin(0) = 0.
     """
     del form  # folded into k.theta_max_coef / k.theta_max_phase by `gains`
-    f_dp = q_dp * k.delta_max * m.flow.ca
     if actuation == "mma":
-        return k.theta_max_phase + 0.0 * f_dp
+        return k.theta_max_phase
+    f_dp = q_dp * k.delta_max * m.flow.ca
     return theta_max_step(f_dp, k.theta_max_coef, k.theta_max_phase)
 
 
@@ -141,7 +154,7 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
     # planes only): cap it (s3.4: MMA authority and the Euler angles degrade towards 90 deg)
     th_max = stage(lambda: jnp.minimum(
         actuator_theta_max(opts.actuation, c, k, m, q_dp, opts.theta_max_form),
-        jnp.deg2rad(cp.theta_cap_deg)))
+        k.theta_cap))
     dp_prev_drag = q_dp * cs.delta_prev**2
     dp_prev_lift = q_dp * cs.delta_prev
     inp = depth.DepthInputs(
@@ -149,9 +162,9 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
         drag=m.hull_drag + dp_prev_drag, lift=m.hull_lift - dp_prev_lift, tau_g=c.weight_net)
     def pitch_reference():
         if opts.reference == "pitch_sine":
-            return jnp.deg2rad(sp.pitch_amp_deg) * vm.sin(2.0 * jnp.pi * t / sp.pitch_period_s)
+            return k.pitch_amp * vm.sin(k.pitch_omega * t)
         if opts.reference == "pitch_const":
-            return jnp.deg2rad(sp.pitch_cmd_deg) + 0.0 * t
+            return k.pitch_cmd + 0.0 * t
         return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz)
 
     theta_d = stage(pitch_reference)
@@ -197,7 +210,7 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
                 moment = moment + diveplane.pd_moment(theta_d, theta, nu2[1], k.kp_th, k.kd_th)
             delta = saturate(moment / authority, k.delta_max, smooth)
         elif opts.actuation == "manual":
-            delta = jnp.deg2rad(mp.delta_dp_deg) + 0.0 * t
+            delta = k.delta_manual + 0.0 * t
         else:
             delta = 0.0 * t
         return r_d, delta
@@ -206,7 +219,7 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
     # moving mass force (eq 3.19)
     down = gravity_direction_body(m.att)
     tau_p = mma.mass_force(r_d, r_x, v_x, k.kp_mm, k.kd_mm, c.m_p, c.g, down)
-    delta = jnp.where(stuck, jnp.deg2rad(fp.stuck_dp_deg), delta)
+    delta = jnp.where(stuck, k.delta_stuck, delta)
 
     # controller states at t + dt
     z_int_next = cs.z_int
