@@ -81,16 +81,13 @@ def batch_of(params, b):
 
 
 def compile_batched(opts, n_dev, params_b):
-    """AOT-compiled batched_simulate(opts, n_dev) and its argument placed on the devices."""
+    """(run, compile seconds): run() simulates params_b with batched_simulate(opts, n_dev),
+    whose block was compiled ahead of time (blocks placed on the devices inside run, as in a
+    sweep)."""
     fn = batched_simulate(opts, n_dev)
-    if n_dev > 1:
-        mesh = Mesh(np.array(jax.local_devices()[:n_dev]), ("runs",))
-        params_b = jax.device_put(params_b, NamedSharding(mesh, PartitionSpec("runs")))
-    else:
-        params_b = jax.device_put(params_b)
     t0 = time.perf_counter()
-    compiled = fn.jitted.lower(params_b).compile()
-    return compiled, params_b, time.perf_counter() - t0
+    compiled = fn.compile(params_b)
+    return (lambda: fn(params_b, call=compiled)), compiled, time.perf_counter() - t0
 
 
 def cpu_ticks():
@@ -232,18 +229,18 @@ def main(argv=None):
         p = mm.default_params(o.jnp_dtype)
         for nd in devices:
             for b in batches:
-                co, pb, c_s = compile_batched(o, nd, batch_of(p, b))
+                run, co, c_s = compile_batched(o, nd, batch_of(p, b))
                 if b == batches[0] and nd == devices[0]:
                     print(f"batched ({dt}): step loop transcendentals "
                           f"{hlo_ops.transcendentals(hlo_ops.step_loop_counts(co.as_text()))}")
-                wall = median_time(lambda: co(pb), reps, warmup=b <= 4096)
+                wall = median_time(run, reps, warmup=b <= 4096)
                 row("batched", dt, nd, b, args.batch_t_end, c_s, wall, b * o.n_steps)
         # the full horizon, one batch size: the per-step rate must not depend on the horizon
         if args.batch_t_end != args.t_end and not args.quick:
             o = mm.default_options(t_end=args.t_end, dtype=dt)
             nd, b = max(devices), 1024
-            co, pb, c_s = compile_batched(o, nd, batch_of(p, b))
-            row("batch600", dt, nd, b, args.t_end, c_s, median_time(lambda: co(pb), reps),
+            run, _, c_s = compile_batched(o, nd, batch_of(p, b))
+            row("batch600", dt, nd, b, args.t_end, c_s, median_time(run, reps),
                 b * o.n_steps)
 
     # accuracy (600 s baseline): float32 vs float64, Euler vs RK4

@@ -4,14 +4,18 @@ optionally sharded over local devices with `jax.sharding` (batch axis split acro
     fn = batched_simulate(opts, n_devices=2)
     trace, metrics = fn(params_b)   # every leaf of params_b has a leading axis of size B
 
-B must be a multiple of n_devices (the sweep layer pads its chunks). The devices are this
-process's local devices (`jax.local_devices()`), so under `jax.distributed` each process shards
-its own chunks over its own devices. The compiled function is `fn.jitted` (e.g.
-`fn.jitted._cache_size()` counts the compiled shapes).
+Any B works: the batch is cut into blocks of at most `n_devices * chunk` runs (the last one
+padded with copies of the first run, dropped from the outputs), each block is one call of the
+compiled function (dispatched asynchronously, one after the other), and the outputs are
+concatenated on the devices. The devices are this process's local devices
+(`jax.local_devices()`), so under `jax.distributed` each process shards its own chunks over its
+own devices. The compiled function is `fn.jitted` (e.g. `fn.jitted._cache_size()` counts the
+compiled shapes); `fn.compile(params_b)` compiles it ahead of time for the blocks of params_b.
 """
 from __future__ import annotations
 
 import functools
+import math
 
 import jax
 import jax.numpy as jnp
@@ -30,65 +34,91 @@ def batch_size(params_b) -> int:
     return int(jax.tree_util.tree_leaves(params_b)[0].shape[0])
 
 
-# Runs per vmapped block on one device. The step's ~150 intermediate (B,) arrays live in
-# memory between kernels; at 256-512 runs they stay in L2, and one core did ~3.1 M sim-steps/s
-# against ~2.3 M at 4096 in one block (benchmarks/throughput.py).
+# Runs per device in one compiled call. The step's ~200 intermediate (B,) arrays live in memory
+# between kernels; at 256-512 runs they stay in L2, and one core did ~3.1 M sim-steps/s against
+# ~2.3 M at 4096 in one block (benchmarks/throughput.py). Larger batches are several calls
+# (`BatchedSimulate.__call__`), NOT a `lax.map` over blocks inside the compiled function: that
+# loop around the step's loops doubled XLA's compile time (LLVM: 13.6 s against 6.7 s, 1024 runs).
 CHUNK = 256
 
 
-def chunked(fn, chunk: int = CHUNK):
-    """fn over a batch as `lax.map` over blocks of `chunk` runs (same results, cache-sized).
+def _pad_rows(x, n: int):
+    """x (B, ...) -> (n, ...) with rows B..n-1 copies of row 0 (host NumPy)."""
+    x = np.asarray(x)
+    if n == x.shape[0]:
+        return x
+    return np.concatenate([x, np.broadcast_to(x[:1], (n - x.shape[0],) + x.shape[1:])])
 
-    A batch that is not a multiple of `chunk` is padded with copies of its first run, which are
-    dropped from the outputs. Batches of at most `chunk` runs call fn directly.
-    """
 
-    def run(params_b):
+@functools.partial(jax.jit, static_argnums=1)
+def _concat_rows(outs, b: int):
+    """The blocks' output pytrees concatenated along the runs axis, first b rows."""
+    return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs)[:b], *outs)
+
+
+class BatchedSimulate:
+    """vmap(simulate) for static `opts`, sharded over `n_devices` local devices; see the module."""
+
+    def __init__(self, opts, n_devices: int = 1, chunk: int = CHUNK):
+        validate_options(opts)
+        if chunk < 1:
+            raise ValueError(f"chunk = {chunk}: must be >= 1")
+        self.opts, self.n_devices = opts, max(1, int(n_devices))
+        self.block = self.n_devices * int(chunk)
+        fn = jax.vmap(functools.partial(simulate, opts=opts))
+        if self.n_devices == 1:
+            self.sharding = None
+            self.jitted = jax.jit(fn)
+            return
+        local = jax.local_devices()
+        if len(local) < self.n_devices:
+            raise ValueError(f"--devices {self.n_devices}: only {len(local)} local device(s) "
+                             "available")
+        mesh = Mesh(np.array(local[:self.n_devices]), ("runs",))
+        spec = PartitionSpec("runs")
+        self.sharding = NamedSharding(mesh, spec)
+        # shard_map: every device runs `fn` on its own rows (no collectives).
+        # check_vma=False: the step routes values through `lax.cond` (kinematics.stage), whose
+        # constant branch is not "varying" over the mesh axis; with the check on, tracing fails.
+        self.jitted = jax.jit(
+            jax.shard_map(fn, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False),
+            in_shardings=self.sharding, out_shardings=self.sharding)
+
+    def block_rows(self, b: int) -> tuple[int, int]:
+        """(rows per compiled call, number of calls) for a batch of b runs."""
+        if b < 1:
+            raise ValueError("empty batch: at least one run is needed")
+        n_calls = math.ceil(b / self.block)
+        rows = self.block if n_calls > 1 else math.ceil(b / self.n_devices) * self.n_devices
+        return rows, n_calls
+
+    def blocks(self, params_b) -> list:
+        """params_b cut into the padded blocks of the compiled calls (on the devices)."""
         b = batch_size(params_b)
-        if b <= chunk:
-            return fn(params_b)
-        n = -(-b // chunk)
-        pad = n * chunk - b
+        rows, n_calls = self.block_rows(b)
+        padded = jax.tree_util.tree_map(lambda x: _pad_rows(x, rows * n_calls), params_b)
+        out = []
+        for k in range(n_calls):
+            blk = jax.tree_util.tree_map(lambda x: x[k * rows:(k + 1) * rows], padded)
+            out.append(jax.device_put(blk, self.sharding) if self.sharding else blk)
+        return out
 
-        def blocks(x):
-            if pad:
-                x = jnp.concatenate([x, jnp.broadcast_to(x[:1], (pad,) + x.shape[1:])])
-            return x.reshape((n, chunk) + x.shape[1:])
+    def compile(self, params_b):
+        """The AOT-compiled call for the blocks of params_b (pass it as `call=`)."""
+        return self.jitted.lower(self.blocks(params_b)[0]).compile()
 
-        out = jax.lax.map(fn, jax.tree_util.tree_map(blocks, params_b))
-        return jax.tree_util.tree_map(lambda y: y.reshape((n * chunk,) + y.shape[2:])[:b], out)
-
-    return run
+    def __call__(self, params_b, call=None):
+        """(trace, metrics) of every run of params_b, leading axis B (see `rollout.simulate`)."""
+        call = call or self.jitted
+        b = batch_size(params_b)
+        outs = [call(blk) for blk in self.blocks(params_b)]
+        rows = batch_size(outs[0][1])
+        if len(outs) == 1 and rows == b:
+            return outs[0]
+        return _concat_rows(outs, b)
 
 
 @functools.cache
-def batched_simulate(opts, n_devices: int = 1, chunk: int = CHUNK):
-    """Compiled vmap(simulate) for static `opts`, sharded over the first `n_devices` devices.
-
-    Each device runs its share of the batch in blocks of `chunk` runs (`chunked`).
-    """
-    validate_options(opts)
-    fn = chunked(jax.vmap(functools.partial(simulate, opts=opts)), chunk)
-    if n_devices <= 1:
-        jitted = jax.jit(fn)
-        jitted.jitted = jitted
-        return jitted
-    local = jax.local_devices()
-    devices = local[:n_devices]
-    if len(devices) < n_devices:
-        raise ValueError(f"--devices {n_devices}: only {len(local)} local device(s) available")
-    mesh = Mesh(np.array(devices), ("runs",))
-    spec = PartitionSpec("runs")
-    sharding = NamedSharding(mesh, spec)
-    # shard_map: every device runs `fn` on its own rows (its chunks are local, no collectives).
-    # check_vma=False: the step routes values through `lax.cond` (kinematics.stage), whose
-    # constant branch is not "varying" over the mesh axis; with the check on, tracing fails.
-    jitted = jax.jit(jax.shard_map(fn, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False),
-                     in_shardings=sharding, out_shardings=sharding)
-
-    def run(params_b):
-        params_b = jax.device_put(params_b, sharding)
-        return jitted(params_b)
-
-    run.jitted = jitted
-    return run
+def batched_simulate(opts, n_devices: int = 1, chunk: int = CHUNK) -> BatchedSimulate:
+    """The BatchedSimulate of static `opts` (one per (opts, n_devices, chunk) in the process)."""
+    return BatchedSimulate(opts, n_devices, chunk)

@@ -545,8 +545,17 @@ def state_from_velocities(c: Plant, v_bp, nu1, nu2, r_x, eta):
     return momenta(c, v_bp, nu1, nu2, r_x) + (r_x,) + tuple(eta)
 
 
+def batched_zero(like, dtype):
+    """0 of `dtype` with the batch axes of `like` under vmap (jnp.zeros_like has none)."""
+    return jnp.where(jnp.isnan(like), 0, 0).astype(dtype)
+
+
 def zero_state(c: Plant, z0, dtype):
-    z = jnp.zeros((), dtype)
+    """The state at rest at depth z0: 16 scalars (batched like z0 under vmap)."""
+    # a zero that depends on z0 (XLA folds the select): under vmap the state is then batched
+    # from the start, and the scan batching rule batches the step once instead of iterating
+    # to a fixpoint (zeros_like(z0) would be an unbatched constant)
+    z = batched_zero(z0, dtype)
     return (z,) * 9 + (z,) + (z, z, z0 + z, z, z, z)
 
 

@@ -2,9 +2,9 @@
 
 `simulate(params, opts)` is a pure function of ONE parameter set (batching is the sweep
 layer's `vmap`). The horizon is a nested scan: the outer scan runs n_samples + 1 blocks, each
-observing one decimated sample (every `opts.output_every_s`, t = 0 ... t_end) and then, except
-in the last block, running the inner scan over the steps to the next sample; memory does not
-grow with the number of steps, and the step is traced and compiled once. Metrics are
+an inner scan over the steps to the next decimated sample (every `opts.output_every_s`) that
+keeps the observation of its first step (t = 0 ... t_end; the last block only observes t_end);
+memory does not grow with the number of steps, and the step is traced and compiled once. Metrics are
 accumulated in the carry over every step, with e_z = z_d - z and z_d the reference-model output.
 
 Speed (DESIGN.md "Numerics and speed", benchmarks/throughput.py): the step is cut into
@@ -98,9 +98,13 @@ def initial_carry(params: Params, consts: Consts, opts: Options) -> Carry:
     z0 = jnp.asarray(params.scenario.z0, dtype)
     x = dyn.zero_state(consts.plant, z0, dtype)
     cs = ctl.initial_controller_state(consts.gains, z0)
-    zero = jnp.zeros((), dtype)
+    # Every part but the step index is batched like z0 under vmap (batched_zero): the scan
+    # batching rule then batches the step once; a carry that starts unbatched and becomes
+    # batched makes it iterate to a fixpoint, re-batching the whole step (nested: 4 times).
+    # k stays unbatched: it is the predicate of the stages (kinematics.make_stage).
+    zero = dyn.batched_zero(z0, dtype)
     acc = Acc(*(zero,) * 13, zero - 1.0, zero - 1.0)
-    return Carry(jnp.zeros((), jnp.int32), x, cs, acc, jnp.zeros((), bool), zero + jnp.nan)
+    return Carry(jnp.zeros((), jnp.int32), x, cs, acc, dyn.batched_zero(z0, bool), zero + jnp.nan)
 
 
 def _integrate(c: dyn.Plant, x, u: dyn.Controls, m: dyn.Measurement, opts: Options,
@@ -128,8 +132,21 @@ def _integrate(c: dyn.Plant, x, u: dyn.Controls, m: dyn.Measurement, opts: Optio
     return dyn.end_stop(c, x_new, stage), k1
 
 
-def _sample(t, x, m: dyn.Measurement, cs: ctl.ControllerState, out: ctl.ControlOutput,
-            u: dyn.Controls, zdot):
+class Observation(NamedTuple):
+    """What the step saw at its pre-step time t: state, measurement, controller state, output."""
+
+    t: object
+    x: tuple
+    m: dyn.Measurement
+    cs: ctl.ControllerState
+    out: ctl.ControlOutput
+    u: dyn.Controls
+
+
+def sample(obs: Observation) -> tuple:
+    """The TRACE_CHANNELS values of one observation (scalars, in that order)."""
+    t, x, m, cs, out, u = obs
+    zdot = _zdot(m)
     nu1, nu2 = m.vel.nu1, m.vel.nu2
     return (
         t, x[10], x[11], x[12], out.z_ref, out.z_d, out.e_z, zdot,
@@ -158,7 +175,8 @@ def _zdot(m: dyn.Measurement):
 
 
 def step(carry: Carry, params: Params, consts: Consts, opts: Options):
-    """Advance one dt; returns (carry, sample-tuple at the pre-step time).
+    """Advance one dt; returns (carry, Observation at the pre-step time; `sample` of it gives
+    the trace channels).
 
     The step is cut into `stage`s (`kinematics.make_stage`), with the step index as the
     (unbatched, always true) predicate: measurement, controller parts, right-hand side, state
@@ -182,10 +200,13 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
         jnp.abs(nu2[2]) < sp.max_rate)
     # |theta| near 90 deg is the Euler-angle singularity: a tumbling vehicle is a failed run
     pitch_ok = jnp.abs(x[14]) < k.max_pitch
-    bad = ~(finite & speed_ok & rate_ok & pitch_ok)
+    # The step at t_end (k = n_steps) only observes, for the last sample (`simulate`): it
+    # neither counts in the metrics nor flags divergence. Its state update is never read.
+    counted = carry.k < opts.n_steps
+    bad = ~(finite & speed_ok & rate_ok & pitch_ok) & counted
     newly = bad & ~carry.diverged
     diverged = carry.diverged | bad
-    live = ~diverged
+    live = ~diverged & counted
 
     # online metrics at t_k (counted while the run is alive)
     a = carry.acc
@@ -220,7 +241,7 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     cs_next = ctl.ControllerState(*(keep(n, o) for n, o in zip(cs_next, carry.cs)))
     new_carry = Carry(carry.k + 1, x_next, cs_next, acc, diverged,
                       jnp.where(newly, t, carry.t_diverged))
-    return new_carry, _sample(t, x, m, carry.cs, out, u, _zdot(m))
+    return new_carry, Observation(t, x, m, carry.cs, out, u)
 
 
 def _finalise(carry: Carry, last_sample, params: Params, consts: Consts, opts: Options):
@@ -287,25 +308,32 @@ def simulate(params: Params, opts: Options):
     consts = prepare(params, opts)
     carry = initial_carry(params, consts, opts)
     inner, n_samples = opts.steps_per_sample, opts.n_samples
-
-    def one_step(cr, _):
-        cr, _sample_unused = step(cr, params, consts, opts)  # the sample is dead code here
-        return cr, None
-
-    def advance(cr):
-        return jax.lax.scan(one_step, cr, None, length=inner)[0]
+    # every channel is a float scalar of the run's dtype (t included); batched like the carry
+    no_sample = (dyn.batched_zero(carry.x[12], opts.jnp_dtype),) * len(TRACE_CHANNELS)
 
     def block(cr, j):
-        # The sample at t_j = j output_every_s is observed from the carry; then the inner scan
-        # runs the steps to t_j+1. Block n_samples only observes (t_end): one scan of
-        # n_samples + 1 blocks gives every sample, so the step and the observation are each
-        # traced and compiled once (compile time), and no per-channel concatenate is needed.
-        # The predicate j < n_samples is the scan index: unbatched, so under vmap this stays a
-        # real branch.
-        t, m, u, _cs, out = _observe(cr, params, consts, opts, make_stage(cr.k >= 0))
-        sample = _sample(t, cr.x, m, cr.cs, out, u, _zdot(m))
-        cr = jax.lax.cond(j < n_samples, advance, lambda c: c, cr)
-        return cr, sample
+        # Block j runs the steps from t_j = j output_every_s to t_j+1 and keeps the sample the
+        # first of them computes (its pre-step observation, at t_j). The last block
+        # (j = n_samples) only observes t_end: its first step (k = n_steps) runs for the
+        # sample and, by `step`'s own rule, neither counts in the metrics nor flags divergence;
+        # its other steps are skipped. So the step (measurement and controller included) is
+        # traced and compiled ONCE: a separate observation of the carry was a second copy of
+        # the measurement and controller in the compiled loop. Reverting the carry of the last
+        # block with a select instead made LLVM unroll the (B,)-wide copies into one 15 000-
+        # instruction block (compile 2x). j and i are scan indices, unbatched: under vmap the
+        # conds stay real branches and a skipped step costs nothing.
+        last = j == n_samples
+
+        def one_step(state, i):
+            cr_i, smp = state
+            def take(c):
+                c, obs = step(c, params, consts, opts)
+                # the channels are computed in the branch: once per sample, not per step
+                return c, jax.lax.cond(i == 0, lambda: sample(obs), lambda: smp)
+
+            return jax.lax.cond(last & (i > 0), lambda c: (c, smp), take, cr_i), None
+
+        return jax.lax.scan(one_step, (cr, no_sample), jnp.arange(inner))[0]
 
     carry, samples = jax.lax.scan(block, carry, jnp.arange(n_samples + 1))
     trace = dict(zip(TRACE_CHANNELS, samples))

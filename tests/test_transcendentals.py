@@ -13,8 +13,11 @@ Two regressions are guarded:
   plane law (1). The multiply count bounds everything else (measured 708, jax 0.10.2).
 
 The remaining transcendentals are square roots: |(u, w)| and 1/U_r (sqrt, rsqrt) for the
-relative flow, and sqrt(1 - x^2) of the asin in theta_max. In the whole module, libm trig is
-left only in the per-run constants (two atan2: theta_max of the mass and the phase of eq 3.33).
+relative flow, sqrt(1 - x^2) of the asin in theta_max, and U_r of the trace channel (in the
+branch that records a sample, once per output_every_s). In the whole module, libm trig is
+left only in the per-run constants (two atan2: theta_max of the mass and the phase of eq 3.33),
+and the step exists once: the samples are the step's own observations (`rollout.simulate`), so
+the module has the step's 5 sin/cos evaluations and no second copy of measurement and controller.
 """
 import functools
 import sys
@@ -30,12 +33,12 @@ from mmauv_jax.rollout import simulate
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import hlo_ops  # noqa: E402
 
-STEP_BOUND = {"sqrt": 2, "rsqrt": 1}  # the only transcendentals left in the step loop
+STEP_BOUND = {"sqrt": 3, "rsqrt": 1}  # the only transcendentals left in the step loop
 SIN_COS_PER_STEP = 5
 STEP_MULTIPLY_BOUND = 780
-# whole module (jax 0.10.2, measured): step + the sample observation (5 sin/cos each) and the
-# per-run constants: atan2 2, sqrt 10, rsqrt 3
-MODULE_BOUND = {"atan2": 2, "sqrt": 10, "rsqrt": 3}
+# whole module (jax 0.10.2, measured): the step (5 sin/cos) and the per-run constants:
+# atan2 2, sqrt 9, rsqrt 2
+MODULE_BOUND = {"atan2": 2, "sqrt": 9, "rsqrt": 2}
 
 
 @pytest.fixture(scope="module")
@@ -75,4 +78,6 @@ def test_module_transcendentals_only_in_the_per_run_constants(compiled_text):
     assert not extra, f"unexpected transcendentals in the module: {found}"
     for op, bound in MODULE_BOUND.items():
         assert counts[op] <= bound, f"module has {counts[op]} {op} ops (bound {bound}): {found}"
-    assert counts["floor"] == 2 * SIN_COS_PER_STEP, f"{counts['floor']} sin/cos evaluations in the module"
+    assert counts["floor"] == SIN_COS_PER_STEP, (
+        f"{counts['floor']} sin/cos evaluations in the module: a second copy of the step?")
+    assert counts["while"] == 2, f"{counts['while']} loops: expected the sample and step scans"

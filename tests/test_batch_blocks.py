@@ -1,0 +1,70 @@
+"""`batch.BatchedSimulate`: a batch larger than one compiled call is cut into padded blocks.
+
+The blocks are calls of ONE compiled function (no loop around `simulate` inside it: a
+`lax.map` over blocks doubled XLA's compile time), and the result must not depend on the
+blocking: every run equals the same run in one big call.
+"""
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mmauv_jax.batch import BatchedSimulate, stack_params
+from mmauv_jax.params import default_options, default_params, replace
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import hlo_ops  # noqa: E402
+
+OPTS = default_options(t_end=4.0, output_every_s=0.5)
+
+
+@pytest.fixture(scope="module")
+def batch():
+    p = default_params()
+    runs = [replace(p, **{"control.u_ref": 1.0 + 0.1 * i, "vehicle.m_p": 1.0 + 0.2 * (i % 4)})
+            for i in range(11)]
+    return stack_params(runs)
+
+
+def test_blocks_are_padded_calls_of_one_compiled_function(batch):
+    fn = BatchedSimulate(OPTS, 1, chunk=4)
+    assert fn.block_rows(11) == (4, 3)
+    blocks = fn.blocks(batch)
+    assert [b.control.u_ref.shape[0] for b in blocks] == [4, 4, 4]
+    # the padding repeats run 0
+    np.testing.assert_array_equal(np.asarray(blocks[2].control.u_ref[3]), batch.control.u_ref[0])
+    trace, metrics = fn(batch)
+    assert fn.jitted._cache_size() == 1
+    assert metrics["final_z"].shape == (11,)
+    assert trace["z"].shape == (11, OPTS.n_samples + 1)
+
+    ref_trace, ref_metrics = BatchedSimulate(OPTS, 1, chunk=256)(batch)
+    for k, v in ref_metrics.items():
+        np.testing.assert_allclose(np.asarray(metrics[k]), np.asarray(v), rtol=1e-12, atol=1e-12,
+                                   err_msg=k)
+    for k, v in ref_trace.items():
+        np.testing.assert_allclose(np.asarray(trace[k]), np.asarray(v), rtol=1e-12, atol=1e-12,
+                                   err_msg=k)
+    # and the runs differ (the comparison is not of eleven copies of one run)
+    assert np.ptp(np.asarray(metrics["max_abs_theta_deg"])) > 0.1
+
+
+def test_compiled_block_has_only_the_two_time_loops(batch):
+    """Outer loop over samples, inner loop over steps: nothing wraps simulate."""
+    text = BatchedSimulate(OPTS, 1, chunk=4).compile(batch).as_text()
+    assert hlo_ops.module_counts(text)["while"] == 2
+
+
+def test_batch_not_a_multiple_of_the_devices_is_padded():
+    fn = BatchedSimulate(OPTS, 1, chunk=8)
+    assert fn.block_rows(5) == (5, 1)
+    fn.n_devices = 2  # block arithmetic only (this test does not need two devices)
+    assert fn.block_rows(5) == (6, 1)
+    with pytest.raises(ValueError, match="empty batch"):
+        fn.block_rows(0)
+
+
+def test_chunk_must_be_positive():
+    with pytest.raises(ValueError, match="chunk = 0: must be >= 1"):
+        BatchedSimulate(OPTS, 1, chunk=0)
