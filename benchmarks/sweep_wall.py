@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -59,6 +60,9 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=600.0)
     ap.add_argument("--dtype", default="float64")
     ap.add_argument("--keep", action="store_true", help="keep the output folder")
+    ap.add_argument("--warm", action="store_true",
+                    help="use the CLI's persistent compilation cache (default: off, i.e. a cold "
+                         "compile as on a fresh machine)")
     args = ap.parse_args(argv)
     cmd = mmauv_command()
     if not sweep_available(cmd):
@@ -72,8 +76,11 @@ def main(argv=None):
     cfg.write_text(CONFIG.format(runs=runs, t_end=args.t_end, dtype=args.dtype, n_u=n_u, n_m=n_m))
     out = work / "out"
     t0 = time.perf_counter()
+    env = dict(os.environ)
+    if not args.warm:
+        env["MMAUV_CACHE_DIR"] = "off"
     r = subprocess.run(cmd + ["sweep", str(cfg), "--out", str(out), "--no-figure", "--yes"],
-                       capture_output=True, text=True)
+                       capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
     sys.stdout.write(r.stdout)
     if r.returncode != 0:
@@ -82,7 +89,8 @@ def main(argv=None):
         return r.returncode
     steps = runs * round(args.t_end / 0.01)
     print(f"SWEEP: {runs} runs x {args.t_end:.0f} s ({args.dtype}) through `mmauv sweep` in "
-          f"{wall:.1f} s wall, compile included: {runs / wall:.1f} runs/s, "
+          f"{wall:.1f} s wall, compile included ({'warm' if args.warm else 'cold'} compilation "
+          f"cache): {runs / wall:.1f} runs/s, "
           f"{steps / wall / 1e6:.2f} M sim-steps/s")
     if not args.keep:
         shutil.rmtree(work, ignore_errors=True)

@@ -363,3 +363,23 @@ def test_output_options_summary_only_and_dropped_chunks(tmp_path, reference):
     t = load_sweep(tmp_path / "thin").traces
     assert list(t.columns) == ["run_id", "t", "z", "e_z"]
     assert list(t[t.run_id == 0]["t"]) == [0.0, 5.0, 10.0, 15.0, 20.0]
+
+
+def test_parquet_dictionary_only_on_ids_labels_and_times(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from mmauv_jax.sweep import write_table_atomic
+
+    n = 50
+    table = pa.table({"run_id": np.repeat(np.arange(n, dtype=np.int64), 4),
+                      "t": np.tile(np.arange(4.0), n), "z": np.linspace(0.0, 1.0, 4 * n),
+                      "law": ["los"] * (4 * n)})
+    path = tmp_path / "x.parquet"
+    write_table_atomic(table, path, {"what": "test"})
+    rg = pq.ParquetFile(path).metadata.row_group(0)
+    enc = {rg.column(i).path_in_schema: rg.column(i).encodings for i in range(rg.num_columns)}
+    for name in ("run_id", "t", "law"):
+        assert any("DICTIONARY" in e for e in enc[name]), (name, enc[name])
+    assert not any("DICTIONARY" in e for e in enc["z"]), enc["z"]
+    assert pq.read_table(path).equals(table.replace_schema_metadata(pq.read_table(path).schema.metadata))
