@@ -85,9 +85,21 @@ def compile_batched(opts, n_dev, params_b):
     whose block was compiled ahead of time (blocks placed on the devices inside run, as in a
     sweep)."""
     fn = batched_simulate(opts, n_dev)
+    key = (opts, n_dev, fn.block_rows(int(jax.tree_util.tree_leaves(params_b)[0].shape[0]))[0])
     t0 = time.perf_counter()
     compiled = fn.compile(params_b)
-    return (lambda: fn(params_b, call=compiled)), compiled, time.perf_counter() - t0
+    # A batch larger than one block is several calls of the block's program, compiled once per
+    # block shape (JAX's in-process cache serves the later rows): reported as None ("cached").
+    c_s = None if key in _BLOCKS_COMPILED else time.perf_counter() - t0
+    _BLOCKS_COMPILED.add(key)
+    return (lambda: fn(params_b, call=compiled)), compiled, c_s
+
+
+_BLOCKS_COMPILED: set = set()
+
+
+def fmt_compile(seconds) -> str:
+    return "cached" if seconds is None else f"{seconds:.2f}s"
 
 
 def cpu_ticks():
@@ -176,7 +188,7 @@ def main(argv=None):
         rows.append(dict(kind=kind, dtype=dtype, dev=ndev, batch=batch, t_end=t_end,
                          compile_s=compile_s, wall=wall, rate=rate, cpu_rate=cpu_rate))
         print(f"  {kind:8s} {dtype:8s} dev={ndev} B={batch:6d} T={t_end:5.0f}s compile "
-              f"{compile_s:6.2f}s run {wall:8.3f}s -> {rate / 1e6:8.3f} M steps/s "
+              f"{fmt_compile(compile_s):>7s} run {wall:8.3f}s -> {rate / 1e6:8.3f} M steps/s "
               f"({cpu_rate / 1e6:.3f} M per CPU-s)", flush=True)
         return rate
 
@@ -268,7 +280,7 @@ def main(argv=None):
         fl, _ = cost[r["dtype"]]
         pk = peaks[r["dtype"]]
         print(f"| {r['kind']} | {r['dtype']} | {r['dev']} | {r['batch']} | {r['t_end']:.0f} | "
-              f"{r['compile_s']:.2f} | {r['wall']:.3f} | {r['rate'] / 1e6:.3f} | "
+              f"{fmt_compile(r['compile_s'])} | {r['wall']:.3f} | {r['rate'] / 1e6:.3f} | "
               f"{r['rate'] / serial:,.0f} | {r['cpu_rate'] / 1e6:.3f} | "
               f"{100 * fl * r['rate'] / pk['flop']:.1f} |")
     print(f"\nserial NumPy: {serial:,.0f} steps/s ({serial_cpu:,.0f} per CPU-s); peak RSS {rss:.0f} MB")
@@ -284,6 +296,12 @@ def main(argv=None):
               f"max |dtheta| = {acc['f32'][1]:.3e} deg")
         print(f"Euler vs RK4 (600 s baseline, float64): max |dz| = {acc['rk4'][0]:.3e} m, "
               f"max |dtheta| = {acc['rk4'][1]:.3e} deg")
+    for kind in ("single", "batched"):
+        cs_ = [r["compile_s"] for r in rows if r["compile_s"] is not None
+               and (r["kind"] == kind or (kind == "batched" and r["kind"] == "batch600"))]
+        if cs_:
+            print(f"compile ({kind}; trace + lowering + XLA, once per block shape): "
+                  f"{min(cs_):.2f}-{max(cs_):.2f} s over {len(cs_)} compiles")
     best = {}
     for dt in dtypes:
         rates = [r["rate"] for r in rows if r["dtype"] == dt and r["batch"] >= 1024]

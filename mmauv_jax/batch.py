@@ -50,6 +50,16 @@ def _pad_rows(x, n: int):
     return np.concatenate([x, np.broadcast_to(x[:1], (n - x.shape[0],) + x.shape[1:])])
 
 
+def block_rows(b: int, n_devices: int, block: int) -> tuple[int, int]:
+    """(rows per compiled call, number of calls) for b runs in blocks of at most `block` rows:
+    one call of b rounded up to a multiple of n_devices, or several calls of `block` rows."""
+    if b < 1:
+        raise ValueError("empty batch: at least one run is needed")
+    n_calls = math.ceil(b / block)
+    rows = block if n_calls > 1 else math.ceil(b / n_devices) * n_devices
+    return rows, n_calls
+
+
 @functools.partial(jax.jit, static_argnums=1)
 def _concat_rows(outs, b: int):
     """The blocks' output pytrees concatenated along the runs axis, first b rows."""
@@ -86,11 +96,7 @@ class BatchedSimulate:
 
     def block_rows(self, b: int) -> tuple[int, int]:
         """(rows per compiled call, number of calls) for a batch of b runs."""
-        if b < 1:
-            raise ValueError("empty batch: at least one run is needed")
-        n_calls = math.ceil(b / self.block)
-        rows = self.block if n_calls > 1 else math.ceil(b / self.n_devices) * self.n_devices
-        return rows, n_calls
+        return block_rows(b, self.n_devices, self.block)
 
     def blocks(self, params_b) -> list:
         """params_b cut into the padded blocks of the compiled calls (on the devices)."""

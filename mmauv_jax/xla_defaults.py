@@ -20,6 +20,14 @@ Not set, on purpose (measured, then rejected):
   values in whole 8- or 16-lane vectors (jax 0.10.2: jnp.arctan(linspace(0.1, 0.9, 16)) off by
   up to 0.73 rad), which broke theta_max in every 8th run of a sweep (tests/test_batch_lanes.py
   guards this). XLA_FLAGS is process-wide, so it would also break the user's own JAX code.
+* Compile-time options (measured 2026-12-13, A/B in one session, 4096 runs on 2 devices): the
+  batched compile is LLVM on ONE function (the time loops are one kernel, see above), so
+  `xla_cpu_parallel_codegen_split_count` has nothing to split; `xla_llvm_disable_expensive_
+  passes`, `xla_backend_optimization_level=1`, `xla_cpu_opt_preset=fast_compile`,
+  `xla_cpu_use_fusion_emitters=false` and turning the alias metadata off moved the compile by
+  less than the VM's run-to-run noise (5-8 s); `xla_backend_optimization_level=0` compiled in
+  3.4 s but ran 8x slower. What did cut the compile was the program's structure (one copy of the
+  step, no loop around it: `rollout.simulate`, `batch.BatchedSimulate`).
 """
 from __future__ import annotations
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mmauv_jax.batch import BatchedSimulate, stack_params
+from mmauv_jax.batch import BatchedSimulate, block_rows, stack_params
 from mmauv_jax.params import default_options, default_params, replace
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -56,13 +56,13 @@ def test_compiled_block_has_only_the_two_time_loops(batch):
     assert hlo_ops.module_counts(text)["while"] == 2
 
 
-def test_batch_not_a_multiple_of_the_devices_is_padded():
-    fn = BatchedSimulate(OPTS, 1, chunk=8)
-    assert fn.block_rows(5) == (5, 1)
-    fn.n_devices = 2  # block arithmetic only (this test does not need two devices)
-    assert fn.block_rows(5) == (6, 1)
+def test_block_arithmetic():
+    assert block_rows(5, 1, 8) == (5, 1)
+    assert block_rows(5, 2, 16) == (6, 1)  # padded to a multiple of the devices
+    assert block_rows(16, 2, 16) == (16, 1)
+    assert block_rows(17, 2, 16) == (16, 2)  # two calls, the second padded
     with pytest.raises(ValueError, match="empty batch"):
-        fn.block_rows(0)
+        block_rows(0, 1, 8)
 
 
 def test_chunk_must_be_positive():
