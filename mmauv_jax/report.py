@@ -279,6 +279,8 @@ def write_report(out: Path, results: list, pending: Sequence[str], wall: float, 
 
 
 def cmd_report(args) -> int:
+    from .host_devices import request_cpu_devices
+
     sweeps = Path(args.sweeps)
     analysis_dir = Path(args.analysis)
     out = Path(args.out)
@@ -294,6 +296,7 @@ def cmd_report(args) -> int:
         names = list(args.only)
     for n in names:  # validate everything before any compute
         validate(studies[n], args.quick)
+    request_cpu_devices()  # each study's sweep is sharded over one device per core
     t0 = time.perf_counter()
     results = []
     for i, n in enumerate(names):

@@ -4,38 +4,18 @@
                 [--chunk N] [--resume] [--devices K] [--yes] [--no-figure]
     mmauv merge out/speed     # assemble the chunk files of a multi-host sweep
 
-On CPU, `mmauv sweep` splits the host into one XLA device per core (splitting the batch over
-two host devices roughly doubles throughput on this scan, see DESIGN.md), unless XLA_FLAGS
+On CPU, `mmauv sweep` splits the host into one XLA device per core (`host_devices`: splitting
+the batch over two host devices roughly doubles throughput on this scan), unless XLA_FLAGS
 already sets --xla_force_host_platform_device_count or MMAUV_HOST_DEVICES says otherwise
 (MMAUV_HOST_DEVICES=1 keeps one device). `--devices K` then uses K of them (default: all).
 """
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
 from .config import ConfigError
-
-_HOST_FLAG = "--xla_force_host_platform_device_count"
-
-
-def _host_devices() -> None:
-    """Give XLA:CPU one device per core before jax starts its backends (no effect on GPU/TPU)."""
-    flags = os.environ.get("XLA_FLAGS", "")
-    if _HOST_FLAG in flags:
-        return
-    want = os.environ.get("MMAUV_HOST_DEVICES")
-    n = int(want) if want and want.isdigit() else (os.cpu_count() or 1)
-    try:
-        import jax._src.xla_bridge as xb
-
-        if xb.backends_are_initialized():  # too late (e.g. called inside a running session)
-            return
-    except (ImportError, AttributeError):  # private API moved: only set the flag if unset
-        pass
-    if n > 1:
-        os.environ["XLA_FLAGS"] = f"{flags} {_HOST_FLAG}={n}".strip()
+from .host_devices import request_cpu_devices
 
 
 def cmd_sweep(args) -> int:
@@ -45,7 +25,7 @@ def cmd_sweep(args) -> int:
 
     cfg = load_config(args.config, args.overrides)
     plan = build_plan(cfg, yes=args.yes)  # every axis checked before anything starts
-    _host_devices()
+    request_cpu_devices()  # one device per core (host_devices.py) before jax starts
     print(f"sweep: {plan.n_runs} runs in {len(plan.variants)} variant(s) "
           f"({', '.join(v.label for v in plan.variants)}), mode {plan.mode}", file=sys.stderr)
     rep = run_sweep(cfg, args.out, chunk=args.chunk, resume=args.resume, devices=args.devices,

@@ -18,18 +18,14 @@ import time
 from pathlib import Path
 
 from .config import load_config
+from .host_devices import request_cpu_devices
 
 
 def _set_devices(n: int) -> int:
+    """tune.devices CPU devices if jax can still make them (`host_devices`), else what exists."""
     if n <= 1:
         return 1
-    import jax
-
-    try:
-        jax.config.update("jax_num_cpu_devices", n)
-        have = len(jax.devices("cpu"))
-    except RuntimeError:  # the backend was started before (e.g. in a test process): keep its devices
-        have = len(jax.devices("cpu"))
+    have = request_cpu_devices(n)
     if have < n:
         print(f"mmauv tune: tune.devices = {n} but {have} CPU device(s) are available; using {have}",
               file=sys.stderr)
