@@ -52,7 +52,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
 import hlo_ops  # noqa: E402
 import serial_numpy  # noqa: E402
 from mmauv_jax import rollout, vmath  # noqa: E402
-from mmauv_jax.batch import batched_simulate  # noqa: E402
+from mmauv_jax.batch import batch_size, batched_simulate  # noqa: E402
 
 
 CPU_TIMES = []  # process CPU seconds of the last median_time call, per rep
@@ -81,11 +81,11 @@ def batch_of(params, b):
 
 
 def compile_batched(opts, n_dev, params_b):
-    """(run, compile seconds): run() simulates params_b with batched_simulate(opts, n_dev),
-    whose block was compiled ahead of time (blocks placed on the devices inside run, as in a
-    sweep)."""
+    """(run, compiled block, compile seconds or None): run() simulates params_b with
+    batched_simulate(opts, n_dev), whose block was compiled ahead of time (blocks placed on the
+    devices inside run, as in a sweep)."""
     fn = batched_simulate(opts, n_dev)
-    key = (opts, n_dev, fn.block_rows(int(jax.tree_util.tree_leaves(params_b)[0].shape[0]))[0])
+    key = (opts, n_dev, fn.block_rows(batch_size(params_b))[0])
     t0 = time.perf_counter()
     compiled = fn.compile(params_b)
     # A batch larger than one block is several calls of the block's program, compiled once per

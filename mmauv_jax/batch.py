@@ -98,28 +98,25 @@ class BatchedSimulate:
         """(rows per compiled call, number of calls) for a batch of b runs."""
         return block_rows(b, self.n_devices, self.block)
 
-    def blocks(self, params_b) -> list:
-        """params_b cut into the padded blocks of the compiled calls (on the devices)."""
-        b = batch_size(params_b)
-        rows, n_calls = self.block_rows(b)
+    def blocks(self, params_b):
+        """params_b cut into the padded blocks of the compiled calls, placed on the devices
+        (a generator: each block is made when it is used)."""
+        rows, n_calls = self.block_rows(batch_size(params_b))
         padded = jax.tree_util.tree_map(lambda x: _pad_rows(x, rows * n_calls), params_b)
-        out = []
         for k in range(n_calls):
             blk = jax.tree_util.tree_map(lambda x: x[k * rows:(k + 1) * rows], padded)
-            out.append(jax.device_put(blk, self.sharding) if self.sharding else blk)
-        return out
+            yield jax.device_put(blk, self.sharding) if self.sharding else blk
 
     def compile(self, params_b):
         """The AOT-compiled call for the blocks of params_b (pass it as `call=`)."""
-        return self.jitted.lower(self.blocks(params_b)[0]).compile()
+        return self.jitted.lower(next(self.blocks(params_b))).compile()
 
     def __call__(self, params_b, call=None):
         """(trace, metrics) of every run of params_b, leading axis B (see `rollout.simulate`)."""
         call = call or self.jitted
         b = batch_size(params_b)
         outs = [call(blk) for blk in self.blocks(params_b)]
-        rows = batch_size(outs[0][1])
-        if len(outs) == 1 and rows == b:
+        if len(outs) == 1 and self.block_rows(b)[0] == b:  # one call, no padding
             return outs[0]
         return _concat_rows(outs, b)
 

@@ -154,8 +154,8 @@ def _mat_mul(a, b):
                  for i in range(len(a)))
 
 
-def _mat_add(a, b, sa=1.0, sb=1.0):
-    return tuple(tuple(sa * x + sb * y for x, y in zip(ra, rb)) for ra, rb in zip(a, b))
+def _mat_sub(a, b):
+    return tuple(tuple(x - y for x, y in zip(ra, rb)) for ra, rb in zip(a, b))
 
 
 def _mat3_inv(a):
@@ -174,7 +174,8 @@ def _mat3_inv(a):
     )
 
 
-def _skew_t(v):
+def _skew_tuple(v):
+    """S(v) of eq 2.5 as nested tuples (v x w = S(v) w)."""
     return ((0.0, -v[2], v[1]), (v[2], 0.0, -v[0]), (-v[1], v[0], 0.0))
 
 
@@ -189,7 +190,7 @@ def vehicle_block_inverse(m_v, r_bg, added1, added2, inertia):
     (B, 6, 6) result in the time loop read strided memory (run time).
     """
     a_inv = tuple(1.0 / (m_v + a) for a in added1)
-    s = _skew_t(r_bg)
+    s = _skew_tuple(r_bg)
     a_inv_s = tuple(tuple(a_inv[i] * s[i][j] for j in range(3)) for i in range(3))  # A^-1 S
     s_a_inv = tuple(tuple(s[i][j] * a_inv[j] for j in range(3)) for i in range(3))  # S A^-1
     sas = _mat_mul(s, a_inv_s)
@@ -214,10 +215,10 @@ def plant_constants(params, damping_vehicle_rows_only: bool = False) -> Plant:
     q11, q12, q21, q22 = vehicle_block_inverse(vp.m_v, r_bg, added1, added2, inertia)
     kinv = tuple(a + b for a, b in zip(q11, q12)) + tuple(a + b for a, b in zip(q21, q22))
     # B(r) = I/m_p + [I, -S(r)] K^-1 [I; S(r)] with S(r) = r_x E, E = S(e_x)
-    e = _skew_t((1.0, 0.0, 0.0))
+    e = _skew_tuple((1.0, 0.0, 0.0))
     b0 = tuple(tuple((1.0 / vp.m_p if i == j else 0.0) + q11[i][j] for j in range(3))
                for i in range(3))
-    b1 = _mat_add(_mat_mul(q12, e), _mat_mul(e, q21), 1.0, -1.0)
+    b1 = _mat_sub(_mat_mul(q12, e), _mat_mul(e, q21))
     b2 = tuple(tuple(-x for x in row) for row in _mat_mul(_mat_mul(e, q22), e))
     volume = jnp.where(vp.neutral_buoyancy > 0.5, (vp.m_v + vp.m_p) / ep.rho_w,
                        vp.length * vp.width * vp.height)
@@ -231,9 +232,8 @@ def plant_constants(params, damping_vehicle_rows_only: bool = False) -> Plant:
         r_bg=r_bg, r_bb=_split(vp.r_bb), r_bl=_split(vp.r_bl), r_bdp=_split(vp.r_bdp),
         r_max=vp.r_max, added1=added1, added2=added2,
         inertia=inertia, dstar1=d1, dstar2=d2,
-        # kept as arrays (and r_bg, ... as (3,) arrays): the step indexes them where it uses
-        # them; splitting them into scalars here made ~80 tiny kernels outside the time loop
-        # (compile time) for no run-time gain
+        # vectors and matrices as tuples of scalars: under vmap each is a contiguous (B,) array
+        # (indexing (B, 3) or (B, 6, 6) arrays in the time loop read strided memory)
         kinv=kinv, bpoly=(b0, b1, b2),
         current_ned=_split(ep.current_ned),
         A_cd=vp.A_cd, A_cl=vp.A_cl, Cd=vp.Cd, Cl_max=vp.Cl_max,
@@ -425,6 +425,7 @@ def forces(c: Plant, x, m: Measurement, u: Controls) -> Forces:
     # restoring forces in component form (DESIGN choice 7), eq 2.38-2.40
     # f_p, f_g, f_b are multiples of the down axis: their moments about CO are one cross product
     # with the per-run weighted arm c.r_weight = m_v g r_bg - buoy r_bb, plus the mass's own
+    # r_bp x f_p
     down = gravity_direction_body(m.att)
     f_p = scale(c.m_p * c.g, down)
     f_v = scale(c.weight_net, down)  # f_p + f_g + f_b = ((m_v + m_p) g - buoy) down

@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .vmath import sin_cos_many
+from .vmath import direct, sin_cos_many  # direct: the trivial `Stage`
 
 Vec3 = tuple  # (x, y, z) of scalars
 
@@ -61,20 +61,15 @@ class Attitude(NamedTuple):
     cpsi: object
 
 
-def attitude(phi, theta, psi, stage=None) -> Attitude:
+def attitude(phi, theta, psi, stage: Stage = direct) -> Attitude:
     """Trig of (phi, theta, psi); `stage` (see `make_stage`) evaluates the three sin/cos
     polynomials as one unit."""
-    (sphi, cphi), (sth, cth), (spsi, cpsi) = sin_cos_many((phi, theta, psi), stage or direct)
+    (sphi, cphi), (sth, cth), (spsi, cpsi) = sin_cos_many((phi, theta, psi), stage)
     return Attitude(sphi, cphi, sth, cth, spsi, cpsi)
 
 
 # --- fusion barriers ---------------------------------------------------------------------------
 Stage = Callable[[Callable[[], Any]], Any]
-
-
-def direct(fn: Callable[[], Any]):
-    """The trivial `Stage`: evaluate fn() in place."""
-    return fn()
 
 
 def make_stage(pred) -> Stage:

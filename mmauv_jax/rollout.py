@@ -129,7 +129,7 @@ def _integrate(c: dyn.Plant, x, u: dyn.Controls, m: dyn.Measurement, opts: Optio
         k4 = rhs(dyn.tree_axpy(dt, k3, x))
         incr = tuple((a + 2.0 * b + 2.0 * cc + d) / 6.0 for a, b, cc, d in zip(k1, k2, k3, k4))
         x_new = stage(lambda: dyn.tree_axpy(dt, incr, x))
-    return dyn.end_stop(c, x_new, stage), k1
+    return dyn.end_stop(c, x_new, stage)
 
 
 class Observation(NamedTuple):
@@ -189,7 +189,7 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     stage = make_stage(carry.k >= 0)
     t, m, u, cs_next, out = _observe(carry, params, consts, opts, stage)
     x = carry.x
-    x_new, _ = _integrate(c, x, u, m, opts, stage)
+    x_new = _integrate(c, x, u, m, opts, stage)
 
     nu1, nu2 = m.vel.nu1, m.vel.nu2
     # elementwise and-chain (no stack/reduce: one fused expression per run)

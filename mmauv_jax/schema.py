@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 INF = math.inf
 
@@ -215,26 +215,38 @@ del F
 
 FIELD_BY_KEY: dict[str, Field] = {f.key: f for f in FIELDS}
 SECTIONS: tuple[str, ...] = tuple(dict.fromkeys(f.section for f in FIELDS))
-# Keys accepted in configs that are not fields but are translated into fields.
-ALIASES = {
-    "vehicle.sigma_p": "mass ratio m_p/m_v; sets vehicle.m_p = sigma_p * m_v",
-    "environment.current_speed": "horizontal current speed; with current_dir_deg sets "
-                                 "current_ned = speed (cos dir, sin dir, 0)",
-    "environment.current_dir_deg": "direction the current flows towards, deg clockwise from north "
-                                   "(0: along the track, 90: from port to starboard); default 0",
+# Keys accepted in configs that are not fields but are translated into fields
+# (params.resolve_derived): one row each, the tables below are views of it.
+class Alias(NamedTuple):
+    field: str  # the field it sets: giving both, in a config or as sweep axes, is an error
+    unit: str
+    lo: float
+    hi: float  # closed
+    lo_open: bool
+    doc: str
+
+
+ALIAS_SPECS = {
+    "vehicle.sigma_p": Alias("vehicle.m_p", "-", 0.0, 1.0, True,
+                             "mass ratio m_p/m_v; sets vehicle.m_p = sigma_p * m_v"),
+    "environment.current_speed": Alias(
+        "environment.current_ned", "m/s", 0.0, 5.0, False,
+        "horizontal current speed; with current_dir_deg sets current_ned = speed (cos dir, sin dir, 0)"),
+    "environment.current_dir_deg": Alias(
+        "environment.current_ned", "deg", -360.0, 360.0, False,
+        "direction the current flows towards, deg clockwise from north (0: along the track, "
+        "90: from port to starboard); default 0"),
 }
-# (lo, hi, lo_open) of each alias (hi is closed)
-ALIAS_RANGES = {"vehicle.sigma_p": (0.0, 1.0, True), "environment.current_speed": (0.0, 5.0, False),
-                "environment.current_dir_deg": (-360.0, 360.0, False)}
-# the field each alias sets: giving both, in a config or as sweep axes, is an error
-ALIAS_FIELD = {"vehicle.sigma_p": "vehicle.m_p", "environment.current_speed": "environment.current_ned",
-               "environment.current_dir_deg": "environment.current_ned"}
+ALIASES = {k: a.doc for k, a in ALIAS_SPECS.items()}
+ALIAS_RANGES = {k: (a.lo, a.hi, a.lo_open) for k, a in ALIAS_SPECS.items()}
+ALIAS_FIELD = {k: a.field for k, a in ALIAS_SPECS.items()}
+ALIAS_UNITS = {k: a.unit for k, a in ALIAS_SPECS.items()}
 
 
 def alias_range_text(key: str) -> str:
-    lo, hi, lo_open = ALIAS_RANGES[key]
-    return f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
-ALIAS_UNITS = {"vehicle.sigma_p": "-", "environment.current_speed": "m/s",
-               "environment.current_dir_deg": "deg"}
+    a = ALIAS_SPECS[key]
+    return f"{'(' if a.lo_open else '['}{a.lo:g}, {a.hi:g}]"
+
+
 CONTINUOUS_KEYS = tuple(f.key for f in FIELDS if not f.is_static)
 STATIC_KEYS = tuple(f.key for f in FIELDS if f.is_static)

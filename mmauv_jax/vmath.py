@@ -95,11 +95,12 @@ def _from_parts(s, c, q):
     return jnp.where(q >= 2.0, -sin, sin), jnp.where((q == 1.0) | (q == 2.0), -cos, cos)
 
 
-def _in_place(fn):
+def direct(fn):
+    """The trivial stage (re-exported as `kinematics.direct`): evaluate fn() in place."""
     return fn()
 
 
-def sin_cos_many(xs, stage=_in_place):
+def sin_cos_many(xs, stage=direct):
     """((sin x, cos x) for x in xs), elementwise; radians.
 
     `stage` (kinematics.make_stage) evaluates the polynomials of all of xs as one unit: each
@@ -110,7 +111,7 @@ def sin_cos_many(xs, stage=_in_place):
     return tuple(_from_parts(*p) for p in parts)
 
 
-def sin_cos(x, stage=_in_place):
+def sin_cos(x, stage=direct):
     """(sin x, cos x), elementwise; x any float shape, radians."""
     return sin_cos_many((x,), stage)[0]
 

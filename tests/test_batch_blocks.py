@@ -30,7 +30,7 @@ def batch():
 def test_blocks_are_padded_calls_of_one_compiled_function(batch):
     fn = BatchedSimulate(OPTS, 1, chunk=4)
     assert fn.block_rows(11) == (4, 3)
-    blocks = fn.blocks(batch)
+    blocks = list(fn.blocks(batch))
     assert [b.control.u_ref.shape[0] for b in blocks] == [4, 4, 4]
     # the padding repeats run 0
     np.testing.assert_array_equal(np.asarray(blocks[2].control.u_ref[3]), batch.control.u_ref[0])
