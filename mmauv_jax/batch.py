@@ -3,7 +3,8 @@ leading axis of Params, optionally sharded over local devices with `jax.sharding
 split across a 1-D mesh).
 
     fn = batched_simulate(opts, n_devices=2)
-    trace, metrics = fn(params_b)   # every leaf of params_b has a leading axis of size B
+    samples, metrics = fn(params_b)   # every leaf of params_b has a leading axis of size B
+    trace = rollout.trace_dict(np.asarray(samples))   # channel -> (B, n_samples + 1)
 
 Any B works: the batch is cut into blocks of at most `n_devices * chunk` runs (the last one
 padded with copies of the first run, dropped from the outputs), each block is one call of the
@@ -175,7 +176,8 @@ class BatchedSimulate:
         return self.jitted.lower(next(self.blocks(params_b))).compile()
 
     def __call__(self, params_b, call=None):
-        """(trace, metrics) of every run of params_b, leading axis B (see `rollout.simulate`)."""
+        """(samples, metrics) of every run of params_b, leading axis B: samples is one array
+        (B, len(TRACE_CHANNELS), n_samples + 1), `rollout.trace_dict` names its channels."""
         call = call or self.jitted
         b = batch_size(params_b)
         outs = [call(blk) for blk in self.blocks(params_b)]

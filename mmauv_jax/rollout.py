@@ -300,42 +300,52 @@ def validate_options(opts: Options) -> None:
                          f"scenario.output_every_s = {opts.output_every_s}")
 
 
-def _time_loop(params: Params, consts: Consts, carry: Carry, opts: Options):
-    """The horizon from `carry`: (carry at t_end, the TRACE_CHANNELS samples, each (n_samples + 1,
-    *batch)). The leaves of params, consts and carry (but the step index) are scalars for one run
-    (`simulate`) or (B,) arrays for a batch (`simulate_batch`): every op of the step is
-    elementwise, so the same code serves both."""
+def _time_loop(params: Params, consts: Consts, carry: Carry, opts: Options, stacked=False):
+    """The horizon from `carry`: (carry at t_end, the TRACE_CHANNELS samples). The leaves of
+    params, consts and carry (but the step index) are scalars for one run (`simulate`) or (B,)
+    arrays for a batch (`simulate_batch`): every op of the step is elementwise, so the same code
+    serves both.
+
+    The samples are a tuple of the channels, each (n_samples + 1, *batch), or with `stacked`
+    ONE array (n_samples + 1, len(TRACE_CHANNELS), *batch). A batch stacks them: the scan then
+    writes each sample as one contiguous block instead of 27 (B,) rows, which LLVM had unrolled
+    into one 5 400-instruction basic block (27 x 64 vector copies) of the time-loop kernel;
+    with the stack that kernel has ~20 000 instructions instead of ~28 000 and compiles ~20 %
+    faster (benchmarks/throughput.py).
+    """
     inner, n_samples = opts.steps_per_sample, opts.n_samples
     like = carry.x[12]
     # every channel is a float of the run's dtype (t included), shaped like the state
-    no_sample = (dyn.batched_zero(like, opts.jnp_dtype),) * len(TRACE_CHANNELS)
+    n_ch = len(TRACE_CHANNELS)
+    if stacked:
+        no_sample = jnp.zeros((n_ch,) + jnp.shape(like), opts.jnp_dtype)
+    else:
+        no_sample = (dyn.batched_zero(like, opts.jnp_dtype),) * n_ch
 
     def channels(obs):
-        return tuple(jnp.broadcast_to(v, jnp.shape(like)).astype(opts.jnp_dtype) for v in sample(obs))
+        values = [jnp.broadcast_to(v, jnp.shape(like)).astype(opts.jnp_dtype) for v in sample(obs)]
+        return jnp.stack(values) if stacked else tuple(values)
 
     def block(cr, j):
         # Block j runs the steps from t_j = j output_every_s to t_j+1 and keeps the sample the
         # first of them computes (its pre-step observation, at t_j). The last block
-        # (j = n_samples) only observes t_end: its first step (k = n_steps) runs for the
-        # sample and, by `step`'s own rule, neither counts in the metrics nor flags divergence;
-        # its other steps are skipped. So the step (measurement and controller included) is
-        # traced and compiled ONCE: a separate observation of the carry was a second copy of
-        # the measurement and controller in the compiled loop. Reverting the carry of the last
-        # block with a select instead made LLVM unroll the (B,)-wide copies into one 15 000-
-        # instruction block (compile 2x). j and i are scan indices, unbatched: the conds stay
-        # real branches and a skipped step costs nothing.
-        last = j == n_samples
+        # (j = n_samples) only observes t_end: it runs one step (k = n_steps), which computes
+        # the sample and, by `step`'s own rule, neither counts in the metrics nor flags
+        # divergence. So the step (measurement and controller included) is traced and compiled
+        # ONCE: a separate observation of the carry was a second copy of the measurement and
+        # controller in the compiled loop. Reverting the carry of the last block with a select
+        # instead made LLVM unroll the (B,)-wide copies into one 15 000-instruction block
+        # (compile 2x). The inner loop is a while loop of 1 or `inner` trips (j is a scan index,
+        # unbatched): a scan over `inner` steps with a cond that skipped the last block's
+        # steps made XLA copy the whole carry after that cond, every step (65 copies of (B,)).
+        n_steps = jnp.where(j == n_samples, 1, inner)
 
-        def one_step(state, i):
-            cr_i, smp = state
-            def take(c):
-                c, obs = step(c, params, consts, opts)
-                # the channels are computed in the branch: once per sample, not per step
-                return c, jax.lax.cond(i == 0, lambda: channels(obs), lambda: smp)
+        def one_step(i, state):
+            c, obs = step(state[0], params, consts, opts)
+            # the channels are computed in the branch: once per sample, not per step
+            return c, jax.lax.cond(i == 0, lambda: channels(obs), lambda: state[1])
 
-            return jax.lax.cond(last & (i > 0), lambda c: (c, smp), take, cr_i), None
-
-        return jax.lax.scan(one_step, (cr, no_sample), jnp.arange(inner))[0]
+        return jax.lax.fori_loop(0, n_steps, one_step, (cr, no_sample))
 
     return jax.lax.scan(block, carry, jnp.arange(n_samples + 1))
 
@@ -384,8 +394,8 @@ def _dependent_outputs(fn, example, varying):
 
 
 def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None):
-    """`jax.vmap(simulate)` over the leading axis of params_b, computed without batching the
-    time loop: the per-run set-up (`prepare`, `initial_carry`) and the metrics are vmapped, and
+    """`jax.vmap(simulate)` over the leading axis of params_b (the trace stacked, see below),
+    computed without batching the time loop: the per-run set-up (`prepare`, `initial_carry`) and the metrics are vmapped, and
     the step runs on (B,) arrays as they are (`_time_loop`).
 
     `varying` (static; one bool per leaf of Params, in `jax.tree_util` leaf order, or None for
@@ -401,8 +411,10 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
     traced step once per cond around it to batch it (jax's cond batching rule batches each
     branch twice); tracing the step directly on (B,) arrays does it once: 2 devices, 512 runs,
     trace 1.48 -> 0.82 s (0.63 s with the single-trace stages of `kinematics.make_stage`;
-    benchmarks/throughput.py counts the trace in the compile time). Returns trace leaves
-    (B, n_samples + 1) and metric leaves (B,).
+    benchmarks/throughput.py counts the trace in the compile time).
+
+    Returns (samples, metrics): samples is ONE array (B, len(TRACE_CHANNELS), n_samples + 1)
+    (`trace_dict` names its channels: the trace of vmap(simulate)), metric leaves are (B,).
     """
     leaves, treedef = jax.tree_util.tree_flatten(params_b)
     varying = (True,) * len(leaves) if varying is None else tuple(varying)
@@ -422,9 +434,15 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
     consts = _with_flag(consts_b, flag)
     carry = jax.vmap(lambda p, c: initial_carry(p, _with_flag(c, flag), opts),
                      in_axes=(p_axes, c_axes), out_axes=_CARRY_AXES)(params_b, consts_b)
-    carry, samples = _time_loop(params_b, consts, carry, opts)
-    trace = {name: s.T for name, s in zip(TRACE_CHANNELS, samples)}
-    last = tuple(s[-1] for s in samples)
+    carry, samples = _time_loop(params_b, consts, carry, opts, stacked=True)
+    last = tuple(samples[-1, c] for c in range(len(TRACE_CHANNELS)))
     metrics = jax.vmap(lambda cr, ls, p, c: _finalise(cr, ls, p, _with_flag(c, flag), opts),
                        in_axes=(_CARRY_AXES, 0, p_axes, c_axes))(carry, last, params_b, consts_b)
-    return trace, metrics
+    # one (B, channels, samples) array: 27 outputs would be 27 more kernels to compile
+    return jnp.transpose(samples, (2, 1, 0)), metrics
+
+
+def trace_dict(samples) -> dict:
+    """`simulate_batch`'s samples (B, len(TRACE_CHANNELS), n_samples + 1) as the trace of
+    `simulate`: channel name -> (B, n_samples + 1) (views when samples is a NumPy array)."""
+    return {name: samples[:, c] for c, name in enumerate(TRACE_CHANNELS)}

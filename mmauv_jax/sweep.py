@@ -550,6 +550,7 @@ def _execute(plan: SweepPlan, out_dir: Path, todo: Sequence[Chunk], n_dev: int, 
 
     from .batch import batched_simulate, varying_leaves
     from .params import params_from_values
+    from .rollout import trace_dict
     from .sweep_grid import trace_stride
 
     # which parameters vary, over ALL runs of each variant (not per chunk: one compiled program
@@ -581,8 +582,9 @@ def _execute(plan: SweepPlan, out_dir: Path, todo: Sequence[Chunk], n_dev: int, 
                 stats["steps"] += ch.n * v.options.n_steps
             if pending is not None:
                 pch, pfirst, out = pending
-                trace, metrics = jax.device_get(out)
+                samples, metrics = jax.device_get(out)
                 del out
+                trace = trace_dict(samples)
                 now = time.perf_counter()
                 if not pfirst:
                     stats["steady_runs"] += pch.n
@@ -591,7 +593,7 @@ def _execute(plan: SweepPlan, out_dir: Path, todo: Sequence[Chunk], n_dev: int, 
                 t_last = now
                 _write_chunk(plan, out_dir, pch, trace, metrics, fp,
                              trace_stride(plan, plan.variants[pch.variant]))
-                del trace, metrics
+                del trace, samples, metrics
                 if len(plan.variants) > 1:
                     bar.set_postfix_str(plan.variants[pch.variant].label, refresh=False)
                 bar.update(pch.n)

@@ -14,6 +14,7 @@ import jax
 
 from mmauv_jax.batch import BatchedSimulate, block_rows, stack_params, varying_flags, varying_leaves
 from mmauv_jax.params import default_options, default_params, replace
+from mmauv_jax.rollout import TRACE_CHANNELS, trace_dict
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import hlo_ops  # noqa: E402
@@ -36,12 +37,15 @@ def test_blocks_are_padded_calls_of_one_compiled_function(batch):
     assert [b.control.u_ref.shape[0] for b in blocks] == [4, 4, 4]
     # the padding repeats run 0
     np.testing.assert_array_equal(np.asarray(blocks[2].control.u_ref[3]), batch.control.u_ref[0])
-    trace, metrics = fn(batch)
+    samples, metrics = fn(batch)
     assert fn.jitted._cache_size() == 1
     assert metrics["final_z"].shape == (11,)
+    assert samples.shape == (11, len(TRACE_CHANNELS), OPTS.n_samples + 1)
+    trace = trace_dict(samples)
     assert trace["z"].shape == (11, OPTS.n_samples + 1)
 
-    ref_trace, ref_metrics = BatchedSimulate(OPTS, 1, chunk=256)(batch)
+    ref_samples, ref_metrics = BatchedSimulate(OPTS, 1, chunk=256)(batch)
+    ref_trace = trace_dict(ref_samples)
     for k, v in ref_metrics.items():
         np.testing.assert_allclose(np.asarray(metrics[k]), np.asarray(v), rtol=1e-12, atol=1e-12,
                                    err_msg=k)
@@ -84,9 +88,11 @@ def test_leaves_that_do_not_vary_enter_the_call_once(batch):
     blk = next(fn.blocks(batch))
     assert blk.control.u_ref.shape == (4,) and blk.scenario.z0.shape == (4,)
     assert blk.vehicle.m_v.shape == () and blk.vehicle.r_bg.shape == (3,)
-    trace, metrics = fn(batch)
+    samples, metrics = fn(batch)
     assert fn.jitted._cache_size() == 1 and metrics["final_z"].shape == (11,)
-    ref_trace, ref_metrics = BatchedSimulate(OPTS, 1, chunk=256)(batch)
+    trace = trace_dict(samples)
+    ref_samples, ref_metrics = BatchedSimulate(OPTS, 1, chunk=256)(batch)
+    ref_trace = trace_dict(ref_samples)
     # equal to rounding: XLA folds the shared constants differently
     for got, ref in ((metrics, ref_metrics), (trace, ref_trace)):
         for k, v in ref.items():

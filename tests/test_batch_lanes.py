@@ -44,7 +44,7 @@ def test_simulate_batch_equals_vmap_of_simulate_bit_for_bit():
     # crosses the vmaps as None), Euler and RK4
     import functools
 
-    from mmauv_jax.rollout import simulate, simulate_batch
+    from mmauv_jax.rollout import simulate, simulate_batch, trace_dict
 
     rng = np.random.default_rng(7)
     base = mm.default_params()
@@ -59,7 +59,8 @@ def test_simulate_batch_equals_vmap_of_simulate_bit_for_bit():
                     {"integrator": "rk4", "damping_rows": "all"}):
         opts = mm.default_options(t_end=3.0, output_every_s=0.5, **changes)
         ref = jax.jit(jax.vmap(functools.partial(simulate, opts=opts)))(params_b)
-        got = jax.jit(functools.partial(simulate_batch, opts=opts))(params_b)
+        samples, metrics = jax.jit(functools.partial(simulate_batch, opts=opts))(params_b)
+        got = (trace_dict(samples), metrics)
         assert jax.tree_util.tree_structure(got) == jax.tree_util.tree_structure(ref)
         for (path, r), g in zip(jax.tree_util.tree_leaves_with_path(ref), jax.tree_util.tree_leaves(got)):
             assert g.shape == r.shape and g.dtype == r.dtype, (changes, jax.tree_util.keystr(path))
