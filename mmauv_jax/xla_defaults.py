@@ -1,4 +1,4 @@
-"""The XLA:CPU option the simulator needs, set in XLA_FLAGS before jax starts its backend.
+"""The XLA:CPU options the simulator needs, set in XLA_FLAGS before jax starts its backend.
 
 XLA reads XLA_FLAGS once, when the backend starts, so this runs on import of mmauv_jax (from
 `rollout`), before the first computation. An option the user already set in XLA_FLAGS is left as
@@ -9,6 +9,16 @@ benchmarks/throughput.py on the 2-core AVX-512 machine of this project (4096 run
   as "thunks" (one call per fused kernel, ~50 ns to several us each) or, below this many bytes,
   as ONE compiled kernel with native control flow. Our step is ~190 small kernels, so the thunk
   path is dispatch-bound: one run ~10x faster (0.04 -> 0.5-1 M steps/s), batches 1.5x faster.
+* Two LLVM options, which XLA passes on from the same map: `-force-vector-interleave=2` and
+  `-unroll-threshold=0`. LLVM vectorised each of the step's ~200 fused loops over the runs 4
+  vectors at a time and then unrolled it again, so the time-loop kernel (one function) was
+  ~20 000 instructions: larger than the instruction cache, and 2.5-6 s of LLVM on one thread.
+  With 2 vectors at a time and no extra unrolling (measured 2026-12-13, 2 devices, 512 runs,
+  120 s, 3 A/B rounds in one fast phase of the VM): float64 12.98-16.48 M sim-steps/s against
+  13.82-14.65 without them, float32 33.2-36.4 against 30.3-31.0, and the compile 0-15 % less
+  CPU. One vector at a time (`-force-vector-interleave=1`) was slower (12.7-14.9 / 29.8-31.3).
+  These options apply to every XLA:CPU compile of the process (they only change how loops are
+  vectorised and unrolled, never results); MMAUV_XLA_DEFAULTS=0 leaves XLA_FLAGS alone.
 
 Not set, on purpose (measured, then rejected):
 
@@ -52,17 +62,21 @@ import os
 
 SMALL_LOOP_FLAG = "xla_cpu_small_while_loop_byte_threshold"
 SMALL_LOOP_BYTES = 10**15
+# (option name, its setting) of the backend-options map
+BACKEND_OPTIONS = ((SMALL_LOOP_FLAG, f"{SMALL_LOOP_FLAG}={SMALL_LOOP_BYTES}"),
+                   ("-force-vector-interleave", "-force-vector-interleave=2"),
+                   ("-unroll-threshold", "-unroll-threshold=0"))
 EXTRA = "--xla_backend_extra_options="
 
 
 def with_defaults(flags: str) -> str:
-    """XLA_FLAGS `flags` with the simulator's option added unless the user set it."""
-    if SMALL_LOOP_FLAG in flags:
+    """XLA_FLAGS `flags` with the simulator's options added, each unless the user set it."""
+    opts = ",".join(setting for name, setting in BACKEND_OPTIONS if name not in flags)
+    if not opts:
         return flags
-    opt = f"{SMALL_LOOP_FLAG}={SMALL_LOOP_BYTES}"
     if EXTRA in flags:  # extend the user's map instead of replacing it
-        return flags.replace(EXTRA, f"{EXTRA}{opt},", 1)
-    return f"{flags} {EXTRA}{opt}".strip()
+        return flags.replace(EXTRA, f"{EXTRA}{opts},", 1)
+    return f"{flags} {EXTRA}{opts}".strip()
 
 
 def set_xla_defaults() -> None:
