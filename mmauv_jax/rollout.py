@@ -2,7 +2,7 @@
 
 `simulate(params, opts)` is a pure function of ONE parameter set; `simulate_batch(params_b,
 opts)` is the same for a batch (equal to `jax.vmap(simulate)`, used by `batch.py`). The horizon
-is a nested scan: the outer scan runs n_samples + 1 blocks, each an inner scan over the steps to
+is a nested loop: the outer scan runs n_samples + 1 blocks, each an inner loop over the steps to
 the next decimated sample (every `opts.output_every_s`) that keeps the observation of its first
 step (t = 0 ... t_end; the last block only observes t_end); memory does not grow with the number
 of steps, and the step is traced and compiled once. Metrics are accumulated in the carry over
@@ -11,7 +11,8 @@ every step, with e_z = z_d - z and z_d the reference-model output.
 Speed (DESIGN.md "Numerics and speed", benchmarks/throughput.py): the step is cut into
 `kinematics.make_stage` units so that XLA:CPU evaluates each shared value (trig, flow, theta_d,
 momentum rates) once; per-run constants are computed once in `prepare`; and importing this
-module sets the XLA:CPU option of `xla_defaults` (one kernel per while loop).
+module sets the XLA:CPU options of `xla_defaults` (one kernel per while loop, and how LLVM
+vectorises it).
 
 A run diverges when its state is not finite or a speed/rate bound of `scenario.max_speed`,
 `scenario.max_rate` is exceeded: from that step on the run stops changing, `diverged` is set
@@ -380,16 +381,16 @@ def _prepare_single(params: Params, opts: Options) -> Consts:
 
 
 def _dependent_outputs(fn, example, varying):
-    """fn(example)'s output tree and, per output leaf, whether it depends on a leaf of `example`
-    marked in `varying` (flat, in leaf order): a dataflow pass over fn's jaxpr (conservative: an
-    equation's outputs depend on all its inputs)."""
+    """(fn's closed jaxpr at `example`, fn's output tree, per output leaf whether it depends on
+    a leaf of `example` marked in `varying` (flat, in leaf order)): a dataflow pass over the
+    jaxpr (conservative: an equation's outputs depend on all its inputs)."""
     closed, out_shape = jax.make_jaxpr(fn, return_shape=True)(example)
     dep = {v: bool(b) for v, b in zip(closed.jaxpr.invars, varying)}
     for eqn in closed.jaxpr.eqns:
         d = any(dep.get(v, False) for v in eqn.invars if not isinstance(v, jax_core.Literal))
         for v in eqn.outvars:
             dep[v] = d
-    return jax.tree_util.tree_structure(out_shape), [
+    return closed, jax.tree_util.tree_structure(out_shape), [
         not isinstance(v, jax_core.Literal) and dep.get(v, False) for v in closed.jaxpr.outvars]
 
 
@@ -428,9 +429,13 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
     example = jax.tree_util.tree_unflatten(treedef, [
         jax.ShapeDtypeStruct(x.shape[1:] if v else x.shape, x.dtype) for x, v in zip(leaves, varying)])
     prep = functools.partial(_prepare_single, opts=opts)
-    c_tree, c_dep = _dependent_outputs(prep, example, varying)
+    closed, c_tree, c_dep = _dependent_outputs(prep, example, varying)
     c_axes = jax.tree_util.tree_unflatten(c_tree, [0 if d else None for d in c_dep])
-    consts_b = jax.vmap(prep, in_axes=(p_axes,), out_axes=c_axes)(params_b)
+    # the vmap evaluates the jaxpr the dependency pass traced (prepare is traced once)
+    prep_flat = jax_core.jaxpr_as_fun(closed)
+    consts_b = jax.vmap(
+        lambda p: jax.tree_util.tree_unflatten(c_tree, prep_flat(*jax.tree_util.tree_leaves(p))),
+        in_axes=(p_axes,), out_axes=c_axes)(params_b)
     consts = _with_flag(consts_b, flag)
     carry = jax.vmap(lambda p, c: initial_carry(p, _with_flag(c, flag), opts),
                      in_axes=(p_axes, c_axes), out_axes=_CARRY_AXES)(params_b, consts_b)
