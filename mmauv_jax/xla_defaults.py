@@ -38,7 +38,8 @@ Not set, on purpose (measured, then rejected):
   less than the VM's run-to-run noise (5-8 s); `xla_backend_optimization_level=0` compiled in
   3.4 s but ran 8x slower. What did cut the compile was the program's structure (one copy of the
   step, no loop around it: `rollout.simulate`, `batch.BatchedSimulate`; the step traced once:
-  `rollout.simulate_batch`, `kinematics.make_stage`).
+  `rollout.simulate_batch`, `kinematics.make_stage`; no copy of the carry after a cond and the
+  samples written as one block: `rollout._time_loop`).
 * More compile-time options (measured 2026-12-13, a later session; compile CPU-seconds, which vary
   less than wall time on this VM: 8.4-9.8 s for 512 runs on 2 devices): the backend options
   `xla_cpu_use_multi_output_fusion` (fusions in the step loop 204 -> 144, multiplies 732 -> 555,
