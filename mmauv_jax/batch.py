@@ -19,9 +19,10 @@ compiled shapes); `fn.compile(params_b)` compiles it ahead of time for the block
 says which leaves vary (a static tuple: one compile per pattern); the others go into the
 compiled call once, without the runs axis, and what depends only on them stays one scalar for
 the batch in the time loop (`rollout.simulate_batch`; a sweep of two parameters ran 1.33x
-faster in float64 on two devices: the "sweep2" row of benchmarks/throughput.py). The sweep
-computes the pattern once per variant over all of its runs, so that every chunk uses the same
-compiled program.
+faster in float64 on two devices when it was added, 1.09-1.41x (float32 1.08-1.21x) in an
+interleaved A/B with the faster step of today: the "sweep2" row of benchmarks/throughput.py).
+The sweep computes the pattern once per variant over all of its runs, so that every chunk uses
+the same compiled program.
 """
 from __future__ import annotations
 

@@ -404,7 +404,9 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
     axis; the per-run constants that depend only on them stay scalars in the time loop (one
     value for the batch instead of a (B,) array read every step: +35 % sim-steps/s on one
     device with three varying leaves, 1.33x in float64 on two devices in
-    benchmarks/throughput.py's "sweep2" row). At least one leaf must vary (it gives the batch size);
+    benchmarks/throughput.py's "sweep2" row when it was added; with the LLVM options of
+    xla_defaults, in an interleaved A/B of the same 4096 runs: 1.09-1.41x in float64,
+    1.08-1.21x in float32). At least one leaf must vary (it gives the batch size);
     `batch.py` keeps `scenario.z0` batched for that. Results equal the all-batched ones to
     rounding (XLA folds the shared constants differently: 2e-14 in depth over 60 s).
 
