@@ -396,8 +396,8 @@ def _dependent_outputs(fn, example, varying):
 
 def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None):
     """`jax.vmap(simulate)` over the leading axis of params_b (the trace stacked, see below),
-    computed without batching the time loop: the per-run set-up (`prepare`, `initial_carry`) and the metrics are vmapped, and
-    the step runs on (B,) arrays as they are (`_time_loop`).
+    computed without batching the time loop: the per-run set-up (`prepare`, `initial_carry`) and
+    the metrics are vmapped, and the step runs on (B,) arrays as they are (`_time_loop`).
 
     `varying` (static; one bool per leaf of Params, in `jax.tree_util` leaf order, or None for
     all): the leaves marked False are the same for every run and are passed WITHOUT the batch
@@ -442,7 +442,7 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
     carry = jax.vmap(lambda p, c: initial_carry(p, _with_flag(c, flag), opts),
                      in_axes=(p_axes, c_axes), out_axes=_CARRY_AXES)(params_b, consts_b)
     carry, samples = _time_loop(params_b, consts, carry, opts, stacked=True)
-    last = tuple(samples[-1, c] for c in range(len(TRACE_CHANNELS)))
+    last = tuple(samples[-1])  # the channels at t_end, each (B,)
     metrics = jax.vmap(lambda cr, ls, p, c: _finalise(cr, ls, p, _with_flag(c, flag), opts),
                        in_axes=(_CARRY_AXES, 0, p_axes, c_axes))(carry, last, params_b, consts_b)
     # one (B, channels, samples) array: 27 outputs would be 27 more kernels to compile

@@ -15,8 +15,8 @@ benchmarks/throughput.py on the 2-core AVX-512 machine of this project (4096 run
   ~20 000 instructions: larger than the instruction cache, and 2.5-6 s of LLVM on one thread.
   With 2 vectors at a time and no extra unrolling (measured 2026-12-13, 2 devices, 512 runs,
   120 s, 3 A/B rounds in one fast phase of the VM): float64 12.98-16.48 M sim-steps/s against
-  13.82-14.65 without them, float32 33.2-36.4 against 30.3-31.0, and the compile 0-15 % less
-  CPU. One vector at a time (`-force-vector-interleave=1`) was slower (12.7-14.9 / 29.8-31.3).
+  13.82-14.65 without them, float32 33.2-36.4 against 30.3-31.0; compile CPU 5.2-6.3 s against
+  5.7-6.5 s (per round -20 %, +2 %, +2 %: within the VM's noise). One vector at a time (`-force-vector-interleave=1`) was slower (12.7-14.9 / 29.8-31.3).
   These options apply to every XLA:CPU compile of the process (they only change how loops are
   vectorised and unrolled, never results); MMAUV_XLA_DEFAULTS=0 leaves XLA_FLAGS alone.
 

@@ -23,5 +23,7 @@ def test_an_option_the_user_set_is_left_as_given():
     got = with_defaults("--xla_backend_extra_options=-force-vector-interleave=4")
     assert "-force-vector-interleave=4" in got and "-force-vector-interleave=2" not in got
     assert "-unroll-threshold=0" in got and "xla_cpu_small_while_loop_byte_threshold" in got
-    full = with_defaults(ALL)
-    assert full == ALL
+
+
+def test_flags_that_have_every_option_are_unchanged():
+    assert with_defaults(ALL) == ALL
