@@ -179,7 +179,7 @@ def _skew_tuple(v):
     return ((0.0, -v[2], v[1]), (v[2], 0.0, -v[0]), (-v[1], v[0], 0.0))
 
 
-def vehicle_block_inverse(m_v, r_bg, added1, added2, inertia):
+def vehicle_block_inverse(m_v, r_bg, added1, added2, inertia, stage: Stage = direct):
     """K^-1 of the constant 6x6 K = [[A, -m_v S], [m_v S, J]] (module docstring), nested tuples.
 
     A = m_v I + diag(added1) and J = diag(inertia + added2) are diagonal, so the block inverse
@@ -188,31 +188,37 @@ def vehicle_block_inverse(m_v, r_bg, added1, added2, inertia):
     Written out on scalars: a few fused kernels, where `jnp.linalg.inv` of a batch of (6, 6)
     matrices compiled an LU loop and its triangular solves (compile time), and indexing its
     (B, 6, 6) result in the time loop read strided memory (run time).
+    `stage` (kinematics.make_stage) evaluates each product once: every entry of K^-1 and of the
+    rail compliance is a chain through S A^-1 S, Sc^-1 and the off-diagonal blocks, which XLA
+    otherwise copies into the fusion of each of the 63 entries.
     """
     a_inv = tuple(1.0 / (m_v + a) for a in added1)
     s = _skew_tuple(r_bg)
     a_inv_s = tuple(tuple(a_inv[i] * s[i][j] for j in range(3)) for i in range(3))  # A^-1 S
     s_a_inv = tuple(tuple(s[i][j] * a_inv[j] for j in range(3)) for i in range(3))  # S A^-1
-    sas = _mat_mul(s, a_inv_s)
+    sas = stage(lambda: _mat_mul(s, a_inv_s))
     sc = tuple(tuple((inertia[i] + added2[i] if i == j else 0.0) + m_v * m_v * sas[i][j]
                      for j in range(3)) for i in range(3))
-    q22 = _mat3_inv(sc)
-    q12 = tuple(tuple(m_v * x for x in row) for row in _mat_mul(a_inv_s, q22))
-    q21 = tuple(tuple(-m_v * x for x in row) for row in _mat_mul(q22, s_a_inv))
-    corr = _mat_mul(q12, s_a_inv)  # m_v A^-1 S Sc^-1 S A^-1
+    q22 = stage(lambda: _mat3_inv(sc))
+    q12, q21 = stage(lambda: (
+        tuple(tuple(m_v * x for x in row) for row in _mat_mul(a_inv_s, q22)),
+        tuple(tuple(-m_v * x for x in row) for row in _mat_mul(q22, s_a_inv))))
+    corr = stage(lambda: _mat_mul(q12, s_a_inv))  # m_v A^-1 S Sc^-1 S A^-1
     q11 = tuple(tuple((a_inv[i] if i == j else 0.0) - m_v * corr[i][j] for j in range(3))
                 for i in range(3))
     return q11, q12, q21, q22
 
 
-def plant_constants(params, damping_vehicle_rows_only: bool = False) -> Plant:
-    """Derived plant constants of one run (call inside jit, outside the scan)."""
+def plant_constants(params, damping_vehicle_rows_only: bool = False,
+                    stage: Stage = direct) -> Plant:
+    """Derived plant constants of one run (call inside jit, outside the scan); `stage` is
+    passed to `vehicle_block_inverse`."""
     vp, ep = params.vehicle, params.environment
     inertia = box_inertia(vp.m_v, vp.length, vp.width, vp.height)
     added1 = (vp.X_udot, vp.Y_vdot, vp.Z_wdot)
     added2 = (vp.K_pdot, vp.M_qdot, vp.N_rdot)
     r_bg = _split(vp.r_bg)
-    q11, q12, q21, q22 = vehicle_block_inverse(vp.m_v, r_bg, added1, added2, inertia)
+    q11, q12, q21, q22 = vehicle_block_inverse(vp.m_v, r_bg, added1, added2, inertia, stage)
     kinv = tuple(a + b for a, b in zip(q11, q12)) + tuple(a + b for a, b in zip(q21, q22))
     # B(r) = I/m_p + [I, -S(r)] K^-1 [I; S(r)] with S(r) = r_x E, E = S(e_x)
     e = _skew_tuple((1.0, 0.0, 0.0))

@@ -90,9 +90,10 @@ class Carry(NamedTuple):
     t_diverged: object
 
 
-def prepare(params: Params, opts: Options) -> Consts:
-    """Per-run constants (plant factorisation, gains): once per parameter set, outside the scan."""
-    c = dyn.plant_constants(params, opts.damping_rows == "vehicle")
+def prepare(params: Params, opts: Options, stage: Stage = direct) -> Consts:
+    """Per-run constants (plant factorisation, gains): once per parameter set, outside the scan.
+    `stage` is passed to `dyn.plant_constants` (`simulate_batch` uses it)."""
+    c = dyn.plant_constants(params, opts.damping_rows == "vehicle", stage)
     return Consts(c, ctl.gains(params, c, opts))
 
 
@@ -376,8 +377,14 @@ def _with_flag(consts: Consts, flag) -> Consts:
 _CARRY_AXES = Carry(None, 0, 0, 0, 0, 0)
 
 
-def _prepare_single(params: Params, opts: Options) -> Consts:
-    return _with_flag(prepare(params, opts), None)
+def _prepare_staged(index_and_params, opts: Options) -> Consts:
+    """prepare of one run with its shared intermediates staged (`make_stage(index >= 0)`: the
+    index is the run's position in `simulate_batch`'s loop over runs, so never negative); the
+    Python flag of Plant is None (see simulate_batch). In that loop's scalar code XLA otherwise
+    copied the block inverse's chain into each of the 63 entries of K^-1 and the compliance
+    (the module's HLO ops after fusion 3,116 -> 9,341, its HLO passes +0.4 s; staged: 3,070)."""
+    index, params = index_and_params
+    return _with_flag(prepare(params, opts, make_stage(index >= 0)), None)
 
 
 def _dependent_outputs(fn, example, varying):
@@ -394,10 +401,51 @@ def _dependent_outputs(fn, example, varying):
         not isinstance(v, jax_core.Literal) and dep.get(v, False) for v in closed.jaxpr.outvars]
 
 
+def _consts_by_run(closed, c_dep, leaves, varying) -> list:
+    """The leaves of the batch's Consts: `closed` (the jaxpr of `_prepare_staged`, flat inputs
+    (index, *params leaves)) evaluated in a loop over the runs. The constants that depend on a
+    varying leaf (c_dep) are stacked per run, (B,); the others come out of the loop once, as
+    scalars (its carry: equal in every run, the value of the last).
+
+    Why a loop over runs of scalar code, not a vmap: vmapped, each of the ~140 constants was its
+    own (B,)-wide kernel outside the time loop, a separate LLVM module (~100 modules of ~20 ms,
+    serial emission before them, and the time loop's module queued behind some of them); the
+    loop is ONE kernel. The shared leaves enter the loop through a select on the run index, so
+    that XLA does not hoist the shared constants out of it (loop-invariant code motion), back
+    into one kernel each. Results equal the vmap's to rounding: XLA rounds a few constants of
+    the scalar code differently (1 ulp, e.g. I_yy, theta_max_mma; tests/test_batch_lanes.py).
+    Compile of the batched simulate (12 interleaved A/B pairs over four
+    block shapes and dtypes): XLA's CPU time 12-36 % less in 11 of the 12 pairs (3 % more in
+    one), trace + lowering + XLA wall time shorter in 10 of them; LLVM modules 112 -> 29.
+    """
+    n_runs = next(x.shape[0] for x, v in zip(leaves, varying) if v)
+    prep_flat = jax_core.jaxpr_as_fun(closed)
+    outvars = closed.jaxpr.outvars
+    literal = [isinstance(v, jax_core.Literal) for v in outvars]
+    shared_avals = [a for a, d, lit in zip(closed.out_avals, c_dep, literal) if not (d or lit)]
+
+    def one_run(shared, xs):
+        i, rows = xs
+        it = iter(rows)
+        args = [next(it) if v else jnp.where(i >= 0, x, jnp.zeros_like(x))
+                for x, v in zip(leaves, varying)]
+        outs = prep_flat(i, *args)
+        return ([o for o, d, lit in zip(outs, c_dep, literal) if not (d or lit)],
+                [o for o, d in zip(outs, c_dep) if d])
+
+    init = [jnp.zeros(a.shape, a.dtype) for a in shared_avals]
+    shared, per_run = jax.lax.scan(
+        one_run, init, (jnp.arange(n_runs, dtype=jnp.int32), [x for x, v in zip(leaves, varying) if v]))
+    shared, per_run = iter(shared), iter(per_run)
+    return [v.val if lit else next(per_run) if d else next(shared)
+            for v, d, lit in zip(outvars, c_dep, literal)]
+
+
 def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None):
     """`jax.vmap(simulate)` over the leading axis of params_b (the trace stacked, see below),
-    computed without batching the time loop: the per-run set-up (`prepare`, `initial_carry`) and
-    the metrics are vmapped, and the step runs on (B,) arrays as they are (`_time_loop`).
+    computed without batching the time loop: the per-run constants (`prepare`) are computed in
+    a loop over the runs (`_consts_by_run`), `initial_carry` and the metrics are vmapped, and
+    the step runs on (B,) arrays as they are (`_time_loop`).
 
     `varying` (static; one bool per leaf of Params, in `jax.tree_util` leaf order, or None for
     all): the leaves marked False are the same for every run and are passed WITHOUT the batch
@@ -426,18 +474,16 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
                          "True")
     p_axes = jax.tree_util.tree_unflatten(treedef, [0 if v else None for v in varying])
     # prepare's one Python flag (Plant.damping_vehicle_rows_only) is no array: it crosses the
-    # vmaps as None (no leaves) and is put back where the step branches on it at trace time
+    # loop over runs and the vmaps as None (no leaves) and is put back where the step branches
+    # on it at trace time
     flag = opts.damping_rows == "vehicle"
     example = jax.tree_util.tree_unflatten(treedef, [
         jax.ShapeDtypeStruct(x.shape[1:] if v else x.shape, x.dtype) for x, v in zip(leaves, varying)])
-    prep = functools.partial(_prepare_single, opts=opts)
-    closed, c_tree, c_dep = _dependent_outputs(prep, example, varying)
+    index = jax.ShapeDtypeStruct((), jnp.int32)
+    prep = functools.partial(_prepare_staged, opts=opts)
+    closed, c_tree, c_dep = _dependent_outputs(prep, (index, example), (False,) + varying)
     c_axes = jax.tree_util.tree_unflatten(c_tree, [0 if d else None for d in c_dep])
-    # the vmap evaluates the jaxpr the dependency pass traced (prepare is traced once)
-    prep_flat = jax_core.jaxpr_as_fun(closed)
-    consts_b = jax.vmap(
-        lambda p: jax.tree_util.tree_unflatten(c_tree, prep_flat(*jax.tree_util.tree_leaves(p))),
-        in_axes=(p_axes,), out_axes=c_axes)(params_b)
+    consts_b = jax.tree_util.tree_unflatten(c_tree, _consts_by_run(closed, c_dep, leaves, varying))
     consts = _with_flag(consts_b, flag)
     carry = jax.vmap(lambda p, c: initial_carry(p, _with_flag(c, flag), opts),
                      in_axes=(p_axes, c_axes), out_axes=_CARRY_AXES)(params_b, consts_b)

@@ -39,7 +39,8 @@ Not set, on purpose (measured, then rejected):
   3.4 s but ran 8x slower. What did cut the compile was the program's structure (one copy of the
   step, no loop around it: `rollout.simulate`, `batch.BatchedSimulate`; the step traced once:
   `rollout.simulate_batch`, `kinematics.make_stage`; no copy of the carry after a cond and the
-  samples written as one block: `rollout._time_loop`).
+  samples written as one block: `rollout._time_loop`; the per-run constants computed in one loop
+  over the runs instead of ~140 vmapped kernels: `rollout._consts_by_run`).
 * More compile-time options (measured 2026-12-13, a later session; compile CPU-seconds, which vary
   less than wall time on this VM: 8.4-9.8 s for 512 runs on 2 devices): the backend options
   `xla_cpu_use_multi_output_fusion` (fusions in the step loop 204 -> 144, multiplies 732 -> 555,
@@ -55,7 +56,8 @@ Not set, on purpose (measured, then rejected):
   Where the time goes (perf, 512 runs, 2 devices): HLO passes and kernel emission ~1.4 s, then
   ~4.5-5.5 s of LLVM on the ONE function of the time loops (the step's ~200 fusions, ~1 800
   elementwise ops after fusion for ~1 240 distinct ones: XLA copies cheap producers into each
-  consumer), while the other core compiles the ~100 small kernels outside the loop.
+  consumer), while the other core compiles the ~100 small kernels outside the loop (since
+  `rollout._consts_by_run`, ~30 and the loop over the runs' constants).
 """
 from __future__ import annotations
 

@@ -4,6 +4,7 @@ The blocks are calls of ONE compiled function (no loop around `simulate` inside 
 `lax.map` over blocks doubled XLA's compile time), and the result must not depend on the
 blocking: every run equals the same run in one big call.
 """
+import re
 import sys
 from pathlib import Path
 
@@ -56,10 +57,28 @@ def test_blocks_are_padded_calls_of_one_compiled_function(batch):
     assert np.ptp(np.asarray(metrics["max_abs_theta_deg"])) > 0.1
 
 
-def test_compiled_block_has_only_the_two_time_loops(batch):
-    """Outer loop over samples, inner loop over steps: nothing wraps simulate."""
-    text = BatchedSimulate(OPTS, 1, chunk=4).compile(batch).as_text()
-    assert hlo_ops.module_counts(text)["while"] == 2
+def _loops_and_entry_fusions(text):
+    """(per while loop of the module, how many loops its body holds; fusion kernels of the
+    entry computation, i.e. outside every loop)."""
+    comps = hlo_ops.computations(text)
+    bodies = {m.group(1) for lines in comps.values() for line in lines
+              for m in [re.search(r" while\(.*body=%?([\w.\-]+)", line)] if m}
+    entry = re.search(r"^ENTRY %?([\w.\-]+) ", text, re.M).group(1)
+    fusions = sum(" fusion(" in line for line in comps[entry])
+    return sorted(hlo_ops.counts(comps, b)["while"] for b in bodies), fusions
+
+
+@pytest.mark.parametrize("varying", [None, "sweep"])
+def test_compiled_block_loops_and_kernels_outside_them(batch, varying):
+    """Outer loop over samples holding the inner loop over steps, and one loop over the runs for
+    their constants: nothing wraps simulate. Outside the loops only a few dozen kernels: each
+    one outside a loop is its own LLVM module, and the ~150 of the vmapped per-run constants
+    were a fifth of the batched compile (rollout._consts_by_run)."""
+    flags = varying_flags(varying_leaves(batch)) if varying else None
+    text = BatchedSimulate(OPTS, 1, chunk=4, varying=flags).compile(batch).as_text()
+    loops, fusions = _loops_and_entry_fusions(text)
+    assert loops == [0, 0, 1], loops  # step loop, loop over runs; sample loop (holds the step loop)
+    assert fusions <= 60, f"{fusions} kernels outside the loops (39 in jax 0.10.2, 154 vmapped)"
 
 
 def test_block_arithmetic():

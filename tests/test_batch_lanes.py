@@ -38,10 +38,13 @@ def test_each_lane_of_a_batch_equals_its_single_run():
                 f"run {i} (stuck {angles[i]:g} deg): batched {k} = {float(batch[k][i])}, alone {float(m[k])}")
 
 
-def test_simulate_batch_equals_vmap_of_simulate_bit_for_bit():
+def test_simulate_batch_equals_vmap_of_simulate():
     # rollout.simulate_batch runs the time loop on (B,) arrays instead of batching a traced
     # scan; every leaf varies per run (the 3-vectors too), both damping variants (the flag that
-    # crosses the vmaps as None), Euler and RK4
+    # crosses the vmaps as None), Euler and RK4. Equal to rounding, not bit for bit: its per-run
+    # constants are scalar code in one loop over the runs (rollout._consts_by_run), where XLA
+    # rounds a few of them differently from the vmapped (B,) kernels (1 ulp: I_yy, theta_max_mma,
+    # entries of K^-1; the trajectories then differ by <= 1.5e-14 here)
     import functools
 
     from mmauv_jax.rollout import simulate, simulate_batch, trace_dict
@@ -64,5 +67,5 @@ def test_simulate_batch_equals_vmap_of_simulate_bit_for_bit():
         assert jax.tree_util.tree_structure(got) == jax.tree_util.tree_structure(ref)
         for (path, r), g in zip(jax.tree_util.tree_leaves_with_path(ref), jax.tree_util.tree_leaves(got)):
             assert g.shape == r.shape and g.dtype == r.dtype, (changes, jax.tree_util.keystr(path))
-            np.testing.assert_array_equal(np.asarray(g), np.asarray(r),
-                                          err_msg=f"{changes} {jax.tree_util.keystr(path)}")
+            np.testing.assert_allclose(np.asarray(g), np.asarray(r), rtol=1e-12, atol=1e-12,
+                                       err_msg=f"{changes} {jax.tree_util.keystr(path)}")

@@ -80,4 +80,5 @@ def test_module_transcendentals_only_in_the_per_run_constants(compiled_text):
         assert counts[op] <= bound, f"module has {counts[op]} {op} ops (bound {bound}): {found}"
     assert counts["floor"] == SIN_COS_PER_STEP, (
         f"{counts['floor']} sin/cos evaluations in the module: a second copy of the step?")
-    assert counts["while"] == 2, f"{counts['while']} loops: expected the sample and step scans"
+    assert counts["while"] == 3, (f"{counts['while']} loops: expected the sample and step scans "
+                                  "and the loop over runs of the per-run constants")
