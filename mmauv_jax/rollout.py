@@ -416,7 +416,8 @@ def _consts_by_run(closed, c_dep, leaves, varying) -> list:
     the scalar code differently (1 ulp, e.g. I_yy, theta_max_mma; tests/test_batch_lanes.py).
     Compile of the batched simulate (12 interleaved A/B pairs over four
     block shapes and dtypes): XLA's CPU time 12-36 % less in 11 of the 12 pairs (3 % more in
-    one), trace + lowering + XLA wall time shorter in 10 of them; LLVM modules 112 -> 29.
+    one), trace + lowering + XLA wall time shorter in 10 of them; LLVM modules 115 -> 33 (1
+    device, all leaves varying), 112 -> 29 (2 devices, a sweep's layout).
     """
     n_runs = next(x.shape[0] for x, v in zip(leaves, varying) if v)
     prep_flat = jax_core.jaxpr_as_fun(closed)
@@ -427,6 +428,7 @@ def _consts_by_run(closed, c_dep, leaves, varying) -> list:
     def one_run(shared, xs):
         i, rows = xs
         it = iter(rows)
+        # always x; tests/test_batch_blocks.py guards that XLA does not see through it
         args = [next(it) if v else jnp.where(i >= 0, x, jnp.zeros_like(x))
                 for x, v in zip(leaves, varying)]
         outs = prep_flat(i, *args)
