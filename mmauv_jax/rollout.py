@@ -1,7 +1,7 @@
 """One run: the sampled-data step, Euler/RK4 plant integration, lax.scan, online metrics.
 
 `simulate(params, opts)` is a pure function of ONE parameter set; `simulate_batch(params_b,
-opts)` is the same for a batch (equal to `jax.vmap(simulate)`, used by `batch.py`). The horizon
+opts)` is the same for a batch (equal to `jax.vmap(simulate)` to rounding, used by `batch.py`). The horizon
 is a nested loop: the outer scan runs n_samples + 1 blocks, each an inner loop over the steps to
 the next decimated sample (every `opts.output_every_s`) that keeps the observation of its first
 step (t = 0 ... t_end; the last block only observes t_end); memory does not grow with the number
