@@ -382,7 +382,8 @@ def _prepare_staged(index_and_params, opts: Options) -> Consts:
     index is the run's position in `simulate_batch`'s loop over runs, so never negative); the
     Python flag of Plant is None (see simulate_batch). In that loop's scalar code XLA otherwise
     copied the block inverse's chain into each of the 63 entries of K^-1 and the compliance
-    (the module's HLO ops after fusion 3,116 -> 9,341, its HLO passes +0.4 s; staged: 3,070)."""
+    (the module's HLO ops after fusion 3,116 -> 9,341 and its HLO passes 0.82 -> 1.18 s in one
+    2-device compile; staged: 3,070 ops)."""
     index, params = index_and_params
     return _with_flag(prepare(params, opts, make_stage(index >= 0)), None)
 
@@ -419,11 +420,11 @@ def _consts_by_run(closed, c_dep, leaves, varying) -> list:
     one), trace + lowering + XLA wall time shorter in 10 of them; LLVM modules 115 -> 33 (1
     device, all leaves varying), 112 -> 29 (2 devices, a sweep's layout).
     """
-    n_runs = next(x.shape[0] for x, v in zip(leaves, varying) if v)
     prep_flat = jax_core.jaxpr_as_fun(closed)
     outvars = closed.jaxpr.outvars
-    literal = [isinstance(v, jax_core.Literal) for v in outvars]
-    shared_avals = [a for a, d, lit in zip(closed.out_avals, c_dep, literal) if not (d or lit)]
+    # literal outputs are known at trace time (c_dep is False for them); the others are shared
+    shared_out = [not d and not isinstance(v, jax_core.Literal) for v, d in zip(outvars, c_dep)]
+    rows_b = [x for x, v in zip(leaves, varying) if v]
 
     def one_run(shared, xs):
         i, rows = xs
@@ -432,15 +433,15 @@ def _consts_by_run(closed, c_dep, leaves, varying) -> list:
         args = [next(it) if v else jnp.where(i >= 0, x, jnp.zeros_like(x))
                 for x, v in zip(leaves, varying)]
         outs = prep_flat(i, *args)
-        return ([o for o, d, lit in zip(outs, c_dep, literal) if not (d or lit)],
+        return ([o for o, sh in zip(outs, shared_out) if sh],
                 [o for o, d in zip(outs, c_dep) if d])
 
-    init = [jnp.zeros(a.shape, a.dtype) for a in shared_avals]
+    init = [jnp.zeros(a.shape, a.dtype) for a, sh in zip(closed.out_avals, shared_out) if sh]
     shared, per_run = jax.lax.scan(
-        one_run, init, (jnp.arange(n_runs, dtype=jnp.int32), [x for x, v in zip(leaves, varying) if v]))
+        one_run, init, (jnp.arange(rows_b[0].shape[0], dtype=jnp.int32), rows_b))
     shared, per_run = iter(shared), iter(per_run)
-    return [v.val if lit else next(per_run) if d else next(shared)
-            for v, d, lit in zip(outvars, c_dep, literal)]
+    return [next(per_run) if d else next(shared) if sh else v.val
+            for v, d, sh in zip(outvars, c_dep, shared_out)]
 
 
 def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None):

@@ -16,7 +16,8 @@ benchmarks/throughput.py on the 2-core AVX-512 machine of this project (4096 run
   With 2 vectors at a time and no extra unrolling (measured 2026-12-13, 2 devices, 512 runs,
   120 s, 3 A/B rounds in one fast phase of the VM): float64 12.98-16.48 M sim-steps/s against
   13.82-14.65 without them, float32 33.2-36.4 against 30.3-31.0; compile CPU 5.2-6.3 s against
-  5.7-6.5 s (per round -20 %, +2 %, +2 %: within the VM's noise). One vector at a time (`-force-vector-interleave=1`) was slower (12.7-14.9 / 29.8-31.3).
+  5.7-6.5 s (per round -20 %, +2 %, +2 %: within the VM's noise). One vector at a time
+  (`-force-vector-interleave=1`) was slower (12.7-14.9 / 29.8-31.3).
   These options apply to every XLA:CPU compile of the process (they only change how loops are
   vectorised and unrolled, never results); MMAUV_XLA_DEFAULTS=0 leaves XLA_FLAGS alone.
 
@@ -57,7 +58,7 @@ Not set, on purpose (measured, then rejected):
   ~4.5-5.5 s of LLVM on the ONE function of the time loops (the step's ~200 fusions, ~1 800
   elementwise ops after fusion for ~1 240 distinct ones: XLA copies cheap producers into each
   consumer), while the other core compiles the ~100 small kernels outside the loop (since
-  `rollout._consts_by_run`, ~30 and the loop over the runs' constants).
+  `rollout._consts_by_run`: 29-33 LLVM modules in all, the loop over the runs' constants one).
 """
 from __future__ import annotations
 

@@ -72,8 +72,9 @@ def _loops_and_entry_fusions(text):
 def test_compiled_block_loops_and_kernels_outside_them(batch, varying):
     """Outer loop over samples holding the inner loop over steps, and one loop over the runs for
     their constants: nothing wraps simulate. Outside the loops only a few dozen kernels: each
-    one outside a loop is its own LLVM module, and the ~150 of the vmapped per-run constants
-    were a fifth of the batched compile (rollout._consts_by_run)."""
+    one outside a loop is its own LLVM module, and moving the vmapped per-run constants into one
+    loop cut XLA's compile CPU by 12-36 % (rollout._consts_by_run). Without the select on the
+    run index in that loop XLA hoists the shared constants out again (101 kernels here)."""
     flags = varying_flags(varying_leaves(batch)) if varying else None
     text = BatchedSimulate(OPTS, 1, chunk=4, varying=flags).compile(batch).as_text()
     loops, fusions = _loops_and_entry_fusions(text)

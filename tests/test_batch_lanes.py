@@ -67,5 +67,5 @@ def test_simulate_batch_equals_vmap_of_simulate():
         assert jax.tree_util.tree_structure(got) == jax.tree_util.tree_structure(ref)
         for (path, r), g in zip(jax.tree_util.tree_leaves_with_path(ref), jax.tree_util.tree_leaves(got)):
             assert g.shape == r.shape and g.dtype == r.dtype, (changes, jax.tree_util.keystr(path))
-            np.testing.assert_allclose(np.asarray(g), np.asarray(r), rtol=1e-12, atol=1e-12,
+            np.testing.assert_allclose(np.asarray(g), np.asarray(r), rtol=1e-13, atol=1e-13,
                                        err_msg=f"{changes} {jax.tree_util.keystr(path)}")
