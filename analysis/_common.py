@@ -1,4 +1,4 @@
-"""Shared helpers of the study analyses (loaded by path by mmauv_jax.report)."""
+"""Shared helpers of the study analyses (loaded by path by mmauv_jax.studies.report)."""
 import matplotlib
 
 matplotlib.use("Agg")

@@ -7,7 +7,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mmauv_jax.failsafe import _table, speed_limit, stuck_angle_limit
+from mmauv_jax.studies.failsafe import _table, speed_limit, stuck_angle_limit
 
 
 def analyse(ctx):

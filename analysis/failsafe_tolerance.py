@@ -1,7 +1,7 @@
 """Fig 5.14: tolerated stuck angles at u_ref = 1 m/s (ungoverned vs governed) and eq 5.12."""
 import math
 
-from mmauv_jax.failsafe import _table, stuck_angle_limit
+from mmauv_jax.studies.failsafe import _table, stuck_angle_limit
 
 
 def ok_mask(s, tol=2.0):

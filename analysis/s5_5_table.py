@@ -1,6 +1,6 @@
-"""s5.5 analytic numbers: mmauv_jax.failsafe.thesis_values on the configuration."""
+"""s5.5 analytic numbers: mmauv_jax.studies.failsafe.thesis_values on the configuration."""
 from mmauv_jax import load_config
-from mmauv_jax.failsafe import thesis_values
+from mmauv_jax.studies.failsafe import thesis_values
 
 
 def analyse(ctx):
@@ -13,4 +13,4 @@ def analyse(ctx):
     return dict(tables=[("Printed vs computed (this vehicle: r_bdp,x = -l/2; and with |r_bdp,x| = r_max = 1 m)",
                          ["eq", "quantity", "printed", "computed", "computed (unit arm)", "reproduced", "note"], tab)],
                 sentences=[f"Reproduced within 1 %: eq {', '.join(rep) or 'none'}; not reproduced: eq {', '.join(nrep) or 'none'}.",
-                           "All values are computed by mmauv_jax.failsafe (eq 5.6, 5.11, 5.16), none typed in."])
+                           "All values are computed by mmauv_jax.studies.failsafe (eq 5.6, 5.11, 5.16), none typed in."])

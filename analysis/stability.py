@@ -5,7 +5,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mmauv_jax.stability import stability_map
+from mmauv_jax.studies.stability import stability_map
 
 
 def analyse(ctx):

@@ -2,9 +2,9 @@
 
 One run at a time, one step at a time, like the thesis's MATLAB loop: NumPy arrays for vectors
 and the 6x6 vehicle block, Python control flow for the options. It ports the same equations as
-the jitted step (`mmauv_jax.rollout.step`), so that "steps per second" measure the same work:
+the jitted step (`mmauv_jax.sim.rollout.step`), so that "steps per second" measure the same work:
 
-* plant (`mmauv_jax.dynamics`): momenta P = M(r) nu (eq 2.28), nu = M^-1 P by the constant 6x6
+* plant (`mmauv_jax.model.dynamics`): momenta P = M(r) nu (eq 2.28), nu = M^-1 P by the constant 6x6
   block (eq 2.34, DESIGN.md), Coriolis eq 2.42, restoring forces in component form, damping
   D = M(r) D* (eq 2.93-2.95), hull lift/drag eq 2.48-2.53, dive-plane force eq 2.101, thrust at
   CO, the rail constraint force (velocity-level stabilised) and inelastic end stops;
@@ -26,7 +26,7 @@ from types import SimpleNamespace
 import numpy as np
 
 # output labels only (the physics below is NumPy, independent of the package)
-from mmauv_jax.rollout import TRACE_CHANNELS as CHANNELS
+from mmauv_jax.sim.rollout import TRACE_CHANNELS as CHANNELS
 
 RAIL_RATE = 10.0
 TINY = 1e-12

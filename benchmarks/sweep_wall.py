@@ -43,7 +43,7 @@ mode = "grid"
 
 def mmauv_command():
     exe = shutil.which("mmauv") or str(Path(sys.executable).with_name("mmauv"))
-    return [exe] if Path(exe).exists() else [sys.executable, "-m", "mmauv_jax.cli"]
+    return [exe] if Path(exe).exists() else [sys.executable, "-m", "mmauv_jax.cli.main"]
 
 
 def sweep_available(cmd) -> bool:

@@ -37,10 +37,11 @@ def _child(mode: str, t_end: float, batch: int, segment: int, devices: int) -> d
     import numpy as np
 
     import mmauv_jax  # noqa: F401  (x64)
-    from mmauv_jax import tune, tune_spec
-    from mmauv_jax.config import config_from_dict
-    from mmauv_jax.rollout import simulate
-    from mmauv_jax.tune_objective import Problem
+    from mmauv_jax.config.loading import config_from_dict
+    from mmauv_jax.sim.rollout import simulate
+    from mmauv_jax.tune import optimise as tune
+    from mmauv_jax.tune import spec as tune_spec
+    from mmauv_jax.tune.objective import Problem
 
     n_u = round(batch ** 0.5)
     n_c = batch // n_u
@@ -65,7 +66,7 @@ def _child(mode: str, t_end: float, batch: int, segment: int, devices: int) -> d
     y = np.array([g.to_unbounded(g.init) for g in spec.gains])
     x = spec.init_vector()
     if mode == "simulate":
-        from mmauv_jax.batch import batched_simulate
+        from mmauv_jax.sim.batch import batched_simulate
 
         fn = batched_simulate(opts_s, devices)
         run = lambda: jax.block_until_ready(fn(b))

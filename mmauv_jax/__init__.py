@@ -18,10 +18,10 @@ import jax as _jax
 # Physics is checked in float64; float32 is an option per run (scenario.dtype).
 _jax.config.update("jax_enable_x64", True)
 
-from .config import ConfigError, Config, load_config, config_from_dict  # noqa: E402
-from .params import Options, Params, default_options, default_params, replace  # noqa: E402
-from .rollout import METRICS, TRACE_CHANNELS, simulate  # noqa: E402
-from .single import run_single, simulate_jit  # noqa: E402
+from mmauv_jax.config.loading import Config, ConfigError, config_from_dict, load_config  # noqa: E402
+from mmauv_jax.config.params import Options, Params, default_options, default_params, replace  # noqa: E402
+from mmauv_jax.sim.rollout import METRICS, TRACE_CHANNELS, simulate  # noqa: E402
+from mmauv_jax.sim.single import run_single, simulate_jit  # noqa: E402
 
 __all__ = [
     "Config", "ConfigError", "METRICS", "Options", "Params", "TRACE_CHANNELS",
@@ -33,11 +33,11 @@ __all__ = [
 def __getattr__(name):
     # Lazily exposed so that importing the package stays light.
     if name == "load_sweep":
-        from .sweep import load_sweep
+        from mmauv_jax.sweep.run import load_sweep
 
         return load_sweep
     if name == "run_sweep":
-        from .sweep import run_sweep
+        from mmauv_jax.sweep.run import run_sweep
 
         return run_sweep
     raise AttributeError(name)

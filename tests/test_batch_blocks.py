@@ -8,14 +8,13 @@ import re
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
-import jax
-
-from mmauv_jax.batch import BatchedSimulate, block_rows, stack_params, varying_flags, varying_leaves
-from mmauv_jax.params import default_options, default_params, replace
-from mmauv_jax.rollout import TRACE_CHANNELS, trace_dict
+from mmauv_jax.config.params import default_options, default_params, replace
+from mmauv_jax.sim.batch import BatchedSimulate, block_rows, stack_params, varying_flags, varying_leaves
+from mmauv_jax.sim.rollout import TRACE_CHANNELS, trace_dict
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import hlo_ops  # noqa: E402

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import mmauv_jax as mm
-from mmauv_jax.batch import batched_simulate, stack_params
+from mmauv_jax.sim.batch import batched_simulate, stack_params
 
 
 def test_xla_vectorised_atan_is_correct_in_every_lane():
@@ -47,7 +47,7 @@ def test_simulate_batch_equals_vmap_of_simulate():
     # entries of K^-1; the trajectories then differ by <= 1.5e-14 here)
     import functools
 
-    from mmauv_jax.rollout import simulate, simulate_batch, trace_dict
+    from mmauv_jax.sim.rollout import simulate, simulate_batch, trace_dict
 
     rng = np.random.default_rng(7)
     base = mm.default_params()

@@ -6,7 +6,7 @@ import sys
 
 import pandas as pd
 
-from mmauv_jax.io import read_parquet_metadata
+from mmauv_jax.output.io import read_parquet_metadata
 
 REQUIRED = ["t", "z", "z_ref", "z_d", "e_z", "theta_deg", "theta_d_deg", "u", "w", "q", "r_px",
             "delta_dp_deg", "thrust_N", "dp_drag_N"]
@@ -14,7 +14,7 @@ REQUIRED = ["t", "z", "z_ref", "z_d", "e_z", "theta_deg", "theta_d_deg", "u", "w
 
 def _mmauv():
     exe = shutil.which("mmauv")
-    return [exe] if exe else [sys.executable, "-m", "mmauv_jax.cli"]
+    return [exe] if exe else [sys.executable, "-m", "mmauv_jax.cli.main"]
 
 
 def test_simulate_writes_trace_summary_and_figure(tmp_path):

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from mmauv_jax import ConfigError, load_config
-from mmauv_jax.cli import main
-from mmauv_jax.config import parse_override
+from mmauv_jax.cli.main import main
+from mmauv_jax.config.loading import parse_override
 
 
 def test_defaults_are_table_4():

@@ -12,8 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mmauv_jax import dynamics as dyn
-from mmauv_jax.params import default_params
+from mmauv_jax.config.params import default_params
+from mmauv_jax.model import dynamics as dyn
 
 PROBES = json.loads((Path(__file__).parent / "rhs_probes.json").read_text())["probes"]
 

@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from mmauv_jax import failsafe, load_config, run_single
+from mmauv_jax import load_config, run_single
 from mmauv_jax.control import allocation, governor
+from mmauv_jax.studies import failsafe
 
 SHORT = ["scenario.t_end=160", "scenario.t_dive=10", "scenario.t_rise=100", "scenario.output_every_s=2"]
 
@@ -74,7 +75,7 @@ def test_governor_slows_down_only_after_the_failure():
 
 
 def test_stability_map_finds_the_speed_boundary():
-    from mmauv_jax.stability import stability_map
+    from mmauv_jax.studies.stability import stability_map
 
     df = stability_map(load_config(None), [0.5, 2.0], ("combined",), settle_s=150.0)
     slow, fast = df.iloc[0], df.iloc[1]

@@ -3,7 +3,7 @@ import os
 
 import jax
 
-from mmauv_jax.host_devices import ENV, request_cpu_devices, wanted_cpu_devices
+from mmauv_jax.xla.host_devices import ENV, request_cpu_devices, wanted_cpu_devices
 
 
 def test_wanted_count_from_argument_env_or_cores(monkeypatch):

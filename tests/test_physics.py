@@ -6,9 +6,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mmauv_jax import dynamics as dyn
 from mmauv_jax import load_config, run_single
-from mmauv_jax.kinematics import attitude, body_to_ned
+from mmauv_jax.model import dynamics as dyn
+from mmauv_jax.model.kinematics import attitude, body_to_ned
 
 CONSERVATIVE = [  # damping and hydrodynamics off, neutrally buoyant
     "vehicle.T_surge=inf", "vehicle.T_sway=inf", "vehicle.T_heave=inf", "vehicle.T_yaw=inf",

@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from mmauv_jax import report
-from mmauv_jax.cli import main
+from mmauv_jax.cli.main import main
+from mmauv_jax.studies import report
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = report.discover(ROOT / "sweeps")

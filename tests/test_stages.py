@@ -1,11 +1,11 @@
-"""kinematics.make_stage: a fusion barrier that is the identity on values and gradients, and
+"""stages.make_stage: a fusion barrier that is the identity on values and gradients, and
 traces the function it wraps once (it is most of the step, so a second trace doubled the
 step's trace time)."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mmauv_jax.kinematics import make_stage
+from mmauv_jax.xla.stages import make_stage
 
 
 def _fn_and_calls():

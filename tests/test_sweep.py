@@ -21,10 +21,10 @@ import pandas as pd
 import pytest
 
 import mmauv_jax as mm
-from mmauv_jax import cli
-from mmauv_jax.batch import batched_simulate, varying_flags
-from mmauv_jax.config import ConfigError, config_from_dict
-from mmauv_jax.sweep import load_sweep, run_sweep
+from mmauv_jax.cli import main as cli
+from mmauv_jax.config.loading import ConfigError, config_from_dict
+from mmauv_jax.sim.batch import batched_simulate, varying_flags
+from mmauv_jax.sweep.run import load_sweep, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = {"scenario": {"t_end": 20.0, "output_every_s": 1.0}, "control": {"actuation": "dp"}}
@@ -73,9 +73,9 @@ SHARDED = textwrap.dedent("""
     from pathlib import Path
     import numpy as np
     import mmauv_jax, jax
-    from mmauv_jax.config import config_from_dict
-    from mmauv_jax.single import run_single
-    from mmauv_jax.sweep import run_sweep
+    from mmauv_jax.config.loading import config_from_dict
+    from mmauv_jax.sim.single import run_single
+    from mmauv_jax.sweep.run import run_sweep
     assert jax.local_device_count() == 4, jax.devices()
     raw = {"scenario": {"t_end": 20.0, "output_every_s": 1.0}, "control": {"actuation": "dp"},
            "sweep": {"axes": {"control.u_ref": %r}}}
@@ -183,7 +183,7 @@ def test_rerun_is_bit_identical_and_resume_after_a_full_disk(tmp_path, monkeypat
     run_sweep(CFG24, tmp_path / "again", chunk=8, devices=1, progress=False)
     assert_same_files(reference, tmp_path / "again")
 
-    import mmauv_jax.sweep as sw
+    import mmauv_jax.sweep.run as sw
 
     real = sw.write_table_atomic
     calls = {"n": 0}
@@ -211,8 +211,8 @@ def test_rerun_is_bit_identical_and_resume_after_a_full_disk(tmp_path, monkeypat
 KILLED = textwrap.dedent("""
     import os, signal, sys
     import mmauv_jax
-    from mmauv_jax.config import config_from_dict
-    from mmauv_jax.sweep import run_sweep
+    from mmauv_jax.config.loading import config_from_dict
+    from mmauv_jax.sweep.run import run_sweep
     raw = {"scenario": {"t_end": 20.0, "output_every_s": 1.0}, "control": {"actuation": "dp"},
            "sweep": {"axes": {"control.u_ref": %r}}}
     def die(chunk):
@@ -322,8 +322,8 @@ def test_cli_end_to_end_on_the_baseline_config(tmp_path, capsys, reference):
 DISTRIBUTED = textwrap.dedent("""
     import sys
     import mmauv_jax
-    from mmauv_jax.config import config_from_dict
-    from mmauv_jax.sweep import run_sweep
+    from mmauv_jax.config.loading import config_from_dict
+    from mmauv_jax.sweep.run import run_sweep
     raw = {"scenario": {"t_end": 20.0, "output_every_s": 1.0}, "control": {"actuation": "dp"},
            "sweep": {"axes": {"control.u_ref": %r}}}
     rep = run_sweep(config_from_dict(raw), sys.argv[1], chunk=8, progress=False)
@@ -373,7 +373,7 @@ def test_parquet_dictionary_only_on_ids_labels_and_times(tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from mmauv_jax.sweep import write_table_atomic
+    from mmauv_jax.sweep.run import write_table_atomic
 
     n = 50
     table = pa.table({"run_id": np.repeat(np.arange(n, dtype=np.int64), 4),

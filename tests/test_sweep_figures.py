@@ -5,8 +5,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mmauv_jax.sweep import SweepResult
-from mmauv_jax.sweep_figures import auto_spec, make_figures
+from mmauv_jax.sweep.figures import auto_spec, make_figures
+from mmauv_jax.sweep.run import SweepResult
 
 
 def fake(tmp_path: Path, axes: dict, mode="grid", variants=("dp", "combined"), traces=True):

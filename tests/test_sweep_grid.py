@@ -3,10 +3,10 @@ defaults, and every class of bad input (error names the axis, exit code 2, no co
 import numpy as np
 import pytest
 
-from mmauv_jax import cli
-from mmauv_jax.config import ConfigError, config_from_dict
-from mmauv_jax.sweep import all_chunks, chunk_sizes, process_chunks
-from mmauv_jax.sweep_grid import build_plan
+from mmauv_jax.cli import main as cli
+from mmauv_jax.config.loading import ConfigError, config_from_dict
+from mmauv_jax.sweep.grid import build_plan
+from mmauv_jax.sweep.run import all_chunks, chunk_sizes, process_chunks
 
 
 def plan_of(axes, sweep=None, output=None, **sections):

@@ -3,10 +3,10 @@
 Two regressions are guarded:
 
 * libm calls: XLA:CPU lowers float64 sine, cosine, tan and atan2 to scalar libm calls (~45 % of
-  the batched step's time in a perf profile); the step computes them with `mmauv_jax.vmath`
+  the batched step's time in a perf profile); the step computes them with `mmauv_jax.xla.vmath`
   (polynomials in plain arithmetic), so none of those ops may appear in the time-step loop.
 * duplication: XLA:CPU fuses an elementwise producer into every consumer kernel, so a sin(theta)
-  that feeds twenty outputs was evaluated twenty times (before `kinematics.make_stage`, ~100
+  that feeds twenty outputs was evaluated twenty times (before `stages.make_stage`, ~100
   transcendental ops per step instead of 15). Each `vmath.sin_cos` leaves exactly one `floor`
   (its quadrant) per evaluation, so the floor count is the number of sin/cos evaluations per
   step: phi, theta, psi (3), tan of the mass reference (1), sin/cos of theta_d in the explicit
@@ -27,8 +27,8 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from mmauv_jax.params import default_options, default_params
-from mmauv_jax.rollout import simulate_batch
+from mmauv_jax.config.params import default_options, default_params
+from mmauv_jax.sim.rollout import simulate_batch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import hlo_ops  # noqa: E402
@@ -58,7 +58,7 @@ def test_step_loop_has_no_libm_transcendentals(step_counts):
     found = hlo_ops.transcendentals(step_counts)
     assert step_counts["multiply"] > 100, "time-step loop not found in the compiled simulate"
     extra = set(found) - set(STEP_BOUND)
-    assert not extra, f"libm transcendentals in the step loop (use mmauv_jax.vmath): {found}"
+    assert not extra, f"libm transcendentals in the step loop (use mmauv_jax.xla.vmath): {found}"
     for op, bound in STEP_BOUND.items():
         assert step_counts[op] <= bound, f"step loop has {step_counts[op]} {op} ops (bound {bound})"
 

@@ -14,10 +14,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mmauv_jax import cli, tune
-from mmauv_jax.config import ConfigError, config_from_dict, load_config
-from mmauv_jax.tune_objective import get_problem
-from mmauv_jax.tune_spec import TERMS, GainSpec, parse_tune
+from mmauv_jax.cli import main as cli
+from mmauv_jax.config.loading import ConfigError, config_from_dict, load_config
+from mmauv_jax.tune import optimise as tune
+from mmauv_jax.tune.objective import get_problem
+from mmauv_jax.tune.spec import TERMS, GainSpec, parse_tune
 
 TINY = Path(__file__).parent / "tune_tiny.toml"
 
@@ -103,7 +104,7 @@ def test_bad_tune_input_names_the_key(case):
 
 def test_cli_bad_tune_input_exits_2(tmp_path, capsys):
     raw = _bad(BAD["unknown gain"][0])
-    from mmauv_jax.io import dumps_toml
+    from mmauv_jax.output.io import dumps_toml
 
     p = tmp_path / "bad.toml"
     p.write_text(dumps_toml(raw))
@@ -156,7 +157,7 @@ def test_loss_rollout_ise_equals_simulate_metric():
     opts = cfg.options()
     exact = get_problem(opts, spec.gains, spec.tie_lookahead, spec.segment_steps, 1, "reverse")
     _j, terms, _d = exact.evaluate(spec.baseline_vector(), batch, np.ones(5), np.ones(5))
-    from mmauv_jax.single import run_single
+    from mmauv_jax.sim.single import run_single
 
     for i, sc in enumerate(spec.train):
         metrics = run_single(cfg.with_values(sc))[1]

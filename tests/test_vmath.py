@@ -1,13 +1,13 @@
-"""mmauv_jax.vmath against numpy: values within a few ulp, NaN propagation, exact derivatives;
+"""mmauv_jax.xla.vmath against numpy: values within a few ulp, NaN propagation, exact derivatives;
 and the block inverse of the vehicle matrix against a dense inverse."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mmauv_jax import dynamics as dyn
-from mmauv_jax import vmath as vm
-from mmauv_jax.params import default_params
+from mmauv_jax.config.params import default_params
+from mmauv_jax.model import dynamics as dyn
+from mmauv_jax.xla import vmath as vm
 
 RNG = np.random.default_rng(7)
 

@@ -1,5 +1,5 @@
-"""mmauv_jax.xla_defaults: the XLA:CPU options added to XLA_FLAGS, and the user's kept."""
-from mmauv_jax.xla_defaults import with_defaults
+"""mmauv_jax.xla.flags: the XLA:CPU options added to XLA_FLAGS, and the user's kept."""
+from mmauv_jax.xla.flags import with_defaults
 
 ALL = ("--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1000000000000000,"
        "-force-vector-interleave=2,-unroll-threshold=0")

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .. import vmath as vm
+from mmauv_jax.xla import vmath as vm
 
 
 def mma_weight(U2, u_blend):

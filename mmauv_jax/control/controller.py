@@ -10,13 +10,14 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from .. import vmath as vm
-from ..dynamics import Controls, Measurement, Plant, dive_plane_pressure
-from ..kinematics import Stage, direct, gravity_direction_body
-from . import allocation, depth, diveplane, governor, mma, surge
-from .pitch_limit import theta_max_constants, theta_max_step
-from .reference import reference_step
-from .saturation import saturate
+from mmauv_jax.control import allocation, depth, diveplane, governor, mma, surge
+from mmauv_jax.control.pitch_limit import theta_max_constants, theta_max_step
+from mmauv_jax.control.reference import reference_step
+from mmauv_jax.control.saturation import saturate
+from mmauv_jax.model.dynamics import Controls, Measurement, Plant, dive_plane_pressure
+from mmauv_jax.model.kinematics import gravity_direction_body
+from mmauv_jax.xla import vmath as vm
+from mmauv_jax.xla.stages import Stage, direct
 
 
 class Gains(NamedTuple):
@@ -124,7 +125,7 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
                  stage: Stage = direct):
     """Controls held over [t, t + dt), next controller state, and what was computed.
 
-    `stage` (`kinematics.make_stage`) evaluates theta_max, theta_d and the actuator references
+    `stage` (`stages.make_stage`) evaluates theta_max, theta_d and the actuator references
     as three units, so that their transcendentals (asin, atan, tan, sin/cos of theta_d) are
     computed once per step, not once per consumer.
     """

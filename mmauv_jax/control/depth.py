@@ -33,7 +33,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .. import vmath as vm
+from mmauv_jax.xla import vmath as vm
 
 HALF_PI = 0.5 * jnp.pi
 _EPS = 1e-6

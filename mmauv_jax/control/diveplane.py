@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .. import vmath as vm
+from mmauv_jax.xla import vmath as vm
 
 _EPS = 1e-9
 

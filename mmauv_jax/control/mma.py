@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .. import vmath as vm
+from mmauv_jax.xla import vmath as vm
 
 
 def pole_placement(mass, omega_b, zeta):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .. import vmath as vm
+from mmauv_jax.xla import vmath as vm
 
 
 def theta_max(m_v, m_p, r_bg_z, r_ext, f_dp_max, r_dp_x, g):

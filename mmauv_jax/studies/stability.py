@@ -21,11 +21,11 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from . import dynamics as dyn
-from . import rollout
-from .config import Config
-from .control.depth import LAWS_WITH_INTEGRATOR
-from .params import Options, params_from_values
+from mmauv_jax.config.loading import Config
+from mmauv_jax.config.params import Options, params_from_values
+from mmauv_jax.control.depth import LAWS_WITH_INTEGRATOR
+from mmauv_jax.model import dynamics as dyn
+from mmauv_jax.sim import rollout
 
 PLANT_NAMES = ("P_p,x", "P_p,y", "P_p,z", "P_v,x", "P_v,y", "P_v,z", "H_x", "H_y", "H_z",
                "r_bp,x", "x_n", "y_n", "z", "phi", "theta", "psi")

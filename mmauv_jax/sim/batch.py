@@ -34,9 +34,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from .params import default_params
-from .rollout import simulate_batch, validate_options
-
+from mmauv_jax.config.params import default_params
+from mmauv_jax.sim.rollout import simulate_batch, validate_options
 
 # Params' tree and the index of scenario.z0 in its leaves: z0 always varies in a compiled batch,
 # so that the batch has a size even when no parameter varies (the state is batched from it).

@@ -55,9 +55,9 @@ from typing import Any
 
 import numpy as np
 
-from . import schema
-from .config import Config, ConfigError, check_consistency, check_value
-from .params import resolve_derived
+from mmauv_jax.config import schema
+from mmauv_jax.config.loading import Config, ConfigError, check_consistency, check_value
+from mmauv_jax.config.params import resolve_derived
 
 TRANSFORMS = ("log", "sigmoid")
 TERMS = ("ise", "overshoot", "dp_drag", "mma_work", "saturation")

@@ -9,7 +9,7 @@ of steps, and the step is traced and compiled once. Metrics are accumulated in t
 every step, with e_z = z_d - z and z_d the reference-model output.
 
 Speed (DESIGN.md "Numerics and speed", benchmarks/throughput.py): the step is cut into
-`kinematics.make_stage` units so that XLA:CPU evaluates each shared value (trig, flow, theta_d,
+`stages.make_stage` units so that XLA:CPU evaluates each shared value (trig, flow, theta_d,
 momentum rates) once; per-run constants are computed once in `prepare`; and importing this
 module sets the XLA:CPU options of `xla_defaults` (one kernel per while loop, and how LLVM
 vectorises it).
@@ -24,18 +24,18 @@ import functools
 import operator
 from typing import NamedTuple
 
-from .xla_defaults import set_xla_defaults
+from mmauv_jax.xla.flags import set_xla_defaults
 
 set_xla_defaults()  # before jax starts its backend (see xla_defaults.py)
 
 import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
 import jax.extend.core as jax_core  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
 
-from . import dynamics as dyn  # noqa: E402
-from .control import controller as ctl  # noqa: E402
-from .kinematics import Stage, direct, make_stage  # noqa: E402
-from .params import Options, Params  # noqa: E402
+from mmauv_jax.config.params import Options, Params  # noqa: E402
+from mmauv_jax.control import controller as ctl  # noqa: E402
+from mmauv_jax.model import dynamics as dyn  # noqa: E402
+from mmauv_jax.xla.stages import Stage, direct, make_stage  # noqa: E402
 
 RAD2DEG = 180.0 / jnp.pi
 
@@ -105,7 +105,7 @@ def initial_carry(params: Params, consts: Consts, opts: Options) -> Carry:
     # Every part but the step index is batched like z0 under vmap (batched_zero): the scan
     # batching rule then batches the step once; a carry that starts unbatched and becomes
     # batched makes it iterate to a fixpoint, re-batching the whole step (nested: 4 times).
-    # k stays unbatched: it is the predicate of the stages (kinematics.make_stage).
+    # k stays unbatched: it is the predicate of the stages (stages.make_stage).
     zero = dyn.batched_zero(z0, dtype)
     acc = Acc(*(zero,) * 13, zero - 1.0, zero - 1.0)
     return Carry(jnp.zeros((), jnp.int32), x, cs, acc, dyn.batched_zero(z0, bool), zero + jnp.nan)
@@ -182,7 +182,7 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     """Advance one dt; returns (carry, Observation at the pre-step time; `sample` of it gives
     the trace channels).
 
-    The step is cut into `stage`s (`kinematics.make_stage`), with the step index as the
+    The step is cut into `stage`s (`stages.make_stage`), with the step index as the
     (unbatched, always true) predicate: measurement, controller parts, right-hand side, state
     update. Each is computed once and read by its consumers; without the cuts XLA:CPU
     recomputed shared values (the trig above all) in every fused consumer, several times over.
@@ -464,7 +464,7 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
     Why the time loop is not vmapped: vmap of the scan traces the step, then re-traces the
     traced step once per cond around it to batch it (jax's cond batching rule batches each
     branch twice); tracing the step directly on (B,) arrays does it once: 2 devices, 512 runs,
-    trace 1.48 -> 0.82 s (0.63 s with the single-trace stages of `kinematics.make_stage`;
+    trace 1.48 -> 0.82 s (0.63 s with the single-trace stages of `stages.make_stage`;
     benchmarks/throughput.py counts the trace in the compile time).
 
     Returns (samples, metrics): samples is ONE array (B, len(TRACE_CHANNELS), n_samples + 1)

@@ -10,7 +10,7 @@ import os
 import sys
 from pathlib import Path
 
-from .config import ConfigError
+from mmauv_jax.config.loading import ConfigError
 
 
 def _add_config_args(p: argparse.ArgumentParser, config_required: bool = False) -> None:
@@ -24,9 +24,9 @@ def _add_config_args(p: argparse.ArgumentParser, config_required: bool = False) 
 
 
 def cmd_simulate(args) -> int:
-    from . import io, plotting
-    from .config import load_config
-    from .single import run_single
+    from mmauv_jax.config.loading import load_config
+    from mmauv_jax.output import io, plotting
+    from mmauv_jax.sim.single import run_single
 
     cfg = load_config(args.config, args.overrides)
     out = Path(args.out)
@@ -53,7 +53,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_keys(args) -> int:
-    from .config import describe_fields
+    from mmauv_jax.config.loading import describe_fields
 
     print(describe_fields())
     return 0
@@ -85,17 +85,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--devices", type=int, default=None, help="shard runs over K local devices")
     p.add_argument("--yes", action="store_true", help="allow sweeps over 10 million runs")
     p.add_argument("--no-figure", action="store_true", help="skip the sweep figure")
-    p.set_defaults(func=_lazy("sweep_cli", "cmd_sweep"))
+    p.set_defaults(func=_lazy("cli.sweep", "cmd_sweep"))
 
     p = sub.add_parser("merge", help="combine the chunk files of a multi-host sweep")
     p.add_argument("out", help="sweep output folder")
-    p.set_defaults(func=_lazy("sweep_cli", "cmd_merge"))
+    p.set_defaults(func=_lazy("cli.sweep", "cmd_merge"))
 
     p = sub.add_parser("tune", help="tune controller gains with jax.grad (or random search)")
     _add_config_args(p, config_required=True)
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--method", choices=("grad", "random"), default="grad")
-    p.set_defaults(func=_lazy("tune_cli", "cmd_tune"))
+    p.set_defaults(func=_lazy("cli.tune", "cmd_tune"))
 
     p = sub.add_parser("report", help="run the study configs and write figures and report.md")
     p.add_argument("--out", default="report", help="output folder (default ./report)")
@@ -107,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "folder removed first")
     p.add_argument("--sweeps", default="sweeps", help="folder of study configs (default ./sweeps)")
     p.add_argument("--analysis", default="analysis", help="folder of study analysis code")
-    p.set_defaults(func=_lazy("report", "cmd_report"))
+    p.set_defaults(func=_lazy("studies.report", "cmd_report"))
 
     p = sub.add_parser("keys", help="list every config key with its default, unit and range")
     p.set_defaults(func=cmd_keys)

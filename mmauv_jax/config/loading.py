@@ -21,8 +21,15 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from . import schema
-from .params import Options, Params, default_values, options_from_values, params_from_values, resolve_derived
+from mmauv_jax.config import schema
+from mmauv_jax.config.params import (
+    Options,
+    Params,
+    default_values,
+    options_from_values,
+    params_from_values,
+    resolve_derived,
+)
 
 EXTRA_TABLES = ("sweep", "tune", "study", "output")
 

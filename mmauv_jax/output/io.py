@@ -19,7 +19,7 @@ META_KEY = b"mmauv_jax"
 def versions() -> dict[str, str]:
     import jax
 
-    from . import __version__
+    from mmauv_jax import __version__
 
     return {"mmauv_jax": __version__, "jax": jax.__version__, "numpy": np.__version__,
             "pandas": pd.__version__}

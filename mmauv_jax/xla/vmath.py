@@ -22,6 +22,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mmauv_jax.xla.stages import direct
+
 # float64 (Cephes sin.c)
 _DP = (7.85398125648498535156e-1, 3.77489470793079817668e-8, 2.69515142907905952645e-15)  # pi/4 split
 _SIN64 = (1.58962301576546568060e-10, -2.50507477628578072866e-8, 2.75573136213857245213e-6,
@@ -95,15 +97,10 @@ def _from_parts(s, c, q):
     return jnp.where(q >= 2.0, -sin, sin), jnp.where((q == 1.0) | (q == 2.0), -cos, cos)
 
 
-def direct(fn):
-    """The trivial stage (re-exported as `kinematics.direct`): evaluate fn() in place."""
-    return fn()
-
-
 def sin_cos_many(xs, stage=direct):
     """((sin x, cos x) for x in xs), elementwise; radians.
 
-    `stage` (kinematics.make_stage) evaluates the polynomials of all of xs as one unit: each
+    `stage` (stages.make_stage) evaluates the polynomials of all of xs as one unit: each
     output needs both polynomials (the quadrant picks one), and XLA:CPU would otherwise
     recompute them in the fusion of every output.
     """

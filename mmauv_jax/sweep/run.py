@@ -62,10 +62,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from . import io
-from .config import Config, ConfigError
-from .rollout import METRICS
-from .sweep_grid import DEFAULT_CHUNK, SweepPlan, build_plan
+from mmauv_jax.config.loading import Config, ConfigError
+from mmauv_jax.output import io
+from mmauv_jax.sim.rollout import METRICS
+from mmauv_jax.sweep.grid import DEFAULT_CHUNK, SweepPlan, build_plan
 
 FORMAT = 1
 CHUNK_DIR = "chunks"
@@ -548,10 +548,10 @@ def _execute(plan: SweepPlan, out_dir: Path, todo: Sequence[Chunk], n_dev: int, 
     of the chunks that were not the first of their variant (steady state, compile excluded)."""
     import jax
 
-    from .batch import batched_simulate, varying_leaves
-    from .params import params_from_values
-    from .rollout import trace_dict
-    from .sweep_grid import trace_stride
+    from mmauv_jax.config.params import params_from_values
+    from mmauv_jax.sim.batch import batched_simulate, varying_leaves
+    from mmauv_jax.sim.rollout import trace_dict
+    from mmauv_jax.sweep.grid import trace_stride
 
     # which parameters vary, over ALL runs of each variant (not per chunk: one compiled program
     # per variant); the others enter the compiled call once (batch.py)

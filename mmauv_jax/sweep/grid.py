@@ -73,10 +73,10 @@ from typing import Any
 
 import numpy as np
 
-from . import schema
-from .config import Config, ConfigError, _suggest, check_consistency, check_value
-from .params import Options, options_from_values, resolve_derived
-from .rollout import TRACE_CHANNELS
+from mmauv_jax.config import schema
+from mmauv_jax.config.loading import Config, ConfigError, _suggest, check_consistency, check_value
+from mmauv_jax.config.params import Options, options_from_values, resolve_derived
+from mmauv_jax.sim.rollout import TRACE_CHANNELS
 
 MAX_RUNS_WITHOUT_YES = 10_000_000
 DEFAULT_CHUNK = 1024
@@ -597,7 +597,7 @@ _FIGURE_KEYS = {
 
 def _check_figures(output: OutputSpec, numeric: Sequence[str]) -> None:
     """Declared figures name existing axis columns, metrics and channels (checked before compute)."""
-    from .rollout import METRICS
+    from mmauv_jax.sim.rollout import METRICS
 
     for i, fig in enumerate(output.figures):
         kind = fig.get("kind", "auto")

@@ -38,11 +38,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import dynamics as dyn
-from . import rollout
-from .control import controller as ctl
-from .kinematics import make_stage
-from .params import Options, Params
+from mmauv_jax.config.params import Options, Params
+from mmauv_jax.control import controller as ctl
+from mmauv_jax.model import dynamics as dyn
+from mmauv_jax.sim import rollout
+from mmauv_jax.xla.stages import make_stage
 
 N_TERMS = 5  # order of tune_spec.TERMS
 DIVERGENCE_PENALTY = 10.0  # per full horizon lost, times the sum of the weights
@@ -67,7 +67,7 @@ def step_terms(carry: rollout.Carry, params: Params, consts: rollout.Consts, opt
     dt = opts.dt
     x = carry.x
     t = carry.k.astype(opts.jnp_dtype) * dt
-    # the same staged evaluation as rollout.step's (kinematics.make_stage), so XLA can merge the
+    # the same staged evaluation as rollout.step's (stages.make_stage), so XLA can merge the
     # two (identical conditionals on identical operands) and shares the trig within each
     stage = make_stage(carry.k >= 0)
     m = dyn.measure(c, x, opts.smooth, stage=stage)

@@ -40,11 +40,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import schema
-from .config import Config
-from .params import params_from_values, resolve_derived
-from .tune_objective import Problem, get_problem
-from .tune_spec import TERM_FLOOR, TERMS, TuneSpec, parse_tune
+from mmauv_jax.config import schema
+from mmauv_jax.config.loading import Config
+from mmauv_jax.config.params import params_from_values, resolve_derived
+from mmauv_jax.tune.objective import Problem, get_problem
+from mmauv_jax.tune.spec import TERM_FLOOR, TERMS, TuneSpec, parse_tune
 
 __all__ = ["TuneResult", "parse_tune", "run_tune", "scenario_batch", "tuned_config"]
 
@@ -230,7 +230,7 @@ def _random_search(spec: TuneSpec, prob: Problem, train, weights, scales, rows, 
 
 def held_out_traces(cfg: Config, spec: TuneSpec, tuned, scenario: dict | None = None):
     """(scenario, baseline trace, tuned trace) DataFrames of one held-out (else training) run."""
-    from .single import run_single
+    from mmauv_jax.sim.single import run_single
 
     sc = scenario if scenario is not None else (spec.holdout or spec.train)[0]
     base_cfg = cfg.with_values(sc)

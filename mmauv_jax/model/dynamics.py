@@ -24,8 +24,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from . import vmath as vm
-from .kinematics import (
+from mmauv_jax.model.kinematics import (
     Attitude,
     Stage,
     add,
@@ -40,6 +39,7 @@ from .kinematics import (
     scale,
     sub,
 )
+from mmauv_jax.xla import vmath as vm
 
 # Velocity-level (Baumgarte) stabilisation of the rail constraint, 1/s. The constraint force
 # makes d/dt v_bp,y = d/dt v_bp,z = -RAIL_RATE * v_bp,y/z, so round-off and integrator drift
@@ -188,7 +188,7 @@ def vehicle_block_inverse(m_v, r_bg, added1, added2, inertia, stage: Stage = dir
     Written out on scalars: a few fused kernels, where `jnp.linalg.inv` of a batch of (6, 6)
     matrices compiled an LU loop and its triangular solves (compile time), and indexing its
     (B, 6, 6) result in the time loop read strided memory (run time).
-    `stage` (kinematics.make_stage) evaluates each product once: every entry of K^-1 and of the
+    `stage` (stages.make_stage) evaluates each product once: every entry of K^-1 and of the
     rail compliance is a chain through S A^-1 S, Sc^-1 and the off-diagonal blocks, which XLA
     otherwise copies into the fusion of each of the 63 entries.
     """
@@ -402,7 +402,7 @@ class Measurement(NamedTuple):
 def measure(c: Plant, x, smooth: bool = False, stage: Stage = direct) -> Measurement:
     """Velocities, attitude trig, relative flow and hull lift/drag at state x.
 
-    `stage` (see `kinematics.make_stage`) evaluates the attitude trig, then everything else, as
+    `stage` (see `stages.make_stage`) evaluates the attitude trig, then everything else, as
     two units whose results every consumer reads instead of recomputing: the six sin/cos, the
     6x6 solve, the two norms and atan2(w_r, u_r) are shared by nearly every output of the step.
     """

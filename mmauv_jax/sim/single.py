@@ -7,8 +7,8 @@ import jax
 import numpy as np
 import pandas as pd
 
-from .config import Config
-from .rollout import TRACE_CHANNELS, simulate, validate_options
+from mmauv_jax.config.loading import Config
+from mmauv_jax.sim.rollout import TRACE_CHANNELS, simulate, validate_options
 
 
 @functools.lru_cache(maxsize=None)

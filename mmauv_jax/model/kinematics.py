@@ -8,14 +8,10 @@ tests/test_transcendentals.py).
 """
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
-import jax.extend.core as jax_core
-
-from .vmath import direct, sin_cos_many  # direct: the trivial `Stage`
+from mmauv_jax.xla.stages import Stage, direct
+from mmauv_jax.xla.vmath import sin_cos_many
 
 Vec3 = tuple  # (x, y, z) of scalars
 
@@ -67,46 +63,6 @@ def attitude(phi, theta, psi, stage: Stage = direct) -> Attitude:
     polynomials as one unit."""
     (sphi, cphi), (sth, cth), (spsi, cpsi) = sin_cos_many((phi, theta, psi), stage)
     return Attitude(sphi, cphi, sth, cth, spsi, cpsi)
-
-
-# --- fusion barriers ---------------------------------------------------------------------------
-Stage = Callable[[Callable[[], Any]], Any]
-
-
-def make_stage(pred) -> Stage:
-    """A `Stage`: stage(fn) == fn(), evaluated as one unit that XLA cannot fuse into its consumers.
-
-    Why: XLA:CPU fuses elementwise producers into every consumer fusion, so a value that feeds many
-    outputs of the step (the attitude trig, the relative flow, theta_d, ...) is recomputed in each
-    of them; the step had ~250 transcendental calls instead of ~15 (DESIGN.md "Numerics and
-    speed"). `lax.optimization_barrier` does not survive the CPU pipeline, and an identity
-    `lax.cond` is simplified away; a `lax.cond` whose taken branch computes fn() and whose other
-    branch returns zeros does survive: its results are materialised once and read by every
-    consumer.
-
-    `pred` must be a traced boolean scalar that is always True and NOT batched (under `vmap` a
-    batched predicate turns the cond into a select of both branches: still correct, but no
-    barrier). The rollout uses `step index >= 0`. `pred = None` gives `direct`.
-    Differentiable (cond has JVP and transpose rules), so gradients pass through unchanged.
-    """
-    if pred is None:
-        return direct
-
-    def stage(fn):
-        # fn is traced ONCE, to a jaxpr (its closed-over tracers become the jaxpr's consts); the
-        # taken branch evaluates that jaxpr. `lax.cond(pred, fn, zeros)` with the zeros shaped
-        # by `jax.eval_shape(fn)` traced fn twice, and nested stages 4 times: the stages were
-        # half of the step's trace time.
-        closed, out_shape = jax.make_jaxpr(fn, return_shape=True)()
-        run = jax_core.jaxpr_as_fun(closed)
-
-        def zeros():
-            return [jnp.zeros(a.shape, a.dtype) for a in closed.out_avals]
-
-        flat = jax.lax.cond(pred, run, zeros)
-        return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(out_shape), flat)
-
-    return stage
 
 
 def body_to_ned(a: Attitude, v: Vec3) -> Vec3:

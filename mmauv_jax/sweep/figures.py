@@ -28,8 +28,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from . import schema
-from .config import ConfigError
+from mmauv_jax.config import schema
+from mmauv_jax.config.loading import ConfigError
 
 METRIC_UNITS = {
     "max_abs_e_z": "m", "mean_abs_e_z": "m", "rms_e_z": "m", "ise_e_z": "m^2 s", "final_e_z": "m",

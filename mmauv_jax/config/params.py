@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import schema
+from mmauv_jax.config import schema
 
 
 def _make_section(section: str):

@@ -35,8 +35,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .config import ConfigError, load_config
-from .sweep_figures import CHANNEL_UNITS, METRIC_UNITS
+from mmauv_jax.config.loading import ConfigError, load_config
+from mmauv_jax.sweep.figures import CHANNEL_UNITS, METRIC_UNITS
 
 
 # ---------------------------------------------------------------- discovery / validation
@@ -73,7 +73,7 @@ def load_study(path: Path, quick: bool = False):
 
 def validate(path: Path, quick: bool = False):
     """load_config + build the sweep plan (no compute); returns the plan or None."""
-    from .sweep_grid import build_plan
+    from mmauv_jax.sweep.grid import build_plan
 
     st, cfg = load_study(path, quick)
     for k in ("title", "thesis_figures", "varies", "claim", "section"):
@@ -159,7 +159,7 @@ PANEL_INFO = {
 
 
 def time_series_figure(result, spec: dict, path: Path) -> Path:
-    from .plotting import time_series_panels
+    from mmauv_jax.output.plotting import time_series_panels
 
     s = result.summary
     rows = s
@@ -188,8 +188,8 @@ def load_analysis(folder: Path, name: str):
 
 # ---------------------------------------------------------------- one study
 def run_study(name: str, path: Path, out: Path, quick: bool, analysis_dir: Path, reuse: bool = False) -> dict:
-    from .sweep import load_sweep, run_sweep
-    from .sweep_figures import make_figures
+    from mmauv_jax.sweep.figures import make_figures
+    from mmauv_jax.sweep.run import load_sweep, run_sweep
 
     t0 = time.perf_counter()
     st, cfg = load_study(path, quick)
@@ -279,7 +279,7 @@ def write_report(out: Path, results: list, pending: Sequence[str], wall: float, 
 
 
 def cmd_report(args) -> int:
-    from .host_devices import request_cpu_devices
+    from mmauv_jax.xla.host_devices import request_cpu_devices
 
     sweeps = Path(args.sweeps)
     analysis_dir = Path(args.analysis)

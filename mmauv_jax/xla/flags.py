@@ -39,7 +39,7 @@ Not set, on purpose (measured, then rejected):
   less than the VM's run-to-run noise (5-8 s); `xla_backend_optimization_level=0` compiled in
   3.4 s but ran 8x slower. What did cut the compile was the program's structure (one copy of the
   step, no loop around it: `rollout.simulate`, `batch.BatchedSimulate`; the step traced once:
-  `rollout.simulate_batch`, `kinematics.make_stage`; no copy of the carry after a cond and the
+  `rollout.simulate_batch`, `stages.make_stage`; no copy of the carry after a cond and the
   samples written as one block: `rollout._time_loop`; the per-run constants computed in one loop
   over the runs instead of ~140 vmapped kernels: `rollout._consts_by_run`).
 * More compile-time options (measured 2026-12-13, a later session; compile CPU-seconds, which vary

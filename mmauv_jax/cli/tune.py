@@ -17,8 +17,8 @@ import sys
 import time
 from pathlib import Path
 
-from .config import load_config
-from .host_devices import request_cpu_devices
+from mmauv_jax.config.loading import load_config
+from mmauv_jax.xla.host_devices import request_cpu_devices
 
 
 def _set_devices(n: int) -> int:
@@ -33,8 +33,8 @@ def _set_devices(n: int) -> int:
 
 
 def _tuned_toml_dict(cfg, spec, values) -> dict:
-    from . import schema
-    from .tune import tuned_config
+    from mmauv_jax.config import schema
+    from mmauv_jax.tune.optimise import tuned_config
 
     tcfg = tuned_config(cfg, spec, values)
     out = tcfg.to_toml_dict()
@@ -102,16 +102,16 @@ def write_figure(result, traces, path, title: str = "") -> Path:
     buf = _io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
-    from .io import atomic_write_bytes
+    from mmauv_jax.output.io import atomic_write_bytes
 
     atomic_write_bytes(path, buf.getvalue())
     return path
 
 
 def cmd_tune(args) -> int:
-    from . import io
-    from .tune import held_out_traces, run_tune
-    from .tune_spec import TERMS, parse_tune
+    from mmauv_jax.output import io
+    from mmauv_jax.tune.optimise import held_out_traces, run_tune
+    from mmauv_jax.tune.spec import TERMS, parse_tune
 
     cfg = load_config(args.config, args.overrides)
     spec = parse_tune(cfg, method=getattr(args, "method", None))

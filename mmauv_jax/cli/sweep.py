@@ -14,14 +14,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .config import ConfigError
-from .host_devices import request_cpu_devices
+from mmauv_jax.config.loading import ConfigError
+from mmauv_jax.xla.host_devices import request_cpu_devices
 
 
 def cmd_sweep(args) -> int:
-    from .config import load_config
-    from .sweep import run_sweep
-    from .sweep_grid import build_plan
+    from mmauv_jax.config.loading import load_config
+    from mmauv_jax.sweep.grid import build_plan
+    from mmauv_jax.sweep.run import run_sweep
 
     cfg = load_config(args.config, args.overrides)
     plan = build_plan(cfg, yes=args.yes)  # every axis checked before anything starts
@@ -58,8 +58,8 @@ def _figures(out: Path):
     """The declared (or auto) figures; loads only the trace channels they need."""
     import pyarrow.parquet as pq
 
-    from .sweep import load_sweep
-    from .sweep_figures import auto_spec, make_figures
+    from mmauv_jax.sweep.figures import auto_spec, make_figures
+    from mmauv_jax.sweep.run import load_sweep
 
     res = load_sweep(out, traces=False)
     specs = res.meta.get("config", {}).get("output", {}).get("figures") or [{"kind": "auto"}]
@@ -77,7 +77,7 @@ def _figures(out: Path):
 
 
 def cmd_merge(args) -> int:
-    from .sweep import merge_sweep, read_manifest
+    from mmauv_jax.sweep.run import merge_sweep, read_manifest
 
     out = Path(args.out)
     if read_manifest(out) is None:

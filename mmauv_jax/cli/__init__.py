@@ -1,0 +1,1 @@
+"""The `mmauv` command line. Nothing in the library imports this package."""

@@ -1,0 +1,1 @@
+"""Configuration: the parameter schema, parameter pytrees and options, TOML loading and validation."""

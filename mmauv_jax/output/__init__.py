@@ -1,0 +1,1 @@
+"""Writing results: parquet, JSON and TOML files, generic figure kinds."""

@@ -1,0 +1,1 @@
+"""Simulation: the sampled-data step, integrators, the time loop, online metrics and batching."""

@@ -1,0 +1,1 @@
+"""Gain tuning: the [tune] table, the loss rollout, gradient descent and random search."""
