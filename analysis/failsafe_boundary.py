@@ -7,13 +7,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mmauv_jax.studies.failsafe import _table, speed_limit, stuck_angle_limit
+from mmauv_jax.studies.failsafe import failsafe_inputs, speed_limit, stuck_angle_limit
 
 
 def analyse(ctx):
     s = ctx.result.summary.copy()
     vals = ctx.cfg.resolved()
-    p = _table(vals)
+    p = failsafe_inputs(vals)
     r_max = float(vals["vehicle.r_max"])
     s["ok"] = (~s["diverged"]) & (s["final_e_z"].abs() < 2.0) & (s["max_abs_e_z"] < 15.0)
     us = np.sort(s["control.u_ref"].unique())

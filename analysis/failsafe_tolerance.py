@@ -1,7 +1,7 @@
 """Fig 5.14: tolerated stuck angles at u_ref = 1 m/s (ungoverned vs governed) and eq 5.12."""
 import math
 
-from mmauv_jax.studies.failsafe import _table, stuck_angle_limit
+from mmauv_jax.studies.failsafe import failsafe_inputs, stuck_angle_limit
 
 
 def ok_mask(s, tol=2.0):
@@ -13,7 +13,7 @@ def ok_mask(s, tol=2.0):
 def analyse(ctx):
     s = ctx.result.summary
     vals = ctx.cfg.resolved()
-    p = _table(vals)
+    p = failsafe_inputs(vals)
     u = float(vals["control.u_ref"])
     lim = math.degrees(float(stuck_angle_limit(u, float(vals["vehicle.r_max"]), **p)))
     rows, sent = [], []

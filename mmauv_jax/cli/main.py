@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from pathlib import Path
 
 from mmauv_jax.config.loading import ConfigError
 
@@ -21,42 +20,6 @@ def _add_config_args(p: argparse.ArgumentParser, config_required: bool = False) 
                        help="TOML config file (default: the Table 4 baseline manoeuvre)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. --set control.u_ref=2 (repeatable)")
-
-
-def cmd_simulate(args) -> int:
-    from mmauv_jax.config.loading import load_config
-    from mmauv_jax.output import io, plotting
-    from mmauv_jax.sim.single import run_single
-
-    cfg = load_config(args.config, args.overrides)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    import time
-
-    t0 = time.perf_counter()
-    trace, metrics = run_single(cfg)
-    wall = time.perf_counter() - t0
-    io.write_parquet(trace, out / "trace.parquet", {"config": cfg.to_toml_dict(), **io.versions()})
-    io.write_json({"metrics": metrics, "config": cfg.to_toml_dict(), "versions": io.versions(),
-                   "wall_s": wall}, out / "summary.json")
-    o = cfg.options()
-    title = (f"{o.actuation} actuation, depth law {o.depth_law}, u_ref = "
-             f"{cfg.resolved()['control.u_ref']:g} m/s")
-    plotting.time_series_panels({"run": trace}, out / "simulate.png", title=title)
-    flag = (f"DIVERGED at t = {metrics['t_diverged']:.2f} s" if metrics["diverged"] else "ok")
-    print(f"simulated {o.t_end:g} s ({o.n_steps} steps, {o.integrator}) in {wall:.2f} s: {flag}")
-    print(f"max |e_z| = {metrics['max_abs_e_z']:.3f} m, rms e_z = {metrics['rms_e_z']:.3f} m, "
-          f"max |theta| = {metrics['max_abs_theta_deg']:.1f} deg, mean thrust = "
-          f"{metrics['mean_thrust']:.2f} N")
-    print(f"wrote {out / 'trace.parquet'}, {out / 'summary.json'}, {out / 'simulate.png'}")
-    return 0
-
-
-def cmd_keys(args) -> int:
-    from mmauv_jax.config.loading import describe_fields
-
-    print(describe_fields())
-    return 0
 
 
 def _lazy(module: str, func: str):
@@ -75,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="one run: trace.parquet, summary.json, simulate.png")
     _add_config_args(p)
     p.add_argument("--out", default="out/simulate", help="output folder (default out/simulate)")
-    p.set_defaults(func=cmd_simulate)
+    p.set_defaults(func=_lazy("cli.simulate", "cmd_simulate"))
 
     p = sub.add_parser("sweep", help="a parameter sweep from the config's [sweep] table")
     _add_config_args(p, config_required=True)
@@ -107,10 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "folder removed first")
     p.add_argument("--sweeps", default="sweeps", help="folder of study configs (default ./sweeps)")
     p.add_argument("--analysis", default="analysis", help="folder of study analysis code")
-    p.set_defaults(func=_lazy("studies.report", "cmd_report"))
+    p.set_defaults(func=_lazy("cli.report", "cmd_report"))
 
     p = sub.add_parser("keys", help="list every config key with its default, unit and range")
-    p.set_defaults(func=cmd_keys)
+    p.set_defaults(func=_lazy("cli.keys", "cmd_keys"))
     return ap
 
 

@@ -53,7 +53,7 @@ def _is_axis_spec(v) -> bool:
     return isinstance(v, dict) and ("start" in v or "stop" in v or "num" in v or "dist" in v)
 
 
-def _suggest(key: str) -> str:
+def suggest_key(key: str) -> str:
     import difflib
 
     names = list(schema.FIELD_BY_KEY) + list(schema.ALIASES)
@@ -76,7 +76,7 @@ def check_value(key: str, value: Any) -> Any:
         return arr if arr.ndim else float(arr)
     f = schema.FIELD_BY_KEY.get(key)
     if f is None:
-        raise ConfigError(f"unknown key {key!r}{_suggest(key)}")
+        raise ConfigError(f"unknown key {key!r}{suggest_key(key)}")
     if value is None and f.derived:
         return None
     if f.kind in ("bool", "static_bool"):

@@ -54,7 +54,7 @@ def write_parquet(df: pd.DataFrame, path: str | Path, metadata: Mapping[str, Any
     """DataFrame to parquet (atomically), with `metadata` as JSON under the b'mmauv_jax' key."""
     table = pa.Table.from_pandas(df, preserve_index=False)
     meta = dict(table.schema.metadata or {})
-    meta[META_KEY] = json.dumps(_jsonable(metadata or {}), sort_keys=True).encode()
+    meta[META_KEY] = json.dumps(jsonable(metadata or {}), sort_keys=True).encode()
     table = table.replace_schema_metadata(meta)
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
@@ -66,13 +66,13 @@ def read_parquet_metadata(path: str | Path) -> dict[str, Any]:
     return json.loads(meta.get(META_KEY, b"{}"))
 
 
-def _jsonable(obj):
+def jsonable(obj):
     if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
+        return jsonable(obj.tolist())
     if isinstance(obj, (np.floating, float)):
         v = float(obj)
         return v if math.isfinite(v) else (None if math.isnan(v) else ("inf" if v > 0 else "-inf"))
@@ -84,7 +84,7 @@ def _jsonable(obj):
 
 
 def write_json(obj: Any, path: str | Path) -> None:
-    atomic_write_bytes(path, (json.dumps(_jsonable(obj), indent=2, sort_keys=True) + "\n").encode())
+    atomic_write_bytes(path, (json.dumps(jsonable(obj), indent=2, sort_keys=True) + "\n").encode())
 
 
 def _toml_value(v) -> str:

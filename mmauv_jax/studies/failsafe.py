@@ -49,7 +49,7 @@ def stuck_angle_limit(u, r_max, rho, A_dp, C_dp, r_dp, m_p, g, theta_d=0.0):
         return r_max * np.cos(theta_d) / (k * np.asarray(u, float) ** 2)
 
 
-def _table(values: Mapping) -> dict:
+def failsafe_inputs(values: Mapping) -> dict:
     """Scalar parameters from resolved config values (see config.Config.resolved)."""
     return dict(rho=float(values["environment.rho_w"]), A_dp=float(values["vehicle.A_dp"]),
                 C_dp=float(values["vehicle.C_dp"]), r_dp=float(np.asarray(values["vehicle.r_bdp"])[0]),
@@ -63,7 +63,7 @@ def thesis_values(values: Mapping) -> list[dict]:
     computed with the unit dive-plane arm the thesis evidently used (|r_bdp,x| = 1 m, r_max = 1 m),
     and whether the printed value is reproduced (1 % tolerance) by either.
     """
-    p = _table(values)
+    p = failsafe_inputs(values)
     m_v = float(values["vehicle.m_v"])
     r_max = float(values["vehicle.r_max"])
     r_bg_z = float(np.asarray(values["vehicle.r_bg"])[2])

@@ -74,7 +74,7 @@ from typing import Any
 import numpy as np
 
 from mmauv_jax.config import schema
-from mmauv_jax.config.loading import Config, ConfigError, _suggest, check_consistency, check_value
+from mmauv_jax.config.loading import Config, ConfigError, check_consistency, check_value, suggest_key
 from mmauv_jax.config.params import Options, options_from_values, resolve_derived
 from mmauv_jax.sim.rollout import TRACE_CHANNELS
 
@@ -281,7 +281,7 @@ def _parse_key(key: str) -> tuple[str, int | None, schema.Field | None]:
         base, i = m.group("base"), int(m.group("i"))
         f = schema.FIELD_BY_KEY.get(base)
         if f is None:
-            raise ConfigError(f"unknown sweep axis key {key!r}{_suggest(base)}")
+            raise ConfigError(f"unknown sweep axis key {key!r}{suggest_key(base)}")
         if f.kind != "vec3":
             raise _axis_error(key, f"{base} is not a vector: no component [{i}]")
         if i > 2:
@@ -289,7 +289,7 @@ def _parse_key(key: str) -> tuple[str, int | None, schema.Field | None]:
         return base, i, f
     f = schema.FIELD_BY_KEY.get(key)
     if f is None:
-        hint = _suggest(key)
+        hint = suggest_key(key)
         parts = key.rsplit(".", 1)
         if len(parts) == 2 and parts[0] in schema.FIELD_BY_KEY and \
                 schema.FIELD_BY_KEY[parts[0]].kind == "vec3":

@@ -131,7 +131,7 @@ def _fingerprint_doc(plan: SweepPlan) -> dict[str, Any]:
     sweep.pop("axes", None)
     out = plan.output
     v = io.versions()
-    return io._jsonable({
+    return io.jsonable({
         "format": FORMAT,
         "versions": {"mmauv_jax": v["mmauv_jax"], "jax": v["jax"]},  # results may change with them
         "config": cfg,
@@ -163,7 +163,7 @@ def _manifest(plan: SweepPlan, sizes: Sequence[int]) -> dict[str, Any]:
     for v, size in zip(desc["variants"], sizes):
         v["chunk"] = size
         v["options"] = dataclasses.asdict(plan.variants[v["index"]].options)
-    return io._jsonable({
+    return io.jsonable({
         "format": FORMAT,
         "fingerprint": fingerprint(plan),
         "fingerprint_doc": _fingerprint_doc(plan),
@@ -197,7 +197,7 @@ def _check_resume(old: Mapping[str, Any], new: Mapping[str, Any], out_dir: Path)
 
 def _with_meta(table: pa.Table, meta: Mapping[str, Any]) -> pa.Table:
     schema_meta = dict(table.schema.metadata or {})
-    schema_meta[io.META_KEY] = json.dumps(io._jsonable(meta), sort_keys=True).encode()
+    schema_meta[io.META_KEY] = json.dumps(io.jsonable(meta), sort_keys=True).encode()
     return table.replace_schema_metadata(schema_meta)
 
 
@@ -333,7 +333,7 @@ def merge_sweep(out_dir: str | Path) -> Path:
                 table = pq.read_table(_paths(out_dir, ch.name)[1])
                 if writer is None:
                     schema = table.schema.with_metadata(
-                        {io.META_KEY: json.dumps(io._jsonable(meta), sort_keys=True).encode()})
+                        {io.META_KEY: json.dumps(io.jsonable(meta), sort_keys=True).encode()})
                     writer = _AtomicParquetWriter(out_dir / "traces.parquet", schema)
                 writer.write(table)
                 del table
