@@ -26,7 +26,7 @@ from types import SimpleNamespace
 import numpy as np
 
 # output labels only (the physics below is NumPy, independent of the package)
-from mmauv_jax.sim.rollout import TRACE_CHANNELS as CHANNELS
+from mmauv_jax.sim.trace import TRACE_CHANNELS as CHANNELS
 
 RAIL_RATE = 10.0
 TINY = 1e-12

@@ -20,8 +20,10 @@ _jax.config.update("jax_enable_x64", True)
 
 from mmauv_jax.config.loading import Config, ConfigError, config_from_dict, load_config  # noqa: E402
 from mmauv_jax.config.params import Options, Params, default_options, default_params, replace  # noqa: E402
-from mmauv_jax.sim.rollout import METRICS, TRACE_CHANNELS, simulate  # noqa: E402
+from mmauv_jax.sim.metrics import METRICS  # noqa: E402
+from mmauv_jax.sim.rollout import simulate  # noqa: E402
 from mmauv_jax.sim.single import run_single, simulate_jit  # noqa: E402
+from mmauv_jax.sim.trace import TRACE_CHANNELS  # noqa: E402
 
 __all__ = [
     "Config", "ConfigError", "METRICS", "Options", "Params", "TRACE_CHANNELS",

@@ -14,7 +14,7 @@ import pytest
 
 from mmauv_jax.config.params import default_options, default_params, replace
 from mmauv_jax.sim.batch import BatchedSimulate, block_rows, stack_params, varying_flags, varying_leaves
-from mmauv_jax.sim.rollout import TRACE_CHANNELS, trace_dict
+from mmauv_jax.sim.trace import TRACE_CHANNELS, trace_dict
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import hlo_ops  # noqa: E402
@@ -72,7 +72,7 @@ def test_compiled_block_loops_and_kernels_outside_them(batch, varying):
     """Outer loop over samples holding the inner loop over steps, and one loop over the runs for
     their constants: nothing wraps simulate. Outside the loops only a few dozen kernels: each
     one outside a loop is its own LLVM module, and moving the vmapped per-run constants into one
-    loop cut XLA's compile CPU by 12-36 % (rollout._consts_by_run). Without the select on the
+    loop cut XLA's compile CPU by 12-36 % (xla.consts_loop.consts_by_run). Without the select on the
     run index in that loop XLA hoists the shared constants out again (101 kernels here)."""
     flags = varying_flags(varying_leaves(batch)) if varying else None
     text = BatchedSimulate(OPTS, 1, chunk=4, varying=flags).compile(batch).as_text()

@@ -42,12 +42,13 @@ def test_simulate_batch_equals_vmap_of_simulate():
     # rollout.simulate_batch runs the time loop on (B,) arrays instead of batching a traced
     # scan; every leaf varies per run (the 3-vectors too), both damping variants (the flag that
     # crosses the vmaps as None), Euler and RK4. Equal to rounding, not bit for bit: its per-run
-    # constants are scalar code in one loop over the runs (rollout._consts_by_run), where XLA
+    # constants are scalar code in one loop over the runs (xla.consts_loop.consts_by_run), where XLA
     # rounds a few of them differently from the vmapped (B,) kernels (1 ulp: I_yy, theta_max_mma,
     # entries of K^-1; the trajectories then differ by <= 1.5e-14 here)
     import functools
 
-    from mmauv_jax.sim.rollout import simulate, simulate_batch, trace_dict
+    from mmauv_jax.sim.rollout import simulate, simulate_batch
+    from mmauv_jax.sim.trace import trace_dict
 
     rng = np.random.default_rng(7)
     base = mm.default_params()

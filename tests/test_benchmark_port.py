@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from mmauv_jax.config.params import default_options, default_params, replace
-from mmauv_jax.sim.rollout import TRACE_CHANNELS, simulate
+from mmauv_jax.sim.rollout import simulate
+from mmauv_jax.sim.trace import TRACE_CHANNELS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import serial_numpy  # noqa: E402

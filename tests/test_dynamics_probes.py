@@ -8,12 +8,15 @@ one by one, so that a disagreement points at its term.
 import json
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from mmauv_jax.config.params import default_params
 from mmauv_jax.model import dynamics as dyn
+from mmauv_jax.model import mass
+from mmauv_jax.model import state as st
 
 PROBES = json.loads((Path(__file__).parent / "rhs_probes.json").read_text())["probes"]
 
@@ -23,7 +26,7 @@ def _setup(probe, vehicle_rows_only=False):
     i = probe["input"]
     nu, eta = i["nu"], i["eta"]
     x = dyn.state_from_velocities(c, tuple(nu[0:3]), tuple(nu[3:6]), tuple(nu[6:9]), i["r"][0], eta)
-    x = tuple(jnp.asarray(v, jnp.float64) for v in x)
+    x = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), x)
     u = dyn.Controls(tuple(i["tau_p"]), i["F_u"], i["delta"])
     return c, x, u
 
@@ -38,13 +41,13 @@ def _close(a, b, rtol=1e-9, atol=1e-12):
 def test_momenta_and_mass_matrix(k):
     probe = PROBES[k]
     c, x, _ = _setup(probe)
-    _close(x[:9], probe["P"])
+    _close(st.momenta(x), probe["P"])
     vp = default_params().vehicle
-    m = dyn.mass_matrix(vp.m_v, vp.m_p, jnp.asarray(probe["input"]["r"]), vp.r_bg, c.added1, c.added2,
-                        c.inertia)
+    m = mass.mass_matrix(vp.m_v, vp.m_p, jnp.asarray(probe["input"]["r"]), vp.r_bg, c.added1, c.added2,
+                         c.inertia)
     _close(m, probe["M"])
     # the structured solve inverts the full matrix
-    vel = dyn.velocities(c, x[:9], x[9])
+    vel = mass.velocities(c, st.momenta(x), x.r_px)
     _close(np.concatenate([vel.v_bp, vel.nu1, vel.nu2]), probe["input"]["nu"])
 
 
@@ -69,9 +72,9 @@ def test_state_derivative(k, rows):
     probe = PROBES[k]
     c, x, u = _setup(probe, rows)
     rates = dyn.plant_rhs(c, x, u)
-    xd = np.asarray(rates.xdot, float)
     # the probe's state carries r_bp (3); ours carries r_bp,x only: r_bp' = v_bp on the rail
-    xd18 = np.concatenate([xd[:9], np.asarray(rates.vel.v_bp, float), xd[10:]])
+    xd18 = np.concatenate([np.asarray(st.momenta(rates.xdot), float), np.asarray(rates.vel.v_bp, float),
+                           np.asarray(st.eta(rates.xdot), float)])
     _close(xd18, probe["xdot_vehicle_rows_damping" if rows else "xdot"])
 
 
@@ -80,7 +83,7 @@ def test_velocity_derivative(k):
     probe = PROBES[k]
     c, x, u = _setup(probe)
     rates = dyn.plant_rhs(c, x, u)
-    nud = dyn.velocity_rates(c, x, rates.vel, rates.xdot[:9])
+    nud = mass.velocity_rates(c, x, rates.vel, st.momenta(rates.xdot))
     _close(nud, probe["nu_dot"])
     # the rail holds the mass: no acceleration across it
     assert abs(float(nud[1])) < 1e-12 and abs(float(nud[2])) < 1e-12

@@ -8,6 +8,8 @@ import pytest
 
 from mmauv_jax import load_config, run_single
 from mmauv_jax.model import dynamics as dyn
+from mmauv_jax.model import mass
+from mmauv_jax.model import state as st
 from mmauv_jax.model.kinematics import attitude, body_to_ned
 
 CONSERVATIVE = [  # damping and hydrodynamics off, neutrally buoyant
@@ -25,7 +27,11 @@ def _plant(overrides):
 def _x0(c):
     x = dyn.state_from_velocities(c, (0.2, 0.0, 0.0), (1.0, 0.1, -0.2), (0.05, 0.1, -0.03), 0.1,
                                   (0.0, 0.0, 0.0, 0.1, -0.2, 0.3))
-    return tuple(jnp.asarray(v, jnp.float64) for v in x)
+    return _float64(x)
+
+
+def _float64(x):
+    return jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), x)
 
 
 def _rk4_run(c, x0, dt, t_end, controls):
@@ -36,31 +42,33 @@ def _rk4_run(c, x0, dt, t_end, controls):
 
     def rk4(x):
         k1 = f(x)
-        k2 = f(dyn.tree_axpy(dt / 2, k1, x))
-        k3 = f(dyn.tree_axpy(dt / 2, k2, x))
-        k4 = f(dyn.tree_axpy(dt, k3, x))
-        return tuple(xi + dt * (a + 2 * b + 2 * cc + d) / 6 for xi, a, b, cc, d in zip(x, k1, k2, k3, k4))
+        k2 = f(st.tree_axpy(dt / 2, k1, x))
+        k3 = f(st.tree_axpy(dt / 2, k2, x))
+        k4 = f(st.tree_axpy(dt, k3, x))
+        return jax.tree_util.tree_map(lambda xi, a, b, cc, d: xi + dt * (a + 2 * b + 2 * cc + d) / 6,
+                                      x, k1, k2, k3, k4)
 
     n = int(round(t_end / dt))
     return jax.jit(lambda x: jax.lax.fori_loop(0, n, lambda i, x: rk4(x), x))(x0)
 
 
 def _spring(x):
-    return dyn.Controls((-K_SPRING * x[9], 0.0 * x[9], 0.0 * x[9]), 0.0 * x[9], 0.0 * x[9])
+    r = x.r_px
+    return dyn.Controls((-K_SPRING * r, 0.0 * r, 0.0 * r), 0.0 * r, 0.0 * r)
 
 
 def _energy_and_momentum(c, x):
     """Kinetic (hull + fluid + mass, 1/2 nu^T M nu) plus potential energy; NED linear momentum."""
-    vel = dyn.velocities(c, x[:9], x[9])
+    vel = mass.velocities(c, st.momenta(x), x.r_px)
     nu = vel.v_bp + vel.nu1 + vel.nu2
-    kinetic = 0.5 * sum(a * b for a, b in zip(nu, x[:9]))
-    a = attitude(x[13], x[14], x[15])
-    z = x[12]
+    kinetic = 0.5 * sum(a * b for a, b in zip(nu, st.momenta(x)))
+    a = attitude(x.phi, x.theta, x.psi)
+    z = x.z
     z_g = z + body_to_ned(a, c.r_bg)[2]
-    z_p = z + body_to_ned(a, (x[9], 0.0, 0.0))[2]
+    z_p = z + body_to_ned(a, (x.r_px, 0.0, 0.0))[2]
     z_b = z + body_to_ned(a, c.r_bb)[2]
-    potential = -c.g * (c.m_v * z_g + c.m_p * z_p) + c.buoy * z_b + 0.5 * K_SPRING * x[9] ** 2
-    return float(kinetic + potential), np.array(body_to_ned(a, x[3:6]), float)
+    potential = -c.g * (c.m_v * z_g + c.m_p * z_p) + c.buoy * z_b + 0.5 * K_SPRING * x.r_px ** 2
+    return float(kinetic + potential), np.array(body_to_ned(a, st.vehicle_momentum(x)), float)
 
 
 def test_energy_and_ned_momentum_conserved_without_damping_and_hydrodynamics():
@@ -75,7 +83,7 @@ def test_energy_and_ned_momentum_conserved_without_damping_and_hydrodynamics():
         # no external force on a neutrally buoyant hull: R_b^n P_v is constant
         np.testing.assert_allclose(p, p0, atol=1e-7)
         # the rail force is workless and keeps the mass on the rail
-        vel = dyn.velocities(c, x[:9], x[9])
+        vel = mass.velocities(c, st.momenta(x), x.r_px)
         assert abs(float(vel.v_bp[1])) < 1e-6 and abs(float(vel.v_bp[2])) < 1e-6
     assert errors[0] < 1e-5 * abs(e0) + 1e-6
     # fourth order: halving dt shrinks the energy error about 16 times
@@ -85,7 +93,7 @@ def test_energy_and_ned_momentum_conserved_without_damping_and_hydrodynamics():
 def test_rk4_converges_to_tight_reference_and_beats_euler():
     c = _plant([])
     x0 = _x0(c)
-    held = lambda x: dyn.Controls((0.3, 0.0, 0.0), 16.0 + 0.0 * x[0], 0.1 + 0.0 * x[0])
+    held = lambda x: dyn.Controls((0.3, 0.0, 0.0), 16.0 + 0.0 * x.P_px, 0.1 + 0.0 * x.P_px)
     ref = np.array(_rk4_run(c, x0, 0.0005, 5.0, held))
     rk4 = np.array(_rk4_run(c, x0, 0.01, 5.0, held))
     scale = np.maximum(np.abs(ref), 1.0)
@@ -96,7 +104,7 @@ def test_rk4_converges_to_tight_reference_and_beats_euler():
     # forward Euler (the thesis's MATLAB loop) at the same dt is orders of magnitude coarser
     n = 500
     euler = jax.jit(lambda x: jax.lax.fori_loop(
-        0, n, lambda i, x: dyn.tree_axpy(0.01, dyn.plant_rhs(c, x, held(x)).xdot, x), x))(x0)
+        0, n, lambda i, x: st.tree_axpy(0.01, dyn.plant_rhs(c, x, held(x)).xdot, x), x))(x0)
     err_euler = np.max(np.abs(np.array(euler) - ref) / scale)
     assert err_euler > 100 * err_rk4
 
@@ -165,17 +173,17 @@ def test_end_stop_removes_outward_velocity_by_an_internal_impulse():
     c = _plant(["vehicle.r_max=0.5"])
     x = dyn.state_from_velocities(c, (0.3, 0.0, 0.0), (1.0, 0.0, 0.1), (0.0, 0.02, 0.0), 0.52,
                                   (0.0, 0.0, 1.0, 0.0, 0.1, 0.0))
-    x = tuple(jnp.asarray(v, jnp.float64) for v in x)
+    x = _float64(x)
     y = dyn.end_stop(c, x)
-    assert float(y[9]) == pytest.approx(0.5)
-    vel = dyn.velocities(c, y[:9], y[9])
+    assert float(y.r_px) == pytest.approx(0.5)
+    vel = mass.velocities(c, st.momenta(y), y.r_px)
     assert abs(float(vel.v_bp[0])) < 1e-12
     # moving r at fixed P shifts v_bp,y/z by O(overshoot); the rail force then damps it out
     assert abs(float(vel.v_bp[1])) < 1e-3 and abs(float(vel.v_bp[2])) < 1e-3
     # an internal impulse: the total momenta P_v and H are unchanged
-    np.testing.assert_allclose(np.array(y[3:9]), np.array(x[3:9]), rtol=0, atol=0)
+    np.testing.assert_allclose(np.array(st.momenta(y)[3:]), np.array(st.momenta(x)[3:]), rtol=0, atol=0)
     # inward motion at the stop is left alone
     x_in = dyn.state_from_velocities(c, (-0.3, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5,
                                      (0.0,) * 6)
-    y_in = dyn.end_stop(c, tuple(jnp.asarray(v, jnp.float64) for v in x_in))
+    y_in = dyn.end_stop(c, _float64(x_in))
     np.testing.assert_allclose(np.array(y_in), np.array(x_in))

@@ -8,65 +8,71 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 from mmauv_jax.control import allocation, depth, diveplane, governor, mma, surge
 from mmauv_jax.control.pitch_limit import theta_max_constants, theta_max_step
 from mmauv_jax.control.reference import reference_step
 from mmauv_jax.control.saturation import saturate
-from mmauv_jax.model.dynamics import Controls, Measurement, Plant, dive_plane_pressure
+from mmauv_jax.model.dynamics import Controls, Measurement, Plant
+from mmauv_jax.model.hydrodynamics import dive_plane_pressure
 from mmauv_jax.model.kinematics import gravity_direction_body
+from mmauv_jax.model.state import PlantState
 from mmauv_jax.xla import vmath as vm
 from mmauv_jax.xla.stages import Stage, direct
 
 
 class Gains(NamedTuple):
-    """Controller constants of one run, computed once outside the time loop."""
+    """Controller constants of one run, computed once outside the time loop (`gains`); each
+    () per run ((B,) in a batch, or () when the batch shares it)."""
 
-    kp_u: object
-    ki_u: object
-    kp_mm: object
-    kd_mm: object
-    kp_th: object
-    kd_th: object
-    theta_max_mma: object
-    z_int0: object  # preload value of eq 4.32
-    delta_max: object  # rad
+    kp_u: jax.Array  # N s/m: surge PI, eq 3.4
+    ki_u: jax.Array  # N/m
+    kp_mm: jax.Array  # N/m: mass PD, eq 3.19
+    kd_mm: jax.Array  # N s/m
+    kp_th: jax.Array  # N m/rad: dive-plane pitch PD
+    kd_th: jax.Array  # N m s/rad
+    theta_max_mma: jax.Array  # rad: largest pitch of the mass alone, eq 3.14
+    z_int0: jax.Array  # preload value of z_int, eq 4.32
+    delta_max: jax.Array  # rad
     # per-run parts of the per-step laws (computed once in `gains`, outside the time loop)
-    theta_max_coef: object = None  # -r_bdp,x / A_theta,max of eq 3.31-3.34, 1/N
-    theta_max_phase: object = None  # phi of eq 3.33, rad
-    kp_al: object = None  # pitch PD of the weighted allocation (control/allocation.py), N m/rad
-    kd_al: object = None  # N m s/rad
-    u_gov: object = None  # governed surge reference after the failure (eq 5.16), m/s
+    theta_max_coef: jax.Array  # 1/N: -r_bdp,x / A_theta,max of eq 3.31-3.34
+    theta_max_phase: jax.Array  # rad: phi of eq 3.33
+    kp_al: jax.Array  # N m/rad: pitch PD of the weighted allocation (control/allocation.py)
+    kd_al: jax.Array  # N m s/rad
+    u_gov: jax.Array  # m/s: governed surge reference after the failure (eq 5.16)
     # the degree-valued settings the step uses, in rad (converted once per run, not per step)
-    delta_stuck: object = None  # failure.stuck_dp_deg
-    theta_cap: object = None  # control.theta_cap_deg
-    max_pitch: object = None  # scenario.max_pitch_deg (divergence bound of the rollout)
-    pitch_amp: object = None  # scenario.pitch_amp_deg
-    pitch_omega: object = None  # 2 pi / scenario.pitch_period_s, rad/s
-    pitch_cmd: object = None  # scenario.pitch_cmd_deg
-    delta_manual: object = None  # manual.delta_dp_deg
+    delta_stuck: jax.Array  # rad: failure.stuck_dp_deg
+    theta_cap: jax.Array  # rad: control.theta_cap_deg
+    max_pitch: jax.Array  # rad: scenario.max_pitch_deg (divergence bound of the rollout)
+    pitch_amp: jax.Array  # rad: scenario.pitch_amp_deg
+    pitch_omega: jax.Array  # rad/s: 2 pi / scenario.pitch_period_s
+    pitch_cmd: jax.Array  # rad: scenario.pitch_cmd_deg
+    delta_manual: jax.Array  # rad: manual.delta_dp_deg
 
 
 class ControllerState(NamedTuple):
-    u_int: object  # surge integrator, m
-    z_int: object  # depth integrator
-    x_d: object  # reference model: depth, m
-    v_d: object  # velocity, m/s
-    a_d: object  # acceleration, m/s^2
-    delta_prev: object  # plane angle applied over the last step, rad (for F_lift, F_drag)
+    """The controller's states, each () per run."""
+
+    u_int: jax.Array  # m: surge integrator (integral of u_ref - u), eq 3.5
+    z_int: jax.Array  # depth integrator of control/depth.py (m s for z_int' = e_z)
+    x_d: jax.Array  # m: reference model depth
+    v_d: jax.Array  # m/s: reference model velocity
+    a_d: jax.Array  # m/s^2: reference model acceleration
+    delta_prev: jax.Array  # rad: plane angle applied over the last step (for F_lift, F_drag)
 
 
 class ControlOutput(NamedTuple):
-    """What the controller computed at t_k (for traces and metrics)."""
+    """What the controller computed at t_k (for traces and metrics), each () per run."""
 
-    z_ref: object
-    z_d: object
-    e_z: object
-    theta_d: object
-    theta_max: object
-    r_d: object
-    q_dp: object  # dive-plane dynamic pressure times area and coefficient, N/rad
+    z_ref: jax.Array  # m: raw depth reference
+    z_d: jax.Array  # m: reference model depth
+    e_z: jax.Array  # m: z_d - z
+    theta_d: jax.Array  # rad: pitch demand
+    theta_max: jax.Array  # rad: pitch limit, eq 3.34
+    r_d: jax.Array  # m: mass position reference
+    q_dp: jax.Array  # N/rad: dive-plane dynamic pressure times area and coefficient
 
 
 def gains(params, c: Plant, opts) -> Gains:
@@ -121,8 +127,8 @@ def actuator_theta_max(actuation, c: Plant, k: Gains, m: Measurement, q_dp, form
     return theta_max_step(f_dp, k.theta_max_coef, k.theta_max_phase)
 
 
-def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k: Gains, opts,
-                 stage: Stage = direct):
+def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, c: Plant, k: Gains,
+                 opts, stage: Stage = direct):
     """Controls held over [t, t + dt), next controller state, and what was computed.
 
     `stage` (`stages.make_stage`) evaluates theta_max, theta_d and the actuator references
@@ -133,8 +139,8 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
     smooth = opts.smooth
     dt = opts.dt
     v_bp, nu1, nu2 = m.vel
-    theta = x[14]
-    z = x[12]
+    theta = x.theta
+    z = x.z
     zdot = -m.att.sth * nu1[0] + m.att.cth * m.att.sphi * nu1[1] + m.att.cth * m.att.cphi * nu1[2]
     q_dp = dive_plane_pressure(c, m.flow.U2)
 
@@ -169,7 +175,7 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
         return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz)
 
     theta_d = stage(pitch_reference)
-    r_x, v_x = x[9], v_bp[0]
+    r_x, v_x = x.r_px, v_bp[0]
 
     def allocated():
         """r_d and delta of the weighted allocation (control/allocation.py)."""

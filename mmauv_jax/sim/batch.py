@@ -4,7 +4,7 @@ split across a 1-D mesh).
 
     fn = batched_simulate(opts, n_devices=2)
     samples, metrics = fn(params_b)   # every leaf of params_b has a leading axis of size B
-    trace = rollout.trace_dict(np.asarray(samples))   # channel -> (B, n_samples + 1)
+    trace = trace_dict(np.asarray(samples))   # sim.trace.trace_dict: channel -> (B, n_samples + 1)
 
 Any B works: the batch is cut into blocks of at most `n_devices * chunk` runs (the last one
 padded with copies of the first run, dropped from the outputs), each block is one call of the
@@ -18,9 +18,8 @@ compiled shapes); `fn.compile(params_b)` compiles it ahead of time for the block
 
 says which leaves vary (a static tuple: one compile per pattern); the others go into the
 compiled call once, without the runs axis, and what depends only on them stays one scalar for
-the batch in the time loop (`rollout.simulate_batch`; a sweep of two parameters ran 1.33x
-faster in float64 on two devices when it was added, 1.09-1.41x (float32 1.08-1.21x) in an
-interleaved A/B with the faster step of today: the "sweep2" row of benchmarks/throughput.py).
+the batch in the time loop (`rollout.simulate_batch`; faster for a sweep: the "sweep2" row of
+benchmarks/throughput.py).
 The sweep computes the pattern once per variant over all of its runs, so that every chunk uses
 the same compiled program.
 """
@@ -82,10 +81,10 @@ def batch_size(params_b) -> int:
 
 
 # Runs per device in one compiled call. The step's ~200 intermediate (B,) arrays live in memory
-# between kernels; at 256-512 runs they stay in L2, and one core did ~3.1 M sim-steps/s against
-# ~2.3 M at 4096 in one block (benchmarks/throughput.py). Larger batches are several calls
-# (`BatchedSimulate.__call__`), NOT a `lax.map` over blocks inside the compiled function: that
-# loop around the step's loops doubled XLA's compile time (LLVM: 13.6 s against 6.7 s, 1024 runs).
+# between kernels; at 256-512 runs they stay in L2 (faster per run than larger blocks,
+# benchmarks/throughput.py). Larger batches are several calls (`BatchedSimulate.__call__`), NOT
+# a `lax.map` over blocks inside the compiled function: that loop around the step's loops
+# doubled XLA's compile time.
 CHUNK = 256
 
 
@@ -177,7 +176,7 @@ class BatchedSimulate:
 
     def __call__(self, params_b, call=None):
         """(samples, metrics) of every run of params_b, leading axis B: samples is one array
-        (B, len(TRACE_CHANNELS), n_samples + 1), `rollout.trace_dict` names its channels."""
+        (B, len(TRACE_CHANNELS), n_samples + 1), `trace.trace_dict` names its channels."""
         call = call or self.jitted
         b = batch_size(params_b)
         outs = [call(blk) for blk in self.blocks(params_b)]

@@ -8,7 +8,8 @@ import numpy as np
 import pandas as pd
 
 from mmauv_jax.config.loading import Config
-from mmauv_jax.sim.rollout import TRACE_CHANNELS, simulate, validate_options
+from mmauv_jax.sim.rollout import simulate, validate_options
+from mmauv_jax.sim.trace import TRACE_CHANNELS
 
 
 @functools.lru_cache(maxsize=None)

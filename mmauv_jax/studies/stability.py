@@ -23,37 +23,39 @@ import pandas as pd
 
 from mmauv_jax.config.loading import Config
 from mmauv_jax.config.params import Options, params_from_values
+from mmauv_jax.control.controller import ControllerState
 from mmauv_jax.control.depth import LAWS_WITH_INTEGRATOR
-from mmauv_jax.model import dynamics as dyn
+from mmauv_jax.model import mass
+from mmauv_jax.model import state as st
+from mmauv_jax.model.state import PlantState
 from mmauv_jax.sim import rollout
 
+# the study's names (its `mode` column) of PlantState's fields, in their order
 PLANT_NAMES = ("P_p,x", "P_p,y", "P_p,z", "P_v,x", "P_v,y", "P_v,z", "H_x", "H_y", "H_z",
                "r_bp,x", "x_n", "y_n", "z", "phi", "theta", "psi")
-CTRL_NAMES = ("u_int", "z_int", "x_d", "v_d", "a_d", "delta_prev")
-_KEEP = tuple(i for i, n in enumerate(PLANT_NAMES) if n not in ("x_n", "y_n", "psi"))
+_PLANT_LABEL = dict(zip(PlantState._fields, PLANT_NAMES))
+CTRL_NAMES = ControllerState._fields
+_KEEP = tuple(f for f in PlantState._fields if f not in ("x_n", "y_n", "psi"))
 
 
 def _ctrl_keep(with_zint: bool) -> tuple:
-    return tuple(j for j, n in enumerate(CTRL_NAMES) if n != "z_int" or with_zint)
+    return tuple(n for n in CTRL_NAMES if n != "z_int" or with_zint)
 
 
 def state_names(with_zint: bool) -> tuple:
     """Names of the reduced state's components."""
-    return tuple(PLANT_NAMES[i] for i in _KEEP) + tuple(CTRL_NAMES[j] for j in _ctrl_keep(with_zint))
+    return tuple(_PLANT_LABEL[f] for f in _KEEP) + _ctrl_keep(with_zint)
 
 
 def _split(carry: rollout.Carry, with_zint: bool):
-    return jnp.stack([carry.x[i] for i in _KEEP] + [carry.cs[j] for j in _ctrl_keep(with_zint)])
+    return jnp.stack([getattr(carry.x, f) for f in _KEEP]
+                     + [getattr(carry.cs, n) for n in _ctrl_keep(with_zint)])
 
 
 def _merge(s, template: rollout.Carry, with_zint: bool) -> rollout.Carry:
-    x = list(template.x)
-    for j, i in enumerate(_KEEP):
-        x[i] = s[j]
-    cs = list(template.cs)
-    for k, j in enumerate(_ctrl_keep(with_zint)):
-        cs[j] = s[len(_KEEP) + k]
-    return template._replace(x=tuple(x), cs=type(template.cs)(*cs))
+    x = template.x._replace(**{f: s[j] for j, f in enumerate(_KEEP)})
+    cs = template.cs._replace(**{n: s[len(_KEEP) + k] for k, n in enumerate(_ctrl_keep(with_zint))})
+    return template._replace(x=x, cs=cs)
 
 
 def _template(params, opts: Options):
@@ -76,7 +78,7 @@ def rest_state(params, opts: Options, with_zint: bool):
 def surge_speed(s, params, opts: Options, with_zint: bool):
     consts, template = _template(params, opts)
     x = _merge(s, template, with_zint).x
-    return dyn.velocities(consts.plant, x[:9], x[9]).nu1[0]
+    return mass.velocities(consts.plant, st.momenta(x), x.r_px).nu1[0]
 
 
 @functools.partial(jax.jit, static_argnums=(2, 3, 4))

@@ -76,7 +76,7 @@ import numpy as np
 from mmauv_jax.config import schema
 from mmauv_jax.config.loading import Config, ConfigError, check_consistency, check_value, suggest_key
 from mmauv_jax.config.params import Options, options_from_values, resolve_derived
-from mmauv_jax.sim.rollout import TRACE_CHANNELS
+from mmauv_jax.sim.trace import TRACE_CHANNELS
 
 MAX_RUNS_WITHOUT_YES = 10_000_000
 DEFAULT_CHUNK = 1024
@@ -597,7 +597,7 @@ _FIGURE_KEYS = {
 
 def _check_figures(output: OutputSpec, numeric: Sequence[str]) -> None:
     """Declared figures name existing axis columns, metrics and channels (checked before compute)."""
-    from mmauv_jax.sim.rollout import METRICS
+    from mmauv_jax.sim.metrics import METRICS
 
     for i, fig in enumerate(output.figures):
         kind = fig.get("kind", "auto")

@@ -11,7 +11,7 @@ Output folder::
 
     DIR/config.toml          the resolved config (load it to rerun the sweep)
     DIR/summary.parquet      one row per run: run_id, variant, every swept value, every metric
-                             of `rollout.METRICS` (diverged, t_diverged included)
+                             of `metrics.METRICS` (diverged, t_diverged included)
     DIR/traces.parquet       long format: run_id, t, one column per channel, decimated by
                              `[output] trace_every_s` (default scenario.output_every_s)
     DIR/sweep.json           wall time, runs/s, devices: the only file that differs on rerun
@@ -64,7 +64,7 @@ import pyarrow.parquet as pq
 
 from mmauv_jax.config.loading import Config, ConfigError
 from mmauv_jax.output import io
-from mmauv_jax.sim.rollout import METRICS
+from mmauv_jax.sim.metrics import METRICS
 from mmauv_jax.sweep.grid import DEFAULT_CHUNK, SweepPlan, build_plan
 
 FORMAT = 1
@@ -550,7 +550,7 @@ def _execute(plan: SweepPlan, out_dir: Path, todo: Sequence[Chunk], n_dev: int, 
 
     from mmauv_jax.config.params import params_from_values
     from mmauv_jax.sim.batch import batched_simulate, varying_leaves
-    from mmauv_jax.sim.rollout import trace_dict
+    from mmauv_jax.sim.trace import trace_dict
     from mmauv_jax.sweep.grid import trace_stride
 
     # which parameters vary, over ALL runs of each variant (not per chunk: one compiled program

@@ -72,7 +72,7 @@ def step_terms(carry: rollout.Carry, params: Params, consts: rollout.Consts, opt
     stage = make_stage(carry.k >= 0)
     m = dyn.measure(c, x, opts.smooth, stage=stage)
     u, _cs, out = ctl.control_step(t, x, m, carry.cs, params, c, k, opts, stage=stage)
-    z, r_x = x[12], x[9]
+    z, r_x = x.z, x.r_px
     live = (~carry.diverged).astype(z.dtype) * dt
 
     ise = out.e_z * out.e_z

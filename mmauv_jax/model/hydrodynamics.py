@@ -1,0 +1,91 @@
+"""Hydrodynamic forces at the relative flow: U_r, alpha and beta (R_f^b eq 2.4), hull lift and
+drag (eq 2.48-2.53) and the dive-plane force (eq 2.101).
+
+Every force is evaluated on the velocity relative to the water, nu_r1 = nu1 - v_c^b (DESIGN.md
+choice 6). Scalars are () per run, (B,) in a batch.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from mmauv_jax.xla import vmath as vm
+
+if TYPE_CHECKING:  # annotations only: dynamics (which defines Plant) imports this module
+    from mmauv_jax.model.dynamics import Plant
+
+_TINY = 1e-12
+
+
+def smooth_abs(x, eps):
+    """sqrt(x^2 + eps^2): |x| with a smooth corner (the smooth variant of |alpha| in eq 2.51)."""
+    return jnp.sqrt(x * x + eps * eps)
+
+
+def lift_coefficient(alpha, c: Plant):
+    """C_L(alpha) of eq 2.53, odd in alpha; zero beyond alpha_max (no lift past the plate)."""
+    a = jnp.abs(alpha)
+    pre = c.cl_pre * a
+    post = c.cl_post * (c.alpha_max - a)
+    cl = jnp.where(a < c.alpha_stall, pre, jnp.maximum(post, 0.0))
+    return jnp.sign(alpha) * cl
+
+
+class Flow(NamedTuple):
+    """Relative flow at CO (DESIGN choice 6): U_r, alpha, and the trig of alpha and beta."""
+
+    U2: jax.Array  # () per run, m^2/s^2: U_r^2
+    alpha: jax.Array  # () per run, rad: angle of attack atan2(w_r, u_r)
+    ca: jax.Array  # () per run: cos(alpha)
+    sa: jax.Array  # () per run: sin(alpha)
+    cb: jax.Array  # () per run: cos(beta)
+    sb: jax.Array  # () per run: sin(beta)
+
+
+def relative_flow(nu_r1) -> Flow:
+    """U_r = |nu1 - v_c^b|, alpha = atan2(w_r, u_r), beta = asin(v_r / U_r) of R_f^b (eq 2.4).
+
+    cos/sin of alpha and beta come from ratios of the components, not from trig calls, and every
+    division is guarded so that U_r = 0 (start-up) gives alpha = beta = 0 with finite gradients.
+    One reciprocal per norm serves both ratios (two divisions per step instead of four).
+    """
+    u, v, w = nu_r1
+    uw2 = u * u + w * w
+    U2 = uw2 + v * v
+    uw_ok = uw2 > _TINY
+    U_ok = U2 > _TINY
+    uw = jnp.sqrt(jnp.where(uw_ok, uw2, 1.0))
+    inv_uw = 1.0 / uw
+    inv_U = 1.0 / jnp.sqrt(jnp.where(U_ok, U2, 1.0))
+    ca = jnp.where(uw_ok, u * inv_uw, 1.0)
+    sa = jnp.where(uw_ok, w * inv_uw, 0.0)
+    cb = jnp.where(U_ok, uw * inv_U, 1.0)
+    sb = jnp.where(U_ok, v * inv_U, 0.0)
+    alpha = jnp.where(uw_ok, vm.atan2(jnp.where(uw_ok, w, 0.0), jnp.where(uw_ok, u, 1.0)), 0.0)
+    return Flow(U2, alpha, ca, sa, cb, sb)
+
+
+def flow_to_body(f: Flow, fx, fz):
+    """R_f^b (fx, 0, fz) with R_f^b of eq 2.4."""
+    return (f.cb * f.ca * fx - f.sa * fz, f.sb * fx, f.cb * f.sa * fx + f.ca * fz)
+
+
+def hull_lift_drag(c: Plant, f: Flow, smooth: bool = False):
+    """Drag and lift magnitudes (N) of eq 2.49, C_D = Cd |alpha| (eq 2.51), C_L eq 2.53."""
+    abs_alpha = smooth_abs(f.alpha, 1e-3) if smooth else jnp.abs(f.alpha)
+    drag = c.q_drag * f.U2 * abs_alpha
+    lift = c.q_lift * f.U2 * lift_coefficient(f.alpha, c)
+    return drag, lift
+
+
+def dive_plane_pressure(c: Plant, U2):
+    """1/2 rho U_r^2 A_dp C_dp of eq 2.101 (N per rad of deflection)."""
+    return c.q_dp * U2
+
+
+def dive_plane_force(c: Plant, f: Flow, delta):
+    """Dive-plane force in {b} (eq 2.101): drag q delta^2, lift +q delta (delta>0: tail down)."""
+    qd = dive_plane_pressure(c, f.U2)
+    return flow_to_body(f, -qd * delta * delta, qd * delta), qd * delta * delta, qd * delta

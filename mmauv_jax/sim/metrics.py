@@ -1,0 +1,122 @@
+"""Online metrics: accumulated in the time loop's carry over every counted step, finalised at t_end.
+
+A step counts while the run is alive and before t_end (`rollout.step`); e_z = z_d - z with z_d
+the reference-model output. `METRICS` names the outputs of `finalise` (the columns of
+summary.parquet), each () per run.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from mmauv_jax.config.params import Options, Params
+from mmauv_jax.control.controller import ControlOutput, Gains
+from mmauv_jax.model.dynamics import Controls, Measurement, Plant
+from mmauv_jax.model.state import PlantState
+from mmauv_jax.sim.trace import RAD2DEG, Sample
+
+METRICS = (
+    "max_abs_e_z", "mean_abs_e_z", "rms_e_z", "ise_e_z", "final_e_z", "final_z",
+    "settling_dive_s", "settling_rise_s", "max_abs_theta_deg", "final_theta_deg",
+    "mean_abs_e_theta_deg", "max_abs_e_theta_deg", "final_zdot", "max_abs_r_px",
+    "mean_dp_drag", "mean_thrust", "mma_work", "dp_saturated_s", "mma_saturated_s",
+    "diverged", "t_diverged",
+)
+
+
+class Acc(NamedTuple):
+    """Online metric accumulators, each () per run (float, in the run's dtype)."""
+
+    n: jax.Array  # counted steps
+    sum_abs_ez: jax.Array  # m
+    sum_sq_ez: jax.Array  # m^2
+    max_abs_ez: jax.Array  # m
+    max_abs_theta: jax.Array  # rad
+    max_abs_rpx: jax.Array  # m
+    sum_dp_drag: jax.Array  # N
+    sum_thrust: jax.Array  # N
+    mma_work: jax.Array  # J: sum |tau_p . v_bp| dt
+    sum_abs_eth: jax.Array  # rad: |theta_d - theta|
+    max_abs_eth: jax.Array  # rad
+    n_sat_dp: jax.Array  # steps with the planes at their limit
+    n_sat_mma: jax.Array  # steps with the mass at an end stop
+    last_out_dive: jax.Array  # s: last time outside the settling band in the dive (-1: never)
+    last_out_rise: jax.Array  # s: the same in the rise
+
+
+def initial_acc(zero) -> Acc:
+    """The accumulators before the first step; `zero` is batched like the run (batched_zero)."""
+    return Acc(*(zero,) * 13, zero - 1.0, zero - 1.0)
+
+
+def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out: ControlOutput,
+               c: Plant, k: Gains, sp, dt) -> Acc:
+    """The accumulators after the step at t_k (counted where `live`, else unchanged)."""
+    e = out.e_z
+    theta = x.theta
+    e_th = out.theta_d - theta
+    dp_drag = out.q_dp * u.delta**2
+    in_dive = (t >= sp.t_dive) & (t < sp.t_rise)
+    in_rise = t >= sp.t_rise
+    outside = jnp.abs(x.z - out.z_ref) > sp.settle_band
+    w = live.astype(e.dtype)
+    return Acc(
+        n=a.n + w,
+        sum_abs_ez=a.sum_abs_ez + w * jnp.abs(e),
+        sum_sq_ez=a.sum_sq_ez + w * e * e,
+        max_abs_ez=jnp.where(live, jnp.maximum(a.max_abs_ez, jnp.abs(e)), a.max_abs_ez),
+        max_abs_theta=jnp.where(live, jnp.maximum(a.max_abs_theta, jnp.abs(theta)), a.max_abs_theta),
+        max_abs_rpx=jnp.where(live, jnp.maximum(a.max_abs_rpx, jnp.abs(x.r_px)), a.max_abs_rpx),
+        sum_dp_drag=a.sum_dp_drag + w * dp_drag,
+        sum_thrust=a.sum_thrust + w * u.thrust,
+        mma_work=a.mma_work + w * dt * jnp.abs(
+            u.tau_p[0] * m.vel.v_bp[0] + u.tau_p[1] * m.vel.v_bp[1] + u.tau_p[2] * m.vel.v_bp[2]),
+        sum_abs_eth=a.sum_abs_eth + w * jnp.abs(e_th),
+        max_abs_eth=jnp.where(live, jnp.maximum(a.max_abs_eth, jnp.abs(e_th)), a.max_abs_eth),
+        n_sat_dp=a.n_sat_dp + w * (jnp.abs(u.delta) >= k.delta_max * (1.0 - 1e-6)),
+        n_sat_mma=a.n_sat_mma + w * (jnp.abs(x.r_px) >= c.r_max * (1.0 - 1e-6)),
+        last_out_dive=jnp.where(live & in_dive & outside, t, a.last_out_dive),
+        last_out_rise=jnp.where(live & in_rise & outside, t, a.last_out_rise),
+    )
+
+
+def finalise(a: Acc, diverged, t_diverged, last: Sample, params: Params, opts: Options) -> dict:
+    """The METRICS of one run from its accumulators, divergence flag and time, and its last
+    sample (t_end)."""
+    sp = params.scenario
+    dt = opts.dt
+    t_end = opts.n_steps * dt
+    n = jnp.maximum(a.n, 1.0)
+    dive_end = jnp.minimum(sp.t_rise, t_end)
+
+    def settling(last_out, start, end):
+        never_left = last_out < start
+        unsettled = last_out >= end - 1.5 * dt
+        ts = jnp.where(never_left, 0.0, last_out + dt - start)
+        return jnp.where(unsettled | (start >= end) | diverged, jnp.nan, ts)
+
+    return {
+        "max_abs_e_z": a.max_abs_ez,
+        "mean_abs_e_z": a.sum_abs_ez / n,
+        "rms_e_z": jnp.sqrt(a.sum_sq_ez / n),
+        "ise_e_z": a.sum_sq_ez * dt,
+        "final_e_z": last.e_z,
+        "final_z": last.z,
+        "settling_dive_s": settling(a.last_out_dive, sp.t_dive, dive_end),
+        "settling_rise_s": settling(a.last_out_rise, sp.t_rise, t_end),
+        "max_abs_theta_deg": a.max_abs_theta * RAD2DEG,
+        "final_theta_deg": last.theta_deg,
+        "mean_abs_e_theta_deg": a.sum_abs_eth / n * RAD2DEG,
+        "max_abs_e_theta_deg": a.max_abs_eth * RAD2DEG,
+        "final_zdot": last.zdot,
+        "max_abs_r_px": a.max_abs_rpx,
+        "mean_dp_drag": a.sum_dp_drag / n,
+        "mean_thrust": a.sum_thrust / n,
+        "mma_work": a.mma_work,
+        "dp_saturated_s": a.n_sat_dp * dt,
+        "mma_saturated_s": a.n_sat_mma * dt,
+        "diverged": diverged,
+        "t_diverged": t_diverged,
+    }
