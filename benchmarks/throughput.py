@@ -40,10 +40,7 @@ import sys
 import time
 from pathlib import Path
 
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
-                           + " --xla_force_host_platform_device_count=2").strip()
-
-import numpy as np  # noqa: E402
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -54,8 +51,8 @@ import jax.numpy as jnp  # noqa: E402
 import serial_numpy  # noqa: E402
 from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
 
-import mmauv_jax as mm  # noqa: E402  (sets the XLA:CPU loop option before jax starts)
-from mmauv_jax.sim import rollout
+import mmauv_jax as mm  # noqa: E402
+from mmauv_jax.sim import rollout  # noqa: E402
 from mmauv_jax.sim.batch import batch_size, batched_simulate, varying_leaves  # noqa: E402
 from mmauv_jax.xla import vmath  # noqa: E402
 
@@ -174,6 +171,7 @@ def step_cost(params, opts):
 
 
 def main(argv=None):
+    mm.configure_jax(cpu_devices=2)  # first: the CLI's XLA:CPU options, float64, 2 CPU devices
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="60 s horizon, batches 64 and 1024, 1 rep")
     ap.add_argument("--t-end", type=float, default=600.0, help="horizon of the single-run rows, s")

@@ -31,12 +31,11 @@ def _child(mode: str, t_end: float, batch: int, segment: int, devices: int) -> d
     import time
 
     import jax
-
-    if devices > 1:
-        jax.config.update("jax_num_cpu_devices", devices)
     import numpy as np
 
-    import mmauv_jax  # noqa: F401  (x64)
+    import mmauv_jax
+
+    mmauv_jax.configure_jax(cpu_devices=devices if devices > 1 else None)
     from mmauv_jax.config.loading import config_from_dict
     from mmauv_jax.sim.rollout import simulate
     from mmauv_jax.tune import optimise as tune

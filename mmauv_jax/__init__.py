@@ -5,6 +5,7 @@ The library is pure functions of ONE run; batching over parameter sets happens i
 `batch.py` (through `rollout.simulate_batch`, equal to `jax.vmap(simulate)` to rounding), used by the sweeps.
 
     import mmauv_jax as mm
+    mm.configure_jax()       # once, before the first computation: XLA:CPU options, float64
     params, opts = mm.default_params(), mm.default_options()
     trace, metrics = mm.simulate(params, opts)         # jittable, opts static
     df = mm.run_single(mm.load_config(None, ["control.u_ref=2"]))  # DataFrames
@@ -13,19 +14,16 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-import jax as _jax
-
-# Physics is checked in float64; float32 is an option per run (scenario.dtype).
-_jax.config.update("jax_enable_x64", True)
-
-from mmauv_jax.config.loading import Config, ConfigError, config_from_dict, load_config  # noqa: E402
-from mmauv_jax.config.params import Options, Params, default_options, default_params, replace  # noqa: E402
-from mmauv_jax.sim.rollout import METRICS, TRACE_CHANNELS, simulate  # noqa: E402
-from mmauv_jax.sim.single import run_single, simulate_jit  # noqa: E402
+# Importing changes nothing in JAX's configuration: `configure_jax` does, when called.
+from mmauv_jax.config.loading import Config, ConfigError, config_from_dict, load_config
+from mmauv_jax.config.params import Options, Params, default_options, default_params, replace
+from mmauv_jax.sim.rollout import METRICS, TRACE_CHANNELS, simulate
+from mmauv_jax.sim.single import run_single, simulate_jit
+from mmauv_jax.xla.setup import configure_jax
 
 __all__ = [
     "Config", "ConfigError", "METRICS", "Options", "Params", "TRACE_CHANNELS",
-    "config_from_dict", "default_options", "default_params", "load_config", "replace",
+    "config_from_dict", "configure_jax", "default_options", "default_params", "load_config", "replace",
     "run_single", "simulate", "simulate_jit",
 ]
 

@@ -1,10 +1,9 @@
-"""Test setup: float64 on (mmauv_jax does it at import), Agg backend, a small CPU footprint."""
+"""Test setup: the CLI's JAX configuration (XLA:CPU options, float64) before any computation,
+Agg backend, a small CPU footprint."""
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-import jax  # noqa: E402
+import mmauv_jax  # noqa: E402
 
-jax.config.update("jax_enable_x64", True)
-
-import mmauv_jax  # noqa: E402,F401
+mmauv_jax.configure_jax()  # importing changes nothing; this sets what the CLI sets

@@ -12,8 +12,18 @@ import jax
 import numpy as np
 import pytest
 
+from mmauv_jax.config.loading import ConfigError
 from mmauv_jax.config.params import default_options, default_params, replace
-from mmauv_jax.sim.batch import BatchedSimulate, block_rows, stack_params, varying_flags, varying_leaves
+from mmauv_jax.sim.batch import (
+    BatchedSimulate,
+    block_rows,
+    device_mesh,
+    pad_batch,
+    pad_rows,
+    stack_params,
+    varying_flags,
+    varying_leaves,
+)
 from mmauv_jax.sim.rollout import TRACE_CHANNELS, trace_dict
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -35,8 +45,8 @@ def test_blocks_are_padded_calls_of_one_compiled_function(batch):
     assert fn.block_rows(11) == (4, 3)
     blocks = list(fn.blocks(batch))
     assert [b.control.u_ref.shape[0] for b in blocks] == [4, 4, 4]
-    # the padding repeats run 0
-    np.testing.assert_array_equal(np.asarray(blocks[2].control.u_ref[3]), batch.control.u_ref[0])
+    # the padding repeats the last run (batch.pad_rows, the one rule)
+    np.testing.assert_array_equal(np.asarray(blocks[2].control.u_ref[3]), batch.control.u_ref[10])
     samples, metrics = fn(batch)
     assert fn.jitted._cache_size() == 1
     assert metrics["final_z"].shape == (11,)
@@ -54,6 +64,22 @@ def test_blocks_are_padded_calls_of_one_compiled_function(batch):
                                    err_msg=k)
     # and the runs differ (the comparison is not of eleven copies of one run)
     assert np.ptp(np.asarray(metrics["max_abs_theta_deg"])) > 0.1
+
+
+def test_pad_batch_repeats_the_last_run_up_to_a_multiple(batch):
+    padded, b = pad_batch(batch, 4)
+    assert b == 11 and padded.control.u_ref.shape == (12,) and padded.vehicle.m_p.shape == (12,)
+    np.testing.assert_array_equal(padded.control.u_ref[:11], batch.control.u_ref)
+    assert padded.control.u_ref[11] == batch.control.u_ref[10]
+    assert pad_batch(batch, 11)[0].control.u_ref.shape == (11,)  # a multiple already: as it is
+    np.testing.assert_array_equal(pad_rows(np.arange(3), 2), [0, 1, 2, 2])
+
+
+def test_device_mesh_names_the_key_when_devices_are_missing():
+    n = len(jax.local_devices())
+    assert device_mesh(n).devices.shape == (n,) and device_mesh(n).axis_names == ("runs",)
+    with pytest.raises(ConfigError, match=rf"tune.devices = {n + 1}: only {n} local device\(s\)"):
+        device_mesh(n + 1, "tune.devices")
 
 
 def _loops_and_entry_fusions(text):

@@ -73,6 +73,7 @@ SHARDED = textwrap.dedent("""
     from pathlib import Path
     import numpy as np
     import mmauv_jax, jax
+    mmauv_jax.configure_jax()
     from mmauv_jax.config.loading import config_from_dict
     from mmauv_jax.sim.single import run_single
     from mmauv_jax.sweep.run import run_sweep
@@ -211,6 +212,7 @@ def test_rerun_is_bit_identical_and_resume_after_a_full_disk(tmp_path, monkeypat
 KILLED = textwrap.dedent("""
     import os, signal, sys
     import mmauv_jax
+    mmauv_jax.configure_jax()
     from mmauv_jax.config.loading import config_from_dict
     from mmauv_jax.sweep.run import run_sweep
     raw = {"scenario": {"t_end": 20.0, "output_every_s": 1.0}, "control": {"actuation": "dp"},
@@ -322,6 +324,7 @@ def test_cli_end_to_end_on_the_baseline_config(tmp_path, capsys, reference):
 DISTRIBUTED = textwrap.dedent("""
     import sys
     import mmauv_jax
+    mmauv_jax.configure_jax()
     from mmauv_jax.config.loading import config_from_dict
     from mmauv_jax.sweep.run import run_sweep
     raw = {"scenario": {"t_end": 20.0, "output_every_s": 1.0}, "control": {"actuation": "dp"},

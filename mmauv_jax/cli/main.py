@@ -102,6 +102,11 @@ def enable_compilation_cache() -> str | None:
 
 
 def main(argv=None) -> int:
+    from mmauv_jax.xla.setup import configure_jax
+
+    # first, before jax starts its backend: the XLA:CPU options and float64; each command then
+    # asks for its CPU devices (sweep, report: one per core; tune: tune.devices)
+    configure_jax(x64=True, xla_flags=True)
     ap = build_parser()
     args = ap.parse_args(argv)
     enable_compilation_cache()

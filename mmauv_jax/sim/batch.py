@@ -7,7 +7,7 @@ split across a 1-D mesh).
     trace = rollout.trace_dict(np.asarray(samples))   # channel -> (B, n_samples + 1)
 
 Any B works: the batch is cut into blocks of at most `n_devices * chunk` runs (the last one
-padded with copies of the first run, dropped from the outputs), each block is one call of the
+padded with copies of the last run, dropped from the outputs), each block is one call of the
 compiled function (dispatched asynchronously, one after the other), and the outputs are
 concatenated on the devices. The devices are this process's local devices
 (`jax.local_devices()`), so under `jax.distributed` each process shards its own chunks over its
@@ -23,6 +23,10 @@ faster in float64 on two devices when it was added, 1.09-1.41x (float32 1.08-1.2
 interleaved A/B with the faster step of today: the "sweep2" row of benchmarks/throughput.py).
 The sweep computes the pattern once per variant over all of its runs, so that every chunk uses
 the same compiled program.
+
+Devices and padding for every batched caller (sweeps, tuning, the report's sweeps) are made
+here: `device_mesh(n)` (a 1-D mesh, axis "runs", over n local devices) and `pad_batch(params_b,
+multiple)` / `pad_rows` (one rule: copies of the last run, which the caller drops).
 """
 from __future__ import annotations
 
@@ -34,24 +38,30 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from mmauv_jax.config.loading import ConfigError
 from mmauv_jax.config.params import default_params
 from mmauv_jax.sim.rollout import simulate_batch, validate_options
+from mmauv_jax.xla.setup import check_dtype
 
-# Params' tree and the index of scenario.z0 in its leaves: z0 always varies in a compiled batch,
-# so that the batch has a size even when no parameter varies (the state is batched from it).
-_PARAMS_TREE = jax.tree_util.tree_structure(default_params())
-_Z0 = [jax.tree_util.keystr(k) for k, _ in
-       jax.tree_util.tree_flatten_with_path(default_params())[0]].index(".scenario.z0")
+
+@functools.cache
+def _params_layout() -> tuple:
+    """Params' tree and the index of scenario.z0 in its leaves: z0 always varies in a compiled
+    batch, so that the batch has a size even when no parameter varies (the state is batched from
+    it). Made on first use, not on import (it makes arrays, which would start jax's backend)."""
+    paths_leaves, tree = jax.tree_util.tree_flatten_with_path(default_params(jnp.float32))
+    return tree, [jax.tree_util.keystr(k) for k, _ in paths_leaves].index(".scenario.z0")
 
 
 def varying_flags(varying) -> tuple:
     """The leaves of Params that vary between runs, as the tuple of bools `simulate_batch` takes
     (None: all of them); scenario.z0 is always marked."""
-    n = _PARAMS_TREE.num_leaves
+    tree, z0 = _params_layout()
+    n = tree.num_leaves
     flags = (True,) * n if varying is None else tuple(bool(v) for v in varying)
     if len(flags) != n:
         raise ValueError(f"varying: {len(flags)} flags for the {n} leaves of Params")
-    return tuple(v or i == _Z0 for i, v in enumerate(flags))
+    return tuple(v or i == z0 for i, v in enumerate(flags))
 
 
 def _same_rows(x, row) -> bool:
@@ -89,12 +99,31 @@ def batch_size(params_b) -> int:
 CHUNK = 256
 
 
-def _pad_rows(x, n: int):
-    """x (B, ...) -> (n, ...) with rows B..n-1 copies of row 0 (host NumPy)."""
+def pad_rows(x, multiple: int) -> np.ndarray:
+    """x (B, ...) -> (n, ...), n the smallest multiple of `multiple` >= B, rows B..n-1 copies of
+    the last row (host NumPy; x itself when B is a multiple already)."""
     x = np.asarray(x)
+    n = -(-x.shape[0] // multiple) * multiple
     if n == x.shape[0]:
         return x
-    return np.concatenate([x, np.broadcast_to(x[:1], (n - x.shape[0],) + x.shape[1:])])
+    return np.concatenate([x, np.broadcast_to(x[-1:], (n - x.shape[0],) + x.shape[1:])])
+
+
+def pad_batch(params_b, multiple: int):
+    """(params_b with every leaf padded by `pad_rows` to a multiple of `multiple` runs, B): the
+    padded runs are copies of the last one; keep the first B rows of the outputs."""
+    return jax.tree_util.tree_map(lambda x: pad_rows(x, multiple), params_b), batch_size(params_b)
+
+
+def device_mesh(n_devices: int, key: str = "n_devices") -> Mesh:
+    """A 1-D mesh (axis "runs") over the first `n_devices` local devices of this process;
+    ConfigError naming `key` when there are fewer."""
+    local = jax.local_devices()
+    if len(local) < n_devices:
+        raise ConfigError(f"{key} = {n_devices}: only {len(local)} local device(s) available (on CPU, "
+                          f"mmauv_jax.configure_jax(cpu_devices={n_devices}) before the first "
+                          "computation makes more)")
+    return Mesh(np.array(local[:n_devices]), ("runs",))
 
 
 def block_rows(b: int, n_devices: int, block: int) -> tuple[int, int]:
@@ -119,6 +148,7 @@ class BatchedSimulate:
 
     def __init__(self, opts, n_devices: int = 1, chunk: int = CHUNK, varying: tuple | None = None):
         validate_options(opts)
+        check_dtype(opts)
         if chunk < 1:
             raise ValueError(f"chunk = {chunk}: must be >= 1")
         self.opts, self.n_devices = opts, max(1, int(n_devices))
@@ -129,15 +159,11 @@ class BatchedSimulate:
             self.sharding = None
             self.jitted = jax.jit(fn)
             return
-        local = jax.local_devices()
-        if len(local) < self.n_devices:
-            raise ValueError(f"--devices {self.n_devices}: only {len(local)} local device(s) "
-                             "available")
-        mesh = Mesh(np.array(local[:self.n_devices]), ("runs",))
+        mesh = device_mesh(self.n_devices)
         spec = PartitionSpec("runs")
         # the leaves that vary are split over the devices, the others copied to each
         specs = jax.tree_util.tree_unflatten(
-            _PARAMS_TREE, [spec if v else PartitionSpec() for v in self.varying])
+            _params_layout()[0], [spec if v else PartitionSpec() for v in self.varying])
         self.sharding = jax.tree_util.tree_map(lambda sp: NamedSharding(mesh, sp), specs)
         # shard_map: every device runs `fn` on its own rows (no collectives).
         # check_vma=False: the step routes values through `lax.cond` (kinematics.stage), whose
@@ -160,7 +186,7 @@ class BatchedSimulate:
         for (path, x), v in zip(paths_leaves, self.varying):
             x = np.asarray(x)
             if v:
-                leaves.append(_pad_rows(x, rows * n_calls))
+                leaves.append(pad_rows(x, rows))  # rows * n_calls
             elif not _same_rows(x, x[:1]):
                 raise ValueError(f"params{jax.tree_util.keystr(path)} differs between runs but is "
                                  "marked as not varying")

@@ -10,9 +10,9 @@ every step, with e_z = z_d - z and z_d the reference-model output.
 
 Speed (DESIGN.md "Numerics and speed", benchmarks/throughput.py): the step is cut into
 `stages.make_stage` units so that XLA:CPU evaluates each shared value (trig, flow, theta_d,
-momentum rates) once; per-run constants are computed once in `prepare`; and importing this
-module sets the XLA:CPU options of `xla_defaults` (one kernel per while loop, and how LLVM
-vectorises it).
+momentum rates) once; per-run constants are computed once in `prepare`; and
+`mmauv_jax.configure_jax` sets the XLA:CPU options of `xla/flags.py` (one kernel per while
+loop, and how LLVM vectorises it).
 
 A run diverges when its state is not finite or a speed/rate bound of `scenario.max_speed`,
 `scenario.max_rate` is exceeded: from that step on the run stops changing, `diverged` is set
@@ -24,18 +24,15 @@ import functools
 import operator
 from typing import NamedTuple
 
-from mmauv_jax.xla.flags import set_xla_defaults
+import jax
+import jax.extend.core as jax_core
+import jax.numpy as jnp
 
-set_xla_defaults()  # before jax starts its backend (see xla_defaults.py)
-
-import jax  # noqa: E402
-import jax.extend.core as jax_core  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-
-from mmauv_jax.config.params import Options, Params  # noqa: E402
-from mmauv_jax.control import controller as ctl  # noqa: E402
-from mmauv_jax.model import dynamics as dyn  # noqa: E402
-from mmauv_jax.xla.stages import Stage, direct, make_stage  # noqa: E402
+from mmauv_jax.config.params import Options, Params
+from mmauv_jax.control import controller as ctl
+from mmauv_jax.model import dynamics as dyn
+from mmauv_jax.xla.setup import check_dtype
+from mmauv_jax.xla.stages import Stage, direct, make_stage
 
 RAD2DEG = 180.0 / jnp.pi
 
@@ -360,6 +357,7 @@ def simulate(params: Params, opts: Options):
     to a scalar. Jittable with `opts` static. For a batch use `simulate_batch` (equal to
     `jax.vmap` of this, traced in about half the time).
     """
+    check_dtype(opts)
     consts = prepare(params, opts)
     carry = initial_carry(params, consts, opts)
     carry, samples = _time_loop(params, consts, carry, opts)
@@ -470,6 +468,7 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
     Returns (samples, metrics): samples is ONE array (B, len(TRACE_CHANNELS), n_samples + 1)
     (`trace_dict` names its channels: the trace of vmap(simulate)), metric leaves are (B,).
     """
+    check_dtype(opts)
     leaves, treedef = jax.tree_util.tree_flatten(params_b)
     varying = (True,) * len(leaves) if varying is None else tuple(varying)
     if len(varying) != len(leaves) or not any(varying):

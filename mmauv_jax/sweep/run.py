@@ -66,6 +66,7 @@ from mmauv_jax.config.loading import Config, ConfigError
 from mmauv_jax.output import io
 from mmauv_jax.sim.rollout import METRICS
 from mmauv_jax.sweep.grid import DEFAULT_CHUNK, SweepPlan, build_plan
+from mmauv_jax.xla.setup import check_dtype
 
 FORMAT = 1
 CHUNK_DIR = "chunks"
@@ -115,8 +116,11 @@ def process_chunks(chunks: Sequence[Chunk], process_index: int, process_count: i
 
 
 def _chunk_positions(ch: Chunk) -> np.ndarray:
-    """Positions (within the variant) of the chunk's runs, padded by repeating the last one."""
-    return np.minimum(np.arange(ch.start, ch.start + ch.size), ch.start + ch.n - 1)
+    """Positions (within the variant) of the chunk's runs, padded to `ch.size` by `batch.pad_rows`
+    (repeating the last one)."""
+    from mmauv_jax.sim.batch import pad_rows
+
+    return pad_rows(np.arange(ch.start, ch.start + ch.n), ch.size)
 
 
 # --- fingerprint and manifest ----------------------------------------------------------------
@@ -438,6 +442,8 @@ def run_sweep(cfg: Config, out_dir: str | Path, chunk: int | None = None, resume
     called after each chunk is written.
     """
     plan = build_plan(cfg, yes=yes)  # no compute before this has passed
+    for v in plan.variants:  # float64 needs JAX's 64-bit mode: say so before writing anything
+        check_dtype(v.options)
     if chunk is not None and (isinstance(chunk, bool) or chunk < 1):
         raise ConfigError(f"--chunk {chunk}: must be a whole number >= 1")
     simulated = process is not None

@@ -42,6 +42,8 @@ from mmauv_jax.config.params import Options, Params
 from mmauv_jax.control import controller as ctl
 from mmauv_jax.model import dynamics as dyn
 from mmauv_jax.sim import rollout
+from mmauv_jax.sim.batch import device_mesh, pad_batch
+from mmauv_jax.xla.setup import check_dtype
 from mmauv_jax.xla.stages import make_stage
 
 N_TERMS = 5  # order of tune_spec.TERMS
@@ -102,6 +104,7 @@ def rollout_terms(params: Params, opts: Options, segment_steps: int = 200):
 
     Returns (terms (5,), diverged, t_diverged). Differentiable w.r.t. every leaf of `params`.
     """
+    check_dtype(opts)
     consts = rollout.prepare(params, opts)
     carry = rollout.initial_carry(params, consts, opts)
     zero = jnp.zeros((), opts.jnp_dtype)
@@ -168,6 +171,7 @@ class Problem:
                  devices: int = 1, mode: str = "reverse"):
         if mode not in ("reverse", "forward"):
             raise ValueError(f"gradient mode {mode!r}: allowed 'reverse', 'forward'")
+        check_dtype(opts)
         self.mode = mode
         self.opts = opts
         self.gains = tuple(gains)
@@ -214,31 +218,19 @@ class Problem:
         batched = jax.vmap(fn, in_axes=(None, 0, None, None))
         if self.devices <= 1:
             return jax.jit(batched)
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+        from jax.sharding import NamedSharding, PartitionSpec
 
-        devs = jax.devices()[: self.devices]
-        if len(devs) < self.devices:
-            raise ValueError(f"tune.devices = {self.devices}: only {len(jax.devices())} device(s); "
-                             "start the process with jax_num_cpu_devices set")
-        mesh = Mesh(np.array(devs), ("runs",))
+        mesh = device_mesh(self.devices, "tune.devices")
         rep, shard = NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("runs"))
         return jax.jit(batched, in_shardings=(rep, shard, rep, rep), out_shardings=shard)
 
-    def _pad(self, params_b):
-        s = int(jax.tree_util.tree_leaves(params_b)[0].shape[0])
-        pad = (-s) % self.devices
-        if pad:
-            params_b = jax.tree_util.tree_map(
-                lambda a: np.concatenate([np.asarray(a)] + [np.asarray(a)[-1:]] * pad), params_b)
-        return params_b, s
-
     def evaluate(self, values, params_b, weights, scales):
-        params_b, s = self._pad(params_b)
+        params_b, s = pad_batch(params_b, self.devices)
         out = self._eval(jnp.asarray(values), params_b, jnp.asarray(weights), jnp.asarray(scales))
         return tuple(np.asarray(o)[:s] for o in out)
 
     def value_and_grad(self, y, params_b, weights, scales):
-        params_b, s = self._pad(params_b)
+        params_b, s = pad_batch(params_b, self.devices)
         out = self._vg(jnp.asarray(y), params_b, jnp.asarray(weights), jnp.asarray(scales))
         return tuple(np.asarray(o)[:s] for o in out)
 

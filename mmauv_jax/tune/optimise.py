@@ -45,6 +45,7 @@ from mmauv_jax.config.loading import Config
 from mmauv_jax.config.params import params_from_values, resolve_derived
 from mmauv_jax.tune.objective import Problem, get_problem
 from mmauv_jax.tune.spec import TERM_FLOOR, TERMS, TuneSpec, parse_tune
+from mmauv_jax.xla.setup import check_dtype
 
 __all__ = ["TuneResult", "parse_tune", "run_tune", "scenario_batch", "tuned_config"]
 
@@ -114,6 +115,7 @@ def run_tune(cfg: Config, spec: TuneSpec | None = None, progress: bool | None = 
              log: Callable[[str], None] = print) -> TuneResult:
     """Tune `spec.gains` on `spec.train` with `spec.method`; evaluate on train and holdout."""
     spec = spec or parse_tune(cfg)
+    check_dtype(cfg.options())  # before the scenario batches are made in that dtype
     opts_exact = dataclasses.replace(cfg.options(), smooth=False)
     opts_tune = dataclasses.replace(opts_exact, smooth=spec.smooth)
     dtype = opts_exact.jnp_dtype

@@ -3,8 +3,8 @@
 Splitting a batch over two host devices roughly doubles the throughput of the time-step scan on
 a 2-core machine (XLA's own threading does not help it; benchmarks/throughput.py, DESIGN.md
 "Numerics and speed"). `mmauv sweep`, `mmauv report` and `mmauv tune` call
-`request_cpu_devices` first; library users choose for themselves (`jax_num_cpu_devices` or
-XLA_FLAGS). The count is `n`, else MMAUV_HOST_DEVICES, else one per core. Nothing is changed when
+`request_cpu_devices` first; library users choose for themselves
+(`mmauv_jax.configure_jax(cpu_devices=n)`, `jax_num_cpu_devices` or XLA_FLAGS). The count is `n`, else MMAUV_HOST_DEVICES, else one per core. Nothing is changed when
 XLA_FLAGS already sets the host device count, or when jax's backend has started (e.g. inside a
 test process or a notebook): then the devices that exist are used.
 """
