@@ -87,52 +87,25 @@ def write_json(obj: Any, path: str | Path) -> None:
     atomic_write_bytes(path, (json.dumps(jsonable(obj), indent=2, sort_keys=True) + "\n").encode())
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        v = float(v)
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+def _plain(v):
+    """NumPy scalars and arrays as Python values, tuples as lists: what tomli-w writes."""
     if isinstance(v, Mapping):
-        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
-def _toml_key(k: str) -> str:
-    return k if k.replace("_", "").replace("-", "").isalnum() else json.dumps(k)
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, np.ndarray):
+        return _plain(v.tolist())
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
 
 
 def dumps_toml(tables: Mapping[str, Mapping[str, Any]]) -> str:
-    """Nested dict of tables (one level, values may be inline tables) to TOML text."""
-    lines = []
-    for name, body in tables.items():
-        scalars = {k: v for k, v in body.items() if not isinstance(v, Mapping)}
-        subs = {k: v for k, v in body.items() if isinstance(v, Mapping)}
-        lines.append(f"[{name}]")
-        lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in scalars.items()]
-        lines.append("")
-        for k, v in subs.items():
-            if all(not isinstance(x, Mapping) or _is_leaf_table(x) for x in v.values()):
-                lines.append(f"[{name}.{_toml_key(k)}]")
-                lines += [f"{_toml_key(kk)} = {_toml_value(vv)}" for kk, vv in v.items()]
-                lines.append("")
-            else:
-                lines.append(dumps_toml({f"{name}.{k}": v}))
-    return "\n".join(lines)
+    """Nested dict of tables (values may be tables, NumPy values allowed) to TOML text, by
+    tomli-w; floats keep every digit (repr), inf and nan are written as TOML's inf and nan."""
+    import tomli_w
 
-
-def _is_leaf_table(x) -> bool:
-    return isinstance(x, Mapping) and all(not isinstance(v, Mapping) for v in x.values())
+    return tomli_w.dumps(_plain(tables))
 
 
 def write_toml(tables: Mapping[str, Mapping[str, Any]], path: str | Path) -> None:
