@@ -5,9 +5,10 @@ and the 6x6 vehicle block, Python control flow for the options. It ports the sam
 the jitted step (`mmauv_jax.sim.rollout.step`), so that "steps per second" measure the same work:
 
 * plant (`mmauv_jax.model.dynamics`): momenta P = M(r) nu (eq 2.28), nu = M^-1 P by the constant 6x6
-  block (eq 2.34, DESIGN.md), Coriolis eq 2.42, restoring forces in component form, damping
-  D = M(r) D* (eq 2.93-2.95), hull lift/drag eq 2.48-2.53, dive-plane force eq 2.101, thrust at
-  CO, the rail constraint force (velocity-level stabilised) and inelastic end stops;
+  block (eq 2.34, DESIGN.md "Numerics and speed"), Coriolis eq 2.42, restoring forces in
+  component form, damping D = M(r) D* (eq 2.93-2.95), hull lift/drag eq 2.48-2.53, dive-plane
+  force eq 2.101, thrust at CO, the rail constraint force (velocity-level stabilised) and
+  inelastic end stops;
 * controller (`mmauv_jax.control`): surge PI eq 3.4, the depth laws of ch. 4 (eq 4.3-4.64),
   theta_max eq 3.34, MMA eq 3.17/3.19, dive-plane laws eq 3.27 / pitch PD, the reference model
   eq 3.53 and the z_int integrators/limiters, sampled at dt with zero-order hold;

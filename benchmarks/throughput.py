@@ -108,7 +108,7 @@ def fmt_compile(seconds) -> str:
 
 def sweep_params(params, b):
     """b runs of a sweep's layout: a grid of control.u_ref (0.5-2 m/s) x vehicle.m_p (0.5-4 kg),
-    every other leaf the same in every run (as `mmauv sweep` passes them: batch.py)."""
+    every other leaf the same in every run (as `mmauv sweep` passes them: sim/batch.py)."""
     pb = batch_of(params, b)
     n_u = 2 ** int(np.ceil(np.log2(b) / 2))
     u = np.repeat(np.linspace(0.5, 2.0, n_u), -(-b // n_u))[:b]

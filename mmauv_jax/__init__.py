@@ -2,7 +2,8 @@
 stern dive-planes, after Løvdal (NTNU 2021) and Fossen's Handbook (2021) s9.9.
 
 The library is pure functions of ONE run; batching over parameter sets happens in one place,
-`batch.py` (through `rollout.simulate_batch`, equal to `jax.vmap(simulate)` to rounding), used by the sweeps.
+`sim/batch.py` (through `sim.rollout.simulate_batch`, equal to `jax.vmap(simulate)` to rounding),
+used by the sweeps. Design notes: DESIGN.md; measured figures: benchmarks/RESULTS.md.
 
     import mmauv_jax as mm
     params, opts = mm.default_params(), mm.default_options()

@@ -80,11 +80,10 @@ def build_parser() -> argparse.ArgumentParser:
 def enable_compilation_cache() -> str | None:
     """Persist compiled programs across `mmauv` runs (JAX's compilation cache).
 
-    Compiling the batched simulate takes 2-8 s here, with the VM's load
-    (benchmarks/throughput.py); a sweep, study or tuning run with the same options compiles the
-    same program again; with the cache, a repeated configuration loads it in well under a
-    second. The cache is keyed by the program, the XLA flags and the jax version, so a stale
-    entry is never used. Location: $MMAUV_CACHE_DIR, default
+    Compiling the batched simulate takes seconds per variant (benchmarks/RESULTS.md); a sweep,
+    study or tuning run with the same options would compile the same program again; with the
+    cache, a repeated configuration loads it instead. The cache is keyed by the program, the XLA
+    flags and the jax version, so a stale entry is never used. Location: $MMAUV_CACHE_DIR, default
     ~/.cache/mmauv_jax/xla; MMAUV_CACHE_DIR=off disables it. An explicit
     JAX_COMPILATION_CACHE_DIR is left as the user set it.
     """

@@ -1,11 +1,11 @@
-"""`mmauv sweep` and `mmauv merge` (dispatched lazily from `mmauv_jax.cli`).
+"""`mmauv sweep` and `mmauv merge` (dispatched lazily from `mmauv_jax.cli.main`).
 
     mmauv sweep sweeps/baseline_speed.toml --out out/speed [--set scenario.t_end=100]
                 [--chunk N] [--resume] [--devices K] [--yes] [--no-figure]
     mmauv merge out/speed     # assemble the chunk files of a multi-host sweep
 
-On CPU, `mmauv sweep` splits the host into one XLA device per core (`host_devices`: splitting
-the batch over two host devices roughly doubles throughput on this scan), unless XLA_FLAGS
+On CPU, `mmauv sweep` splits the host into one XLA device per core (`xla.host_devices`: XLA's own
+threading does not help the time-step scan, a device per core does), unless XLA_FLAGS
 already sets --xla_force_host_platform_device_count or MMAUV_HOST_DEVICES says otherwise
 (MMAUV_HOST_DEVICES=1 keeps one device). `--devices K` then uses K of them (default: all).
 """
@@ -25,7 +25,7 @@ def cmd_sweep(args) -> int:
 
     cfg = load_config(args.config, args.overrides)
     plan = build_plan(cfg, yes=args.yes)  # every axis checked before anything starts
-    request_cpu_devices()  # one device per core (host_devices.py) before jax starts
+    request_cpu_devices()  # one device per core (xla/host_devices.py) before jax starts
     print(f"sweep: {plan.n_runs} runs in {len(plan.variants)} variant(s) "
           f"({', '.join(v.label for v in plan.variants)}), mode {plan.mode}", file=sys.stderr)
     rep = run_sweep(cfg, args.out, chunk=args.chunk, resume=args.resume, devices=args.devices,

@@ -22,7 +22,7 @@ from mmauv_jax.xla.host_devices import request_cpu_devices
 
 
 def _set_devices(n: int) -> int:
-    """tune.devices CPU devices if jax can still make them (`host_devices`), else what exists."""
+    """tune.devices CPU devices if jax can still make them (`xla.host_devices`), else what exists."""
     if n <= 1:
         return 1
     have = request_cpu_devices(n)

@@ -1,7 +1,7 @@
 """TOML configs and `--set key=value` overrides, validated before any compute.
 
 A config file holds the schema sections (`[vehicle]`, `[environment]`, `[control]`,
-`[manual]`, `[failure]`, `[scenario]`, keys as in `mmauv_jax.schema`) and, for the commands that
+`[manual]`, `[failure]`, `[scenario]`, keys as in `mmauv_jax.config.schema`) and, for the commands that
 use them, the tables `[sweep]`, `[tune]`, `[study]` and `[output]`, which this module passes on
 as plain dicts for their own validation. Anything else is an error that names the key.
 

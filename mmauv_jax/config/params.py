@@ -27,7 +27,7 @@ def _make_section(section: str):
     cls = dataclasses.make_dataclass(
         section.capitalize() + "Params", [(n, Any) for n in names], frozen=True
     )
-    cls.__doc__ = f"Continuous `{section}.*` parameters (see `mmauv_jax.schema`)."
+    cls.__doc__ = f"Continuous `{section}.*` parameters (see `mmauv_jax.config.schema`)."
     cls.__module__ = __name__
     return jax.tree_util.register_dataclass(cls, data_fields=names, meta_fields=[])
 

@@ -1,10 +1,9 @@
-"""Rotations and vector helpers on 3-tuples of scalars (eq 2.2, 2.3, 2.9), and fusion barriers.
+"""Rotations and vector helpers on 3-tuples of scalars (eq 2.2, 2.3, 2.9).
 
 The step is written component-wise: a 3-vector is a tuple of three scalars (or of three (B,)
 arrays under vmap). This keeps XLA from building tiny matrices and lets it fuse the whole step
-(DESIGN.md "Numerics and speed"). `make_stage` cuts the step into units that XLA computes once
-and does not re-fuse into every consumer (see its docstring; guarded by
-tests/test_transcendentals.py).
+(DESIGN.md "Numerics and speed"). The `stage` arguments are `xla.stages.make_stage` fusion
+barriers: units that XLA computes once and does not re-fuse into every consumer.
 """
 from __future__ import annotations
 

@@ -18,9 +18,8 @@ compiled shapes); `fn.compile(params_b)` compiles it ahead of time for the block
 
 says which leaves vary (a static tuple: one compile per pattern); the others go into the
 compiled call once, without the runs axis, and what depends only on them stays one scalar for
-the batch in the time loop (`rollout.simulate_batch`; a sweep of two parameters ran 1.33x
-faster in float64 on two devices when it was added, 1.09-1.41x (float32 1.08-1.21x) in an
-interleaved A/B with the faster step of today: the "sweep2" row of benchmarks/throughput.py).
+the batch in the time loop (`rollout.simulate_batch`; the "sweep2" row of
+benchmarks/throughput.py measures the gain, benchmarks/RESULTS.md records it).
 The sweep computes the pattern once per variant over all of its runs, so that every chunk uses
 the same compiled program.
 """
@@ -82,10 +81,10 @@ def batch_size(params_b) -> int:
 
 
 # Runs per device in one compiled call. The step's ~200 intermediate (B,) arrays live in memory
-# between kernels; at 256-512 runs they stay in L2, and one core did ~3.1 M sim-steps/s against
-# ~2.3 M at 4096 in one block (benchmarks/throughput.py). Larger batches are several calls
-# (`BatchedSimulate.__call__`), NOT a `lax.map` over blocks inside the compiled function: that
-# loop around the step's loops doubled XLA's compile time (LLVM: 13.6 s against 6.7 s, 1024 runs).
+# between kernels; at 256-512 runs they stay in L2 (faster per run than one block of thousands).
+# Larger batches are several calls (`BatchedSimulate.__call__`), NOT a `lax.map` over blocks inside
+# the compiled function: that loop around the step's loops doubled XLA's compile time (figures in
+# benchmarks/RESULTS.md).
 CHUNK = 256
 
 
@@ -140,7 +139,7 @@ class BatchedSimulate:
             _PARAMS_TREE, [spec if v else PartitionSpec() for v in self.varying])
         self.sharding = jax.tree_util.tree_map(lambda sp: NamedSharding(mesh, sp), specs)
         # shard_map: every device runs `fn` on its own rows (no collectives).
-        # check_vma=False: the step routes values through `lax.cond` (kinematics.stage), whose
+        # check_vma=False: the step routes values through `lax.cond` (stages.make_stage), whose
         # constant branch is not "varying" over the mesh axis; with the check on, tracing fails.
         self.jitted = jax.jit(
             jax.shard_map(fn, mesh=mesh, in_specs=(specs,), out_specs=spec, check_vma=False),

@@ -19,7 +19,7 @@ A study is a TOML in the sweeps folder with a `[study]` table::
     channels = ["z", "theta_deg", "r_px", "delta_dp_deg"]
     file = "ts.png"
 
-Declared `[[output.figures]]` are drawn by `sweep_figures.make_figures`. Tables are written as
+Declared `[[output.figures]]` are drawn by `sweep.figures.make_figures`. Tables are written as
 markdown by hand (no tabulate).
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Sweep execution: fixed-size chunks of runs through one compiled batch (`batch.py`) per variant,
+"""Sweep execution: fixed-size chunks of runs through one compiled batch (`sim/batch.py`) per variant,
 optionally sharded over devices, each chunk written atomically as it finishes; resume; assembly;
 loading.
 
@@ -250,9 +250,8 @@ def _chunk_done(out_dir: Path, ch: Chunk, fp: str, traces: bool) -> bool:
 def dictionary_columns(schema: pa.Schema) -> list[str]:
     """Columns worth parquet's dictionary encoding: ids, labels and the sample times.
 
-    The simulated float channels almost never repeat a value, so a dictionary only costs: with
-    it on every column, writing a 1024-run trace chunk took 0.55 s and 135 MB, without it on
-    the floats 0.25 s and 129 MB (pyarrow, this machine)."""
+    The simulated float channels almost never repeat a value, so a dictionary on them only costs
+    write time and space (benchmarks/RESULTS.md)."""
     return [f.name for f in schema if not pa.types.is_floating(f.type) or f.name == "t"]
 
 
@@ -554,7 +553,7 @@ def _execute(plan: SweepPlan, out_dir: Path, todo: Sequence[Chunk], n_dev: int, 
     from mmauv_jax.sweep.grid import trace_stride
 
     # which parameters vary, over ALL runs of each variant (not per chunk: one compiled program
-    # per variant); the others enter the compiled call once (batch.py)
+    # per variant); the others enter the compiled call once (sim/batch.py)
     varying = {}
     for vi in sorted({c.variant for c in todo}):
         v = plan.variants[vi]

@@ -2,7 +2,7 @@
 
 One run is the same closed loop as `rollout.simulate` (it calls `rollout.prepare`,
 `rollout.initial_carry` and `rollout.step`), but instead of traces and metrics it accumulates
-the objective terms of `tune_spec.TERMS` over every step t_k, k = 0 .. n-1 (while the run is
+the objective terms of `tune.spec.TERMS` over every step t_k, k = 0 .. n-1 (while the run is
 alive, like the rollout metrics):
 
 * ``ise``        sum e_z^2 dt, e_z = z_d - z (the same number as the metric `ise_e_z`), m^2 s
@@ -18,11 +18,11 @@ The terms are the same function in the tuning (smooth) and the exact model; only
 
 Memory: the horizon is a two-level scan. The outer scan runs over `jax.checkpoint`-ed segments
 of `segment_steps` inner steps, so reverse mode stores one carry per segment and recomputes one
-segment at a time (DESIGN.md "Numerics and speed": ~0.6 GB for 64 runs over 60 000 steps).
+segment at a time (DESIGN.md "Numerics and speed"; memory in benchmarks/RESULTS.md).
 
 The controls are evaluated a second time from the same carry for the loss terms (the step does
-not expose tau_p), staged like the step's own evaluation; measured, the loss forward pass costs
-about what `simulate` does (64 runs x 60 000 steps: 4.35 s vs 4.66 s), since it skips the traces.
+not expose tau_p), staged like the step's own evaluation; the loss forward pass costs about what
+`simulate` does, since it skips the traces (benchmarks/RESULTS.md, "Tuning").
 
 A diverged run (rollout.step freezes its state) stops accumulating terms; so that divergence is
 never rewarded it pays DIVERGENCE_PENALTY x sum(weights) x (lost fraction of the horizon).
@@ -44,7 +44,7 @@ from mmauv_jax.model import dynamics as dyn
 from mmauv_jax.sim import rollout
 from mmauv_jax.xla.stages import make_stage
 
-N_TERMS = 5  # order of tune_spec.TERMS
+N_TERMS = 5  # order of tune.spec.TERMS
 DIVERGENCE_PENALTY = 10.0  # per full horizon lost, times the sum of the weights
 _MMA_EPS = 1e-4  # W, smooth abs of the MMA power
 _ABS_EPS = 1e-9

@@ -2,7 +2,7 @@
 search, over a batch of training scenarios, checked on held-out scenarios with the exact model.
 
     cfg = load_config("sweeps/tune_depth.toml")
-    spec = parse_tune(cfg)                     # the [tune] table, validated (tune_spec)
+    spec = parse_tune(cfg)                     # the [tune] table, validated (tune.spec)
     result = run_tune(cfg, spec)               # history DataFrame, tuned gains, evaluations
     tuned_cfg = tuned_config(cfg, spec, result.tuned)
 
@@ -11,12 +11,11 @@ Gradient method. Gains live in a transformed space that keeps them inside (lo, h
 sigmoid(y). Each iteration is one value-and-grad of the batch-mean objective over the training
 scenarios with the tuning model (`Options.smooth = tune.smooth`), in reverse mode through the
 checkpointed two-level scan or in forward mode (`tune.gradient`; "auto" = forward for <= 8
-gains: benchmarks/tune_memory.py measured, for 3 gains, 64 runs x 60 000 steps, 8.1 s and 0.59 GB
-in forward mode vs 20.9 s and 1.25 GB in reverse mode with 200-step segments); the gradient is taken per
-scenario and scenarios whose gradient is not finite are left out of that step (counted in the
-history as dropped_runs), and so are diverged runs (their state is frozen; the objective charges
-them a penalty instead, see `tune_objective`). The tuned gains are the iterate with the lowest
-recorded training objective.
+gains, where it is faster and leaner: benchmarks/tune_memory.py, benchmarks/RESULTS.md); the
+gradient is taken per scenario and scenarios whose gradient is not finite are left out of that
+step (counted in the history as dropped_runs), and so are diverged runs (their state is frozen;
+the objective charges them a penalty instead, see `tune.objective`). The tuned gains are the
+iterate with the lowest recorded training objective.
 
 Random search (the baseline for "does the gradient pay?"): the start gains, then uniform draws
 in the same transformed space (log-uniform for ``log`` gains), each evaluated on the training

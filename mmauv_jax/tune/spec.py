@@ -43,7 +43,7 @@ start on a bound is moved 0.1 % of the (log) range inside. When K_pz is tuned an
 control.lookahead is left derived, Delta = 1/K_pz is recomputed inside the loss.
 `mmauv tune --method` chooses grad (default) or random.
 
-Every error is a `config.ConfigError` that names the offending key.
+Every error is a `config.loading.ConfigError` that names the offending key.
 """
 from __future__ import annotations
 
@@ -76,8 +76,8 @@ TOP_KEYS = {
     "iterations": 30, "learning_rate": 0.1, "clip_norm": 1.0, "segment_steps": 200,
     "smooth": True, "seed": 0, "devices": 1, "gradient": "auto",
 }
-# "auto": forward mode up to this many gains (measured 2.6x faster and half the memory of the
-# checkpointed reverse mode for 3 gains, 64 runs x 60 000 steps), reverse mode above.
+# "auto": forward mode up to this many gains (for a handful of gains it is faster and leaner than
+# the checkpointed reverse mode: benchmarks/RESULTS.md, "Tuning"), reverse mode above.
 AUTO_FORWARD_MAX_GAINS = 8
 SUB_TABLES = ("gains", "objective", "train", "holdout")
 # Continuous keys that are not controller gains (they describe the scenario).

@@ -1,12 +1,12 @@
 """CPU devices for the CLI commands: one XLA:CPU device per core, asked for before jax starts.
 
-Splitting a batch over two host devices roughly doubles the throughput of the time-step scan on
-a 2-core machine (XLA's own threading does not help it; benchmarks/throughput.py, DESIGN.md
-"Numerics and speed"). `mmauv sweep`, `mmauv report` and `mmauv tune` call
-`request_cpu_devices` first; library users choose for themselves (`jax_num_cpu_devices` or
-XLA_FLAGS). The count is `n`, else MMAUV_HOST_DEVICES, else one per core. Nothing is changed when
-XLA_FLAGS already sets the host device count, or when jax's backend has started (e.g. inside a
-test process or a notebook): then the devices that exist are used.
+Splitting a batch over host devices is how the time-step scan uses several cores: XLA's own
+threading does not help it (DESIGN.md "Numerics and speed"; figures in benchmarks/RESULTS.md).
+`mmauv sweep`, `mmauv report` and `mmauv tune` call `request_cpu_devices` first; library users
+choose for themselves (`jax_num_cpu_devices` or XLA_FLAGS). The count is `n`, else
+MMAUV_HOST_DEVICES, else one per core. Nothing is changed when XLA_FLAGS already sets the host
+device count, or when jax's backend has started (e.g. inside a test process or a notebook): then
+the devices that exist are used.
 """
 from __future__ import annotations
 

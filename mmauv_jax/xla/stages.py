@@ -22,11 +22,11 @@ def make_stage(pred) -> Stage:
 
     Why: XLA:CPU fuses elementwise producers into every consumer fusion, so a value that feeds many
     outputs of the step (the attitude trig, the relative flow, theta_d, ...) is recomputed in each
-    of them; the step had ~250 transcendental calls instead of ~15 (DESIGN.md "Numerics and
-    speed"). `lax.optimization_barrier` does not survive the CPU pipeline, and an identity
-    `lax.cond` is simplified away; a `lax.cond` whose taken branch computes fn() and whose other
-    branch returns zeros does survive: its results are materialised once and read by every
-    consumer.
+    of them, its transcendentals included, many times over (DESIGN.md "Numerics and speed";
+    counts in benchmarks/RESULTS.md). `lax.optimization_barrier` does not survive the CPU
+    pipeline, and an identity `lax.cond` is simplified away; a `lax.cond` whose taken branch
+    computes fn() and whose other branch returns zeros does survive: its results are
+    materialised once and read by every consumer.
 
     `pred` must be a traced boolean scalar that is always True and NOT batched (under `vmap` a
     batched predicate turns the cond into a select of both branches: still correct, but no
@@ -39,8 +39,8 @@ def make_stage(pred) -> Stage:
     def stage(fn):
         # fn is traced ONCE, to a jaxpr (its closed-over tracers become the jaxpr's consts); the
         # taken branch evaluates that jaxpr. `lax.cond(pred, fn, zeros)` with the zeros shaped
-        # by `jax.eval_shape(fn)` traced fn twice, and nested stages 4 times: the stages were
-        # half of the step's trace time.
+        # by `jax.eval_shape(fn)` traced fn twice, and nested stages 4 times, which multiplied
+        # the step's trace time.
         closed, out_shape = jax.make_jaxpr(fn, return_shape=True)()
         run = jax_core.jaxpr_as_fun(closed)
 

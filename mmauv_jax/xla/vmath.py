@@ -1,12 +1,11 @@
 """Vectorisable sin/cos, atan2, atan, asin and tan written in jnp arithmetic (Cephes algorithms).
 
-Why: XLA:CPU lowers float64 sine, cosine and atan2 to scalar libm calls, one element at a time.
-Profiling the batched step (perf, 1024 runs, float64) put ~45 % of the time in libm
-(__ieee754_atan2_fma 20 %, __sincos_fma, __sin_fma, __cos_fma), against ~15 such calls in a
-~1,100-flop step. These versions are plain multiplies, adds, one or two divisions and selects,
-which XLA fuses and vectorises like the rest of the step (benchmarks/throughput.py measures the
-gain). Accuracy: within 2 (sin/cos) and 3 (atan2) machine epsilons of numpy over the tested
-ranges (tests/test_vmath.py); NaN in, NaN out. Derivatives are the exact formulas (custom_jvp),
+Why: XLA:CPU lowers float64 sine, cosine and atan2 to scalar libm calls, one element at a time,
+and those few calls per step took the largest share of the batched step's time (a profile in
+benchmarks/RESULTS.md). These versions are plain multiplies, adds, one or two divisions and
+selects, which XLA fuses and vectorises like the rest of the step (benchmarks/throughput.py
+measures the gain). Accuracy: within 2 (sin/cos) and 3 (atan2) machine epsilons of numpy over
+the tested ranges (tests/test_vmath.py); NaN in, NaN out. Derivatives are the exact formulas (custom_jvp),
 so gradients do not differentiate the polynomial or its branch selects.
 
 Algorithms (S. L. Moshier, Cephes Math Library, sin.c / atan.c, public domain):
