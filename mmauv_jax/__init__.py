@@ -19,7 +19,8 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 
 from mmauv_jax.config.loading import Config, ConfigError, config_from_dict, load_config  # noqa: E402
-from mmauv_jax.config.params import Options, Params, default_options, default_params, replace  # noqa: E402
+from mmauv_jax.config.options import Options, default_options  # noqa: E402
+from mmauv_jax.config.params import Params, default_params, replace  # noqa: E402
 from mmauv_jax.sim.rollout import METRICS, TRACE_CHANNELS, simulate  # noqa: E402
 from mmauv_jax.sim.single import run_single, simulate_jit  # noqa: E402
 

@@ -12,7 +12,8 @@ import jax
 import numpy as np
 import pytest
 
-from mmauv_jax.config.params import default_options, default_params, replace
+from mmauv_jax.config.options import default_options
+from mmauv_jax.config.params import default_params, replace
 from mmauv_jax.sim.batch import BatchedSimulate, block_rows, stack_params, varying_flags, varying_leaves
 from mmauv_jax.sim.rollout import TRACE_CHANNELS, trace_dict
 

@@ -15,7 +15,8 @@ import jax
 import numpy as np
 import pytest
 
-from mmauv_jax.config.params import default_options, default_params, replace
+from mmauv_jax.config.options import default_options
+from mmauv_jax.config.params import default_params, replace
 from mmauv_jax.sim.rollout import TRACE_CHANNELS, simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))

@@ -27,7 +27,8 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from mmauv_jax.config.params import default_options, default_params
+from mmauv_jax.config.options import default_options
+from mmauv_jax.config.params import default_params
 from mmauv_jax.sim.rollout import simulate_batch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))

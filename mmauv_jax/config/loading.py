@@ -22,20 +22,11 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from mmauv_jax.config import schema
-from mmauv_jax.config.params import (
-    Options,
-    Params,
-    default_values,
-    options_from_values,
-    params_from_values,
-    resolve_derived,
-)
+from mmauv_jax.config.errors import ConfigError  # importable from here as before
+from mmauv_jax.config.options import Options, check_choice, check_step_counts, options_from_values
+from mmauv_jax.config.params import Params, default_values, params_from_values, resolve_derived
 
 EXTRA_TABLES = ("sweep", "tune", "study", "output")
-
-
-class ConfigError(ValueError):
-    """A config value is unknown, of the wrong type or out of range."""
 
 
 def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -87,9 +78,7 @@ def check_value(key: str, value: Any) -> Any:
             return np.asarray(value, dtype=bool)
         raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed true or false")
     if f.kind == "choice":
-        if not isinstance(value, str) or value not in f.choices:
-            raise ConfigError(f"{key} = {_show(value)} is not allowed: {f.range_text()}")
-        return value
+        return check_choice(key, value).value  # a plain string in the config values
     if f.kind == "vec3":
         arr = _as_float_array(key, value, f.range_text())
         if arr.shape[-1:] != (3,):
@@ -150,17 +139,8 @@ def check_consistency(values: Mapping[str, Any]) -> None:
         raise ConfigError(f"failure.stuck_dp_deg = {_show(values['failure.stuck_dp_deg'])} is out of "
                           f"range: allowed [-delta_max, delta_max] = [-{float(np.min(dmax)):g}, "
                           f"{float(np.min(dmax)):g}] deg (vehicle.delta_max_deg)")
-    dt = float(values["scenario.dt"])
-    for key in ("scenario.t_end", "scenario.output_every_s"):
-        n = float(values[key]) / dt
-        if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
-            raise ConfigError(f"{key} = {values[key]:g} s is not a positive multiple of "
-                              f"scenario.dt = {dt:g} s")
-    n_steps = round(float(values["scenario.t_end"]) / dt)
-    per = round(float(values["scenario.output_every_s"]) / dt)
-    if n_steps % per:
-        raise ConfigError(f"scenario.t_end = {values['scenario.t_end']:g} s is not a multiple of "
-                          f"scenario.output_every_s = {values['scenario.output_every_s']:g} s")
+    check_step_counts(float(values["scenario.t_end"]), float(values["scenario.dt"]),
+                      float(values["scenario.output_every_s"]))
 
 
 def parse_override(text: str) -> tuple[str, Any]:

@@ -1,10 +1,10 @@
-"""Parameter pytrees (Tables 4.1-4.3) and static options.
+"""Parameter pytrees (Tables 4.1-4.3).
 
 * `Params`: frozen dataclass pytree, one section per config table (`vehicle`, `environment`,
   `control`, `manual`, `failure`, `scenario`). Every leaf is a jax array: a scalar (or a (3,)
   vector for `vec3` fields) for one run, with a leading batch axis in a sweep.
-* `Options`: frozen, hashable dataclass of the discrete choices (actuation mode, depth law,
-  integrator, dt, horizon, decimation, dtype). It is a static argument: one compile per value.
+* The static choices (actuation mode, depth law, integrator, dt, horizon, decimation, dtype) are
+  `options.Options`.
 
 The section dataclasses are generated from `schema.FIELDS`, so the schema stays the one place
 where a parameter, its default, unit and range are written down.
@@ -61,66 +61,6 @@ class Params:
     scenario: Any
 
 
-@dataclasses.dataclass(frozen=True)
-class Options:
-    """Static choices: changing one recompiles. Field meanings are in `schema.FIELDS`."""
-
-    actuation: str = "combined"
-    depth_law: str = "pi_sat"
-    dive_plane_law: str = "explicit"
-    pitch_law: str = "open_loop"
-    z_integrator: str = "heading"
-    z_limiter: str = "none"
-    preload: bool = False
-    theta_max_form: str = "consistent"
-    mma_gain_mass: str = "m_p"
-    reference: str = "depth_steps"
-    t_end: float = 600.0
-    dt: float = 0.01
-    integrator: str = "euler"
-    output_every_s: float = 1.0
-    damping_rows: str = "all"
-    dtype: str = "float64"
-    smooth: bool = False  # smooth variants of saturations and end stops (for gradients)
-
-    @property
-    def n_steps(self) -> int:
-        return int(round(self.t_end / self.dt))
-
-    @property
-    def steps_per_sample(self) -> int:
-        return int(round(self.output_every_s / self.dt))
-
-    @property
-    def n_samples(self) -> int:
-        return self.n_steps // self.steps_per_sample
-
-    @property
-    def jnp_dtype(self):
-        return jnp.float64 if self.dtype == "float64" else jnp.float32
-
-
-_OPTION_KEYS = {
-    "control.actuation": "actuation",
-    "control.depth_law": "depth_law",
-    "control.dive_plane_law": "dive_plane_law",
-    "control.pitch_law": "pitch_law",
-    "control.z_integrator": "z_integrator",
-    "control.z_limiter": "z_limiter",
-    "control.preload": "preload",
-    "control.theta_max_form": "theta_max_form",
-    "control.mma_gain_mass": "mma_gain_mass",
-    "scenario.reference": "reference",
-    "scenario.t_end": "t_end",
-    "scenario.dt": "dt",
-    "scenario.integrator": "integrator",
-    "scenario.output_every_s": "output_every_s",
-    "scenario.damping_rows": "damping_rows",
-    "scenario.dtype": "dtype",
-}
-assert set(_OPTION_KEYS) == set(schema.STATIC_KEYS)
-
-
 def resolve_derived(values: Mapping[str, Any]) -> dict[str, Any]:
     """Fill the derived defaults of one run or of a batch (numpy arrays with a leading axis).
 
@@ -159,10 +99,6 @@ def default_values() -> dict[str, Any]:
     return {f.key: f.default for f in schema.FIELDS}
 
 
-def options_from_values(values: Mapping[str, Any]) -> Options:
-    return Options(**{attr: values[key] for key, attr in _OPTION_KEYS.items()})
-
-
 def params_from_values(values: Mapping[str, Any], dtype=jnp.float64) -> Params:
     """Build `Params` from a resolved flat dict (no None left). Leaves keep any batch axis."""
     sections: dict[str, dict[str, Any]] = {s: {} for s in _SECTION_CLASSES}
@@ -179,10 +115,6 @@ def params_from_values(values: Mapping[str, Any], dtype=jnp.float64) -> Params:
 def default_params(dtype=jnp.float64) -> Params:
     """Table 4.1-4.3 parameters for one run."""
     return params_from_values(resolve_derived(default_values()), dtype)
-
-
-def default_options(**changes) -> Options:
-    return dataclasses.replace(options_from_values(default_values()), **changes)
 
 
 def replace(params: Params, **changes: Any) -> Params:

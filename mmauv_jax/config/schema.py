@@ -21,6 +21,23 @@ import dataclasses
 import math
 from typing import Any, NamedTuple
 
+from mmauv_jax.config import options
+from mmauv_jax.config.options import (  # each choice's allowed values come from its enum
+    Actuation,
+    DampingRows,
+    DepthLaw,
+    DivePlaneLaw,
+    Dtype,
+    MmaGainMass,
+    PitchLaw,
+    PlantIntegrator,
+    Reference,
+    ThetaMaxForm,
+    ZIntegrator,
+    ZLimiter,
+    allowed_values,
+)
+
 INF = math.inf
 
 
@@ -60,28 +77,6 @@ class Field:
         what = "a list of 3 numbers, each in " if self.kind == "vec3" else ""
         return f"{what}{left}{lo}, {hi}]"
 
-
-ACTUATIONS = ("dp", "mma", "combined", "manual")
-DEPTH_LAWS = (
-    "sat_p",  # eq 4.4 (+ 4.5 derivative term), saturated to (-pi/2, pi/2)
-    "atan_p",  # eq 4.7
-    "theta_max_atan",  # eq 4.3
-    "linear",  # eq 3.41 with tau_z,d from eq 4.6
-    "quadratic",  # eq 3.47 with tau_z,d from eq 4.6
-    "los",  # eq 4.13
-    "ilos",  # eq 4.20 with an integrator below
-    "pi_sat",  # eq 4.64 (Table 4.3 default)
-)
-DIVE_PLANE_LAWS = ("explicit", "pd", "pd_ff")
-PITCH_LAWS = ("open_loop", "allocation")  # the thesis's parallel laws | control/allocation.py
-Z_INTEGRATORS = ("heading", "course", "plain")  # eq 4.24, eq 4.38, z_int' = e_z
-Z_LIMITERS = ("none", "reference", "dynamics")  # -, eq 4.25, eq 4.63
-REFERENCES = ("depth_steps", "pitch_sine", "pitch_const")
-PLANT_INTEGRATORS = ("euler", "rk4")
-THETA_MAX_FORMS = ("consistent", "literal")
-DAMPING_ROWS = ("all", "vehicle")
-MMA_GAIN_MASS = ("m_p", "m_v")
-DTYPES = ("float64", "float32")
 
 F = Field
 FIELDS: tuple[Field, ...] = (
@@ -130,23 +125,23 @@ FIELDS: tuple[Field, ...] = (
       "nominal thrust F_thrust (Table 4.2); used for A_z ~ F_thrust in the preload eq 4.34",
       0.0, 1e6, True),
     # --- control (Table 4.3) ---------------------------------------------------------------
-    F("control.actuation", "combined", "choice", choices=ACTUATIONS,
+    F("control.actuation", "combined", "choice", choices=allowed_values(Actuation),
       doc="dp: dive-planes only; mma: moving mass only; combined; manual: fixed r_px, delta, thrust"),
-    F("control.depth_law", "pi_sat", "choice", choices=DEPTH_LAWS,
+    F("control.depth_law", "pi_sat", "choice", choices=allowed_values(DepthLaw),
       doc="depth law producing theta_d (ch. 4)"),
-    F("control.dive_plane_law", "explicit", "choice", choices=DIVE_PLANE_LAWS,
+    F("control.dive_plane_law", "explicit", "choice", choices=allowed_values(DivePlaneLaw),
       doc="explicit: eq 3.27; pd: pitch PD; pd_ff: pitch PD plus eq 3.27 as feedforward"),
-    F("control.pitch_law", "open_loop", "choice", choices=PITCH_LAWS,
+    F("control.pitch_law", "open_loop", "choice", choices=allowed_values(PitchLaw),
       doc="open_loop: the thesis's MMA (eq 3.17) and plane laws in parallel; allocation: one "
           "closed-loop pitch PD whose moment is split between mass and planes by U_r"),
-    F("control.z_integrator", "heading", "choice", choices=Z_INTEGRATORS,
+    F("control.z_integrator", "heading", "choice", choices=allowed_values(ZIntegrator),
       doc="integrator of ilos / pi_sat: heading (eq 4.24), course (eq 4.38), plain"),
-    F("control.z_limiter", "none", "choice", choices=Z_LIMITERS,
+    F("control.z_limiter", "none", "choice", choices=allowed_values(ZLimiter),
       doc="integrator limiter: reference (eq 4.25), dynamics with decay (eq 4.63)"),
     F("control.preload", False, "static_bool", doc="pre-load z_int with eq 4.32"),
-    F("control.theta_max_form", "consistent", "choice", choices=THETA_MAX_FORMS,
+    F("control.theta_max_form", "consistent", "choice", choices=allowed_values(ThetaMaxForm),
       doc="eq 3.34 with the sign-consistent extreme (default) or as printed"),
-    F("control.mma_gain_mass", "m_p", "choice", choices=MMA_GAIN_MASS,
+    F("control.mma_gain_mass", "m_p", "choice", choices=allowed_values(MmaGainMass),
       doc="mass used in the MMA PD pole placement (thesis box prints m_v)"),
     F("control.theta_cap_deg", 45.0, "float", "deg",
       "upper cap on theta_max of eq 3.34 (which reaches 90 deg when the planes can hold any pitch)",
@@ -188,7 +183,7 @@ FIELDS: tuple[Field, ...] = (
       -90.0, 90.0),
     F("failure.stuck_from_s", INF, "float", "s", "time the planes stick (inf: never)", 0.0, INF),
     # --- scenario --------------------------------------------------------------------------
-    F("scenario.reference", "depth_steps", "choice", choices=REFERENCES,
+    F("scenario.reference", "depth_steps", "choice", choices=allowed_values(Reference),
       doc="depth_steps: the baseline manoeuvre; pitch_sine / pitch_const: theta_d directly"),
     F("scenario.z_step", 10.0, "float", "m", "depth of the dive", -1e4, 1e4),
     F("scenario.t_dive", 50.0, "float", "s", "start of the dive", 0.0, INF),
@@ -204,12 +199,12 @@ FIELDS: tuple[Field, ...] = (
     F("scenario.max_rate", 20.0, "float", "rad/s", "divergence bound on |p|,|q|,|r|", 0.0, INF, True),
     F("scenario.t_end", 600.0, "static_float", "s", "horizon", 0.0, 1e7, True),
     F("scenario.dt", 0.01, "static_float", "s", "time step (plant and controller)", 0.0, 0.05, True),
-    F("scenario.integrator", "euler", "choice", choices=PLANT_INTEGRATORS,
+    F("scenario.integrator", "euler", "choice", choices=allowed_values(PlantIntegrator),
       doc="plant integrator; controllers are sampled at dt with zero-order hold"),
     F("scenario.output_every_s", 1.0, "static_float", "s", "trace decimation", 0.0, 1e7, True),
-    F("scenario.damping_rows", "all", "choice", choices=DAMPING_ROWS,
+    F("scenario.damping_rows", "all", "choice", choices=allowed_values(DampingRows),
       doc="D = M(r) D* on all nine momentum rows (eq 2.41) or on the vehicle rows only"),
-    F("scenario.dtype", "float64", "choice", choices=DTYPES, doc="floating point precision"),
+    F("scenario.dtype", "float64", "choice", choices=allowed_values(Dtype), doc="floating point precision"),
 )
 del F
 
@@ -250,3 +245,5 @@ def alias_range_text(key: str) -> str:
 
 CONTINUOUS_KEYS = tuple(f.key for f in FIELDS if not f.is_static)
 STATIC_KEYS = tuple(f.key for f in FIELDS if f.is_static)
+assert set(options.OPTION_KEYS.values()) == set(STATIC_KEYS)
+assert set(options.CHOICES) == {f.key for f in FIELDS if f.kind == "choice"}

@@ -10,6 +10,15 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from mmauv_jax.config.options import (
+    Actuation,
+    DivePlaneLaw,
+    MmaGainMass,
+    PitchLaw,
+    Reference,
+    ThetaMaxForm,
+    unknown,
+)
 from mmauv_jax.control import allocation, depth, diveplane, governor, mma, surge
 from mmauv_jax.control.pitch_limit import theta_max_constants, theta_max_step
 from mmauv_jax.control.reference import reference_step
@@ -73,7 +82,12 @@ def gains(params, c: Plant, opts) -> Gains:
     cp, vp, sp = params.control, params.vehicle, params.scenario
     delta_stuck = jnp.deg2rad(params.failure.stuck_dp_deg)
     kp_u, ki_u = surge.surge_gains(vp.m_v, cp.omega_u)
-    mma_mass = vp.m_p if opts.mma_gain_mass == "m_p" else vp.m_v
+    if opts.mma_gain_mass == MmaGainMass.M_P:
+        mma_mass = vp.m_p
+    elif opts.mma_gain_mass == MmaGainMass.M_V:
+        mma_mass = vp.m_v
+    else:
+        raise unknown("control.mma_gain_mass", opts.mma_gain_mass)
     kp_mm, kd_mm = mma.pole_placement(mma_mass, cp.omega_mma, cp.zeta_mma)
     # dive-plane PD: pole placement on the pitch inertia including added inertia
     kp_th, kd_th = mma.pole_placement(c.inertia[1] + vp.M_qdot, cp.omega_theta, cp.zeta_theta)
@@ -81,8 +95,13 @@ def gains(params, c: Plant, opts) -> Gains:
     z0 = depth.preload_value(c.weight_net, vp.thrust_nominal, cp.K_pz, cp.kappa)
     z0 = z0 if opts.preload else 0.0 * z0
     delta_max = jnp.deg2rad(vp.delta_max_deg)
-    r_ext = vp.r_max if opts.theta_max_form == "literal" else -vp.r_max
-    if opts.actuation == "dp":
+    if opts.theta_max_form == ThetaMaxForm.LITERAL:
+        r_ext = vp.r_max
+    elif opts.theta_max_form == ThetaMaxForm.CONSISTENT:
+        r_ext = -vp.r_max
+    else:
+        raise unknown("control.theta_max_form", opts.theta_max_form)
+    if opts.actuation == Actuation.DP:
         r_ext = 0.0 * r_ext
     coef, phase = theta_max_constants(vp.m_v, vp.m_p, vp.r_bg[2], r_ext, c.r_bdp[0], c.g)
     kp_al, kd_al = mma.pole_placement(c.inertia[1] + vp.M_qdot, cp.omega_alloc, cp.zeta_alloc)
@@ -115,10 +134,12 @@ def actuator_theta_max(actuation, c: Plant, k: Gains, m: Measurement, q_dp, form
     f_dp = q_dp delta_max cos(alpha). With the mass alone f_dp = 0 and asin(0) = 0.
     """
     del form  # folded into k.theta_max_coef / k.theta_max_phase by `gains`
-    if actuation == "mma":
+    if actuation == Actuation.MMA:
         return k.theta_max_phase
-    f_dp = q_dp * k.delta_max * m.flow.ca
-    return theta_max_step(f_dp, k.theta_max_coef, k.theta_max_phase)
+    if actuation in (Actuation.DP, Actuation.COMBINED, Actuation.MANUAL):
+        f_dp = q_dp * k.delta_max * m.flow.ca
+        return theta_max_step(f_dp, k.theta_max_coef, k.theta_max_phase)
+    raise unknown("control.actuation", actuation)
 
 
 def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k: Gains, opts,
@@ -141,12 +162,14 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
     # surge (eq 3.4); the failsafe governor lowers u_ref once the planes are stuck (eq 5.16)
     stuck = t >= fp.stuck_from_s
     u_ref = cp.u_ref
-    if opts.actuation != "manual":  # k.u_gov: per-run constant, computed once in `gains`
+    if opts.actuation != Actuation.MANUAL:  # k.u_gov: per-run constant, computed once in `gains`
         u_ref = jnp.where(stuck & (cp.governor > 0.5), k.u_gov, u_ref)
-    if opts.actuation == "manual":
+    if opts.actuation == Actuation.MANUAL:
         thrust, e_u = mp.thrust + 0.0 * t, 0.0 * t
-    else:
+    elif opts.actuation in (Actuation.DP, Actuation.MMA, Actuation.COMBINED):
         thrust, e_u = surge.surge_thrust(k.kp_u, k.ki_u, u_ref, nu1[0], cs.u_int)
+    else:
+        raise unknown("control.actuation", opts.actuation)
 
     # depth: reference, error, theta_max, law
     z_ref = depth_reference(t, sp)
@@ -162,11 +185,13 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
         e_z=e_z, zdot=zdot, zdot_ref=cs.v_d, z_int=cs.z_int, theta_max=th_max, thrust=thrust,
         drag=m.hull_drag + dp_prev_drag, lift=m.hull_lift - dp_prev_lift, tau_g=c.weight_net)
     def pitch_reference():
-        if opts.reference == "pitch_sine":
+        if opts.reference == Reference.PITCH_SINE:
             return k.pitch_amp * vm.sin(k.pitch_omega * t)
-        if opts.reference == "pitch_const":
+        if opts.reference == Reference.PITCH_CONST:
             return k.pitch_cmd + 0.0 * t
-        return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz)
+        if opts.reference == Reference.DEPTH_STEPS:
+            return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz)
+        raise unknown("scenario.reference", opts.reference)
 
     theta_d = stage(pitch_reference)
     r_x, v_x = x[9], v_bp[0]
@@ -176,8 +201,8 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
         tau_d = allocation.pitch_moment_demand(theta_d, theta, nu2[1], c.m_v, c.r_bg[2], c.g,
                                                k.kp_al, k.kd_al)
         authority = diveplane.plane_authority(q_dp, c.r_bdp[0])
-        use_mma = opts.actuation in ("mma", "combined")
-        use_dp = opts.actuation in ("dp", "combined")
+        use_mma = opts.actuation in (Actuation.MMA, Actuation.COMBINED)
+        use_dp = opts.actuation in (Actuation.DP, Actuation.COMBINED)
         # stuck planes: the mass takes all of it (the planes' moment is a disturbance)
         weight = allocation.mma_weight(m.flow.U2, cp.alloc_u_blend) if use_dp else 1.0 + 0.0 * t
         weight = jnp.where(stuck, 1.0, weight) if use_mma else 0.0 * t
@@ -190,30 +215,38 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
 
     def references():
         """r_d (eq 3.17) and the plane angle (eq 3.27 or pitch PD), before the failure."""
-        if opts.pitch_law == "allocation" and opts.actuation != "manual":
+        if opts.pitch_law == PitchLaw.ALLOCATION and opts.actuation != Actuation.MANUAL:
             return allocated()
+        if opts.pitch_law not in (PitchLaw.OPEN_LOOP, PitchLaw.ALLOCATION):
+            raise unknown("control.pitch_law", opts.pitch_law)
         # moving mass
-        if opts.actuation in ("mma", "combined"):
+        if opts.actuation in (Actuation.MMA, Actuation.COMBINED):
             sat = lambda a, lim: saturate(a, lim, smooth)
             r_d = mma.mass_reference(theta_d, k.theta_max_mma, c.m_v, c.m_p, c.r_bg[2], sat)
-        elif opts.actuation == "manual":
+        elif opts.actuation == Actuation.MANUAL:
             r_d = jnp.clip(mp.r_px, -c.r_max, c.r_max) + 0.0 * t
-        else:  # dive-planes only: the mass is held at the centre
+        elif opts.actuation == Actuation.DP:  # dive-planes only: the mass is held at the centre
             r_d = 0.0 * t
+        else:
+            raise unknown("control.actuation", opts.actuation)
         # dive-planes
-        if opts.actuation in ("dp", "combined"):
+        if opts.actuation in (Actuation.DP, Actuation.COMBINED):
+            if opts.dive_plane_law not in (DivePlaneLaw.EXPLICIT, DivePlaneLaw.PD, DivePlaneLaw.PD_FF):
+                raise unknown("control.dive_plane_law", opts.dive_plane_law)
             authority = diveplane.plane_authority(q_dp, c.r_bdp[0])
             moment = 0.0 * t
-            if opts.dive_plane_law in ("explicit", "pd_ff"):
+            if opts.dive_plane_law in (DivePlaneLaw.EXPLICIT, DivePlaneLaw.PD_FF):
                 moment = moment + diveplane.restoring_moment_needed(
                     theta_d, r_x, c.m_v, c.m_p, c.r_bg[2], c.g)
-            if opts.dive_plane_law in ("pd", "pd_ff"):
+            if opts.dive_plane_law in (DivePlaneLaw.PD, DivePlaneLaw.PD_FF):
                 moment = moment + diveplane.pd_moment(theta_d, theta, nu2[1], k.kp_th, k.kd_th)
             delta = saturate(moment / authority, k.delta_max, smooth)
-        elif opts.actuation == "manual":
+        elif opts.actuation == Actuation.MANUAL:
             delta = k.delta_manual + 0.0 * t
-        else:
+        elif opts.actuation == Actuation.MMA:
             delta = 0.0 * t
+        else:
+            raise unknown("control.actuation", opts.actuation)
         return r_d, delta
 
     r_d, delta = stage(references)
@@ -224,7 +257,7 @@ def control_step(t, x, m: Measurement, cs: ControllerState, params, c: Plant, k:
 
     # controller states at t + dt
     z_int_next = cs.z_int
-    if opts.reference == "depth_steps" and opts.depth_law in depth.LAWS_WITH_INTEGRATOR:
+    if opts.reference == Reference.DEPTH_STEPS and opts.depth_law in depth.LAWS_WITH_INTEGRATOR:
         rate = depth.integrator_rate(opts.z_integrator, opts.z_limiter, inp, cp.kappa,
                                      cp.lookahead, cp.zdot_ref_tol, cp.limiter_c, cp.decay_rate,
                                      k.z_int0, smooth)

@@ -33,12 +33,13 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from mmauv_jax.config.options import DepthLaw, ZIntegrator, ZLimiter, unknown
 from mmauv_jax.xla import vmath as vm
 
 HALF_PI = 0.5 * jnp.pi
 _EPS = 1e-6
 
-LAWS_WITH_INTEGRATOR = ("ilos", "pi_sat")
+LAWS_WITH_INTEGRATOR = (DepthLaw.ILOS, DepthLaw.PI_SAT)
 
 
 class DepthInputs(NamedTuple):
@@ -81,32 +82,32 @@ def quadratic_pitch(tau_zd, inp: DepthInputs):
     return 2.0 * c / _safe(b + sgn * jnp.sqrt(disc))
 
 
-def pitch_demand(law: str, inp: DepthInputs, kp, kd, ki):
+def pitch_demand(law: DepthLaw, inp: DepthInputs, kp, kd, ki):
     """theta_d (rad) for the named depth law."""
     e = inp.e_z
-    if law == "sat_p":
+    if law == DepthLaw.SAT_P:
         theta = -kp * e - kd * inp.zdot
-    elif law == "atan_p":
+    elif law == DepthLaw.ATAN_P:
         theta = -vm.arctan(kp * e)
-    elif law == "theta_max_atan":
+    elif law == DepthLaw.THETA_MAX_ATAN:
         theta = inp.theta_max * (2.0 / jnp.pi) * (-vm.arctan(kp * e))
-    elif law == "linear":
+    elif law == DepthLaw.LINEAR:
         theta = linear_pitch(kp * e, inp)
-    elif law == "quadratic":
+    elif law == DepthLaw.QUADRATIC:
         theta = quadratic_pitch(kp * e, inp)
-    elif law == "los":
+    elif law == DepthLaw.LOS:
         theta = vertical_force_phase(inp.thrust, inp.drag, inp.lift)[1] - vm.arctan(kp * e)
-    elif law == "ilos":
+    elif law == DepthLaw.ILOS:
         phase = vertical_force_phase(inp.thrust, inp.drag, inp.lift)[1]
         theta = phase - vm.arctan(kp * e + ki * inp.z_int)
-    elif law == "pi_sat":
+    elif law == DepthLaw.PI_SAT:
         theta = -inp.theta_max * (2.0 / jnp.pi) * vm.arctan(kp * e + ki * inp.z_int)
-    else:  # validated before compute; kept for direct library use
-        raise ValueError(f"unknown depth law {law!r}")
+    else:  # validated before compute (Options); kept for direct library use
+        raise unknown("control.depth_law", law)
     return jnp.clip(theta, -HALF_PI, HALF_PI)
 
 
-def integrator_rate(kind: str, limiter: str, inp: DepthInputs, kappa, lookahead, tol, band_c,
+def integrator_rate(kind: ZIntegrator, limiter: ZLimiter, inp: DepthInputs, kappa, lookahead, tol, band_c,
                     decay, z_int0, smooth: bool = False):
     """z_int' of the chosen integrator and limiter (see module docstring).
 
@@ -116,21 +117,21 @@ def integrator_rate(kind: str, limiter: str, inp: DepthInputs, kappa, lookahead,
     """
     e = inp.e_z
     s = e + kappa * inp.z_int
-    if kind == "heading":
+    if kind == ZIntegrator.HEADING:
         rate = lookahead * e / (lookahead**2 + s * s)
-    elif kind == "course":
+    elif kind == ZIntegrator.COURSE:
         a_z = vertical_force_phase(inp.thrust, inp.drag, inp.lift)[0]
         rate = a_z * e / jnp.sqrt(lookahead**2 + s * s)
-    elif kind == "plain":
+    elif kind == ZIntegrator.PLAIN:
         rate = e
     else:
-        raise ValueError(f"unknown integrator {kind!r}")
-    if limiter == "reference":
+        raise unknown("control.z_integrator", kind)
+    if limiter == ZLimiter.REFERENCE:
         if smooth:
             rate = rate * (1.0 - jax.nn.sigmoid((jnp.abs(inp.zdot_ref) - tol) / 1e-3))
         else:
             rate = jnp.where(jnp.abs(inp.zdot_ref) > tol, 0.0, rate)
-    elif limiter == "dynamics":
+    elif limiter == ZLimiter.DYNAMICS:
         if smooth:
             band = band_c * lookahead
             gate = jax.nn.sigmoid((band - jnp.sqrt(s * s + 1e-12)) / (0.05 * band))
@@ -138,6 +139,8 @@ def integrator_rate(kind: str, limiter: str, inp: DepthInputs, kappa, lookahead,
         else:
             inside = jnp.abs(s) <= band_c * lookahead
             rate = jnp.where(inside, rate, (z_int0 - inp.z_int) * decay)
+    elif limiter != ZLimiter.NONE:
+        raise unknown("control.z_limiter", limiter)
     return rate
 
 

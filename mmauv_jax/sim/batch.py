@@ -35,7 +35,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mmauv_jax.config.params import default_params
-from mmauv_jax.sim.rollout import simulate_batch, validate_options
+from mmauv_jax.sim.rollout import simulate_batch
 
 # Params' tree and the index of scenario.z0 in its leaves: z0 always varies in a compiled batch,
 # so that the batch has a size even when no parameter varies (the state is batched from it).
@@ -118,7 +118,6 @@ class BatchedSimulate:
     devices; see the module."""
 
     def __init__(self, opts, n_devices: int = 1, chunk: int = CHUNK, varying: tuple | None = None):
-        validate_options(opts)
         if chunk < 1:
             raise ValueError(f"chunk = {chunk}: must be >= 1")
         self.opts, self.n_devices = opts, max(1, int(n_devices))

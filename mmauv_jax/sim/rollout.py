@@ -32,7 +32,8 @@ import jax  # noqa: E402
 import jax.extend.core as jax_core  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from mmauv_jax.config.params import Options, Params  # noqa: E402
+from mmauv_jax.config.options import Options, PlantIntegrator, unknown  # noqa: E402
+from mmauv_jax.config.params import Params  # noqa: E402
 from mmauv_jax.control import controller as ctl  # noqa: E402
 from mmauv_jax.model import dynamics as dyn  # noqa: E402
 from mmauv_jax.xla.stages import Stage, direct, make_stage  # noqa: E402
@@ -93,7 +94,7 @@ class Carry(NamedTuple):
 def prepare(params: Params, opts: Options, stage: Stage = direct) -> Consts:
     """Per-run constants (plant factorisation, gains): once per parameter set, outside the scan.
     `stage` is passed to `dyn.plant_constants` (`simulate_batch` uses it)."""
-    c = dyn.plant_constants(params, opts.damping_rows == "vehicle", stage)
+    c = dyn.plant_constants(params, opts.damping_vehicle_rows_only, stage)
     return Consts(c, ctl.gains(params, c, opts))
 
 
@@ -125,14 +126,16 @@ def _integrate(c: dyn.Plant, x, u: dyn.Controls, m: dyn.Measurement, opts: Optio
         return stage(lambda: dyn.plant_rhs(c, xi, u, opts.smooth, mi, stage=stage).xdot)
 
     k1 = rhs(x, m)
-    if opts.integrator == "euler":
+    if opts.integrator == PlantIntegrator.EULER:
         x_new = stage(lambda: dyn.tree_axpy(dt, k1, x))
-    else:
+    elif opts.integrator == PlantIntegrator.RK4:
         k2 = rhs(dyn.tree_axpy(0.5 * dt, k1, x))
         k3 = rhs(dyn.tree_axpy(0.5 * dt, k2, x))
         k4 = rhs(dyn.tree_axpy(dt, k3, x))
         incr = tuple((a + 2.0 * b + 2.0 * cc + d) / 6.0 for a, b, cc, d in zip(k1, k2, k3, k4))
         x_new = stage(lambda: dyn.tree_axpy(dt, incr, x))
+    else:
+        raise unknown("scenario.integrator", opts.integrator)
     return dyn.end_stop(c, x_new, stage)
 
 
@@ -286,20 +289,6 @@ def _finalise(carry: Carry, last_sample, params: Params, consts: Consts, opts: O
         "diverged": carry.diverged,
         "t_diverged": carry.t_diverged,
     }
-
-
-def validate_options(opts: Options) -> None:
-    """Step counts must be whole: t_end and output_every_s multiples of dt, and t_end of the latter."""
-    n = opts.t_end / opts.dt
-    if abs(n - round(n)) > 1e-6 * max(1.0, n):
-        raise ValueError(f"scenario.t_end = {opts.t_end} is not a multiple of scenario.dt = {opts.dt}")
-    s = opts.output_every_s / opts.dt
-    if abs(s - round(s)) > 1e-6 * max(1.0, s) or round(s) < 1:
-        raise ValueError(f"scenario.output_every_s = {opts.output_every_s} is not a positive "
-                         f"multiple of scenario.dt = {opts.dt}")
-    if opts.n_steps % opts.steps_per_sample:
-        raise ValueError(f"scenario.t_end = {opts.t_end} is not a multiple of "
-                         f"scenario.output_every_s = {opts.output_every_s}")
 
 
 def _time_loop(params: Params, consts: Consts, carry: Carry, opts: Options, stacked=False):
@@ -479,7 +468,7 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
     # prepare's one Python flag (Plant.damping_vehicle_rows_only) is no array: it crosses the
     # loop over runs and the vmaps as None (no leaves) and is put back where the step branches
     # on it at trace time
-    flag = opts.damping_rows == "vehicle"
+    flag = opts.damping_vehicle_rows_only
     example = jax.tree_util.tree_unflatten(treedef, [
         jax.ShapeDtypeStruct(x.shape[1:] if v else x.shape, x.dtype) for x, v in zip(leaves, varying)])
     index = jax.ShapeDtypeStruct((), jnp.int32)

@@ -8,13 +8,12 @@ import numpy as np
 import pandas as pd
 
 from mmauv_jax.config.loading import Config
-from mmauv_jax.sim.rollout import TRACE_CHANNELS, simulate, validate_options
+from mmauv_jax.sim.rollout import TRACE_CHANNELS, simulate
 
 
 @functools.lru_cache(maxsize=None)
 def simulate_jit(opts):
     """`simulate` compiled for the static options `opts` (cached per options value)."""
-    validate_options(opts)
     return jax.jit(functools.partial(simulate, opts=opts))
 
 

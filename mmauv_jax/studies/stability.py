@@ -22,7 +22,8 @@ import numpy as np
 import pandas as pd
 
 from mmauv_jax.config.loading import Config
-from mmauv_jax.config.params import Options, params_from_values
+from mmauv_jax.config.options import Options, Reference
+from mmauv_jax.config.params import params_from_values
 from mmauv_jax.control.depth import LAWS_WITH_INTEGRATOR
 from mmauv_jax.model import dynamics as dyn
 from mmauv_jax.sim import rollout
@@ -208,6 +209,6 @@ def _setup(cfg: Config, actuation: str, u: float):
     resolved = dict(c2.resolved(), **{"scenario.max_speed": np.inf, "scenario.max_rate": np.inf,
                                       "scenario.max_pitch_deg": np.inf})
     params = params_from_values(resolved, opts.jnp_dtype)
-    zi = (opts.depth_law in LAWS_WITH_INTEGRATOR and opts.reference == "depth_steps"
+    zi = (opts.depth_law in LAWS_WITH_INTEGRATOR and opts.reference == Reference.DEPTH_STEPS
           and float(resolved["control.kappa"]) > 0)
     return params, opts, zi

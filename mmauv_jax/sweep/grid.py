@@ -75,7 +75,8 @@ import numpy as np
 
 from mmauv_jax.config import schema
 from mmauv_jax.config.loading import Config, ConfigError, check_consistency, check_value, suggest_key
-from mmauv_jax.config.params import Options, options_from_values, resolve_derived
+from mmauv_jax.config.options import Options, options_from_values
+from mmauv_jax.config.params import resolve_derived
 from mmauv_jax.sim.rollout import TRACE_CHANNELS
 
 MAX_RUNS_WITHOUT_YES = 10_000_000
@@ -570,7 +571,12 @@ def build_plan(cfg: Config, yes: bool = False) -> SweepPlan:
         static = {a.key: v for a, v in zip(static_axes, combo)}
         values = dict(cfg.values)
         values.update(static)
-        variants.append(Variant(vi, static, options_from_values(values), vi * n_cont, n_cont))
+        try:
+            opts = options_from_values(values)
+        except ConfigError as exc:  # e.g. step counts of a static axis value
+            label = Variant(vi, static, None, 0, 0).label
+            raise ConfigError(f"sweep{f' (variant {label})' if static else ''}: {exc}") from None
+        variants.append(Variant(vi, static, opts, vi * n_cont, n_cont))
     plan = SweepPlan(cfg, mode, axes, samples, seed, chunk, n_runs, n_cont, variants, output, draws)
     for v in variants:
         _trace_stride(output, v)

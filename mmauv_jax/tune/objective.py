@@ -38,7 +38,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mmauv_jax.config.params import Options, Params
+from mmauv_jax.config.options import Options, Reference, unknown
+from mmauv_jax.config.params import Params
 from mmauv_jax.control import controller as ctl
 from mmauv_jax.model import dynamics as dyn
 from mmauv_jax.sim import rollout
@@ -76,13 +77,15 @@ def step_terms(carry: rollout.Carry, params: Params, consts: rollout.Consts, opt
     live = (~carry.diverged).astype(z.dtype) * dt
 
     ise = out.e_z * out.e_z
-    if opts.reference == "depth_steps":
+    if opts.reference == Reference.DEPTH_STEPS:
         prev = jnp.where(t < sp.t_dive, sp.z0, jnp.where(t < sp.t_rise, 0.0 * sp.z_step, sp.z_step))
         s = jnp.sign(out.z_ref - prev)
         over = jnp.maximum(s * (z - out.z_ref), 0.0)
         overshoot = over * over
-    else:
+    elif opts.reference in (Reference.PITCH_SINE, Reference.PITCH_CONST):
         overshoot = 0.0 * z
+    else:
+        raise unknown("scenario.reference", opts.reference)
     dp_drag = out.q_dp * u.delta * u.delta * _safe_sqrt(m.flow.U2)
     v = m.vel.v_bp
     power = u.tau_p[0] * v[0] + u.tau_p[1] * v[1] + u.tau_p[2] * v[2]

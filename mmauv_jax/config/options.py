@@ -1,0 +1,268 @@
+"""Static options: one `StrEnum` per discrete choice, and `Options`, validated when built.
+
+A member equals its string (`Actuation.MMA == "mma"`, same hash), so TOML, JSON and parquet
+metadata keep plain strings. `Options` is frozen and hashable: a static argument of `jax.jit`,
+one compile per value. Building one (`dataclasses.replace` too) turns each choice into its enum
+and checks every field as the CLI checks the config keys (`schema.FIELDS`); a bad value raises
+`ConfigError` naming the key and the allowed values. A dispatch over an option ends in
+`raise unknown(key, value)`, never in a silent default.
+"""
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from typing import Any, Mapping
+
+import jax.numpy as jnp
+import numpy as np
+
+from mmauv_jax.config.errors import ConfigError
+
+
+class Actuation(enum.StrEnum):
+    DP = "dp"  # dive-planes only (eq 3.27 or the pitch PD), the mass held at the centre
+    MMA = "mma"  # moving mass only (eq 3.17, force eq 3.19), planes at 0
+    COMBINED = "combined"  # both laws in parallel (s3.2-3.3)
+    MANUAL = "manual"  # fixed r_px, delta and thrust (manual.*)
+
+
+class DepthLaw(enum.StrEnum):
+    SAT_P = "sat_p"  # eq 4.4 (+ 4.5 derivative term), saturated to (-pi/2, pi/2)
+    ATAN_P = "atan_p"  # eq 4.7
+    THETA_MAX_ATAN = "theta_max_atan"  # eq 4.3
+    LINEAR = "linear"  # eq 3.41 with tau_z,d from eq 4.6
+    QUADRATIC = "quadratic"  # eq 3.47 with tau_z,d from eq 4.6
+    LOS = "los"  # eq 4.13
+    ILOS = "ilos"  # eq 4.20 with an integrator (ZIntegrator)
+    PI_SAT = "pi_sat"  # eq 4.64 (Table 4.3 default)
+
+
+class DivePlaneLaw(enum.StrEnum):
+    EXPLICIT = "explicit"  # eq 3.27
+    PD = "pd"  # pitch PD, poles placed on the pitch inertia with added inertia
+    PD_FF = "pd_ff"  # pitch PD plus eq 3.27 as feedforward
+
+
+class PitchLaw(enum.StrEnum):
+    OPEN_LOOP = "open_loop"  # the thesis's MMA (eq 3.17) and plane laws in parallel
+    ALLOCATION = "allocation"  # one pitch PD split between mass and planes by U_r (control/allocation.py)
+
+
+class ZIntegrator(enum.StrEnum):
+    HEADING = "heading"  # eq 4.24
+    COURSE = "course"  # eq 4.38
+    PLAIN = "plain"  # z_int' = e_z
+
+
+class ZLimiter(enum.StrEnum):
+    NONE = "none"  # integrate always
+    REFERENCE = "reference"  # eq 4.25
+    DYNAMICS = "dynamics"  # eq 4.54-4.63, with decay towards z_int,0
+
+
+class Reference(enum.StrEnum):
+    DEPTH_STEPS = "depth_steps"  # the baseline manoeuvre: z_step at t_dive, back to 0 at t_rise
+    PITCH_SINE = "pitch_sine"  # theta_d = pitch_amp sin(2 pi t / pitch_period_s)
+    PITCH_CONST = "pitch_const"  # theta_d = pitch_cmd
+
+
+class PlantIntegrator(enum.StrEnum):
+    EULER = "euler"  # forward Euler, as the thesis's MATLAB loop
+    RK4 = "rk4"  # classical Runge-Kutta 4, controls held over the step
+
+
+class ThetaMaxForm(enum.StrEnum):
+    CONSISTENT = "consistent"  # eq 3.34 with the sign-consistent extreme r_ext = -r_max
+    LITERAL = "literal"  # eq 3.34 as printed, r_ext = +r_max
+
+
+class MmaGainMass(enum.StrEnum):
+    M_P = "m_p"  # MMA PD pole placement on the moving mass
+    M_V = "m_v"  # on the vehicle mass, as the thesis box prints
+
+
+class DampingRows(enum.StrEnum):
+    ALL = "all"  # D = M(r) D* on all nine momentum rows (eq 2.41)
+    VEHICLE = "vehicle"  # on the six vehicle rows only
+
+
+class Dtype(enum.StrEnum):
+    FLOAT64 = "float64"
+    FLOAT32 = "float32"
+
+
+# config key (schema.FIELDS) -> the enum of its allowed values
+CHOICES: dict[str, type[enum.StrEnum]] = {
+    "control.actuation": Actuation,
+    "control.depth_law": DepthLaw,
+    "control.dive_plane_law": DivePlaneLaw,
+    "control.pitch_law": PitchLaw,
+    "control.z_integrator": ZIntegrator,
+    "control.z_limiter": ZLimiter,
+    "control.theta_max_form": ThetaMaxForm,
+    "control.mma_gain_mass": MmaGainMass,
+    "scenario.reference": Reference,
+    "scenario.integrator": PlantIntegrator,
+    "scenario.damping_rows": DampingRows,
+    "scenario.dtype": Dtype,
+}
+# Options field -> config key; `smooth` has none (tuning sets it)
+OPTION_KEYS: dict[str, str] = {
+    "actuation": "control.actuation",
+    "depth_law": "control.depth_law",
+    "dive_plane_law": "control.dive_plane_law",
+    "pitch_law": "control.pitch_law",
+    "z_integrator": "control.z_integrator",
+    "z_limiter": "control.z_limiter",
+    "preload": "control.preload",
+    "theta_max_form": "control.theta_max_form",
+    "mma_gain_mass": "control.mma_gain_mass",
+    "reference": "scenario.reference",
+    "t_end": "scenario.t_end",
+    "dt": "scenario.dt",
+    "integrator": "scenario.integrator",
+    "output_every_s": "scenario.output_every_s",
+    "damping_rows": "scenario.damping_rows",
+    "dtype": "scenario.dtype",
+}
+
+
+def allowed_values(choice: type[enum.StrEnum]) -> tuple[str, ...]:
+    """The allowed strings of a choice, in declaration order (the schema's `choices`)."""
+    return tuple(m.value for m in choice)
+
+
+def allowed_text(choice: type[enum.StrEnum]) -> str:
+    return "one of " + ", ".join(repr(v) for v in allowed_values(choice))
+
+
+def check_choice(key: str, value: Any) -> enum.StrEnum:
+    """`value` as a member of the enum of `key`; ConfigError naming the key and the allowed values."""
+    choice = CHOICES[key]
+    if isinstance(value, str) and value in allowed_values(choice):
+        return choice(value)
+    raise ConfigError(f"{key} = {_show(value)} is not allowed: {allowed_text(choice)}")
+
+
+def unknown(key: str, value: Any) -> ValueError:
+    """The error that ends a dispatch over an option (raised at trace time)."""
+    return ValueError(f"unknown {key} {value!r}: {allowed_text(CHOICES[key])}")
+
+
+def check_step_counts(t_end: float, dt: float, output_every_s: float) -> None:
+    """Whole step counts: t_end and output_every_s positive multiples of dt (s), t_end of
+    output_every_s. Raises ConfigError."""
+    for key, value in (("scenario.t_end", t_end), ("scenario.output_every_s", output_every_s)):
+        n = value / dt
+        if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
+            raise ConfigError(f"{key} = {value:g} s is not a positive multiple of "
+                              f"scenario.dt = {dt:g} s")
+    if round(t_end / dt) % round(output_every_s / dt):
+        raise ConfigError(f"scenario.t_end = {t_end:g} s is not a multiple of "
+                          f"scenario.output_every_s = {output_every_s:g} s")
+
+
+def _show(value: Any) -> str:
+    return repr(value.item() if isinstance(value, np.generic) else value)
+
+
+def _check_bool(key: str, value: Any) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed true or false")
+
+
+def _check_field(key: str, value: Any):
+    """One Options value checked against its schema field (as `loading.check_value`, scalars only)."""
+    from mmauv_jax.config import schema  # read at call time: schema takes its choices from here
+
+    f = schema.FIELD_BY_KEY[key]
+    if f.kind == "choice":
+        return check_choice(key, value)
+    if f.kind == "static_bool":
+        return _check_bool(key, value)
+    if f.kind != "static_float":
+        raise ValueError(f"{key}: kind {f.kind!r} is not an option")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed {f.range_text()}")
+    v = float(value)
+    if math.isnan(v):
+        raise ConfigError(f"{key} = {_show(value)} is not a number: allowed {f.range_text()}")
+    if (v <= f.lo if f.lo_open else v < f.lo) or v > f.hi:
+        raise ConfigError(f"{key} = {_show(value)} is out of range: allowed {f.range_text()} {f.unit}")
+    return v
+
+
+@dataclasses.dataclass(frozen=True)
+class Options:
+    """Static choices: changing one recompiles. Field meanings are in `schema.FIELDS`.
+
+    Validated when built: choices become enums, t_end, dt, output_every_s floats (s) in the
+    schema's ranges with whole step counts; ConfigError otherwise."""
+
+    actuation: Actuation = Actuation.COMBINED
+    depth_law: DepthLaw = DepthLaw.PI_SAT
+    dive_plane_law: DivePlaneLaw = DivePlaneLaw.EXPLICIT
+    pitch_law: PitchLaw = PitchLaw.OPEN_LOOP
+    z_integrator: ZIntegrator = ZIntegrator.HEADING
+    z_limiter: ZLimiter = ZLimiter.NONE
+    preload: bool = False
+    theta_max_form: ThetaMaxForm = ThetaMaxForm.CONSISTENT
+    mma_gain_mass: MmaGainMass = MmaGainMass.M_P
+    reference: Reference = Reference.DEPTH_STEPS
+    t_end: float = 600.0
+    dt: float = 0.01
+    integrator: PlantIntegrator = PlantIntegrator.EULER
+    output_every_s: float = 1.0
+    damping_rows: DampingRows = DampingRows.ALL
+    dtype: Dtype = Dtype.FLOAT64
+    smooth: bool = False  # smooth variants of saturations and end stops (for gradients)
+
+    def __post_init__(self):
+        for name, key in OPTION_KEYS.items():
+            object.__setattr__(self, name, _check_field(key, getattr(self, name)))
+        object.__setattr__(self, "smooth", _check_bool("Options.smooth", self.smooth))
+        check_step_counts(self.t_end, self.dt, self.output_every_s)
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.t_end / self.dt))
+
+    @property
+    def steps_per_sample(self) -> int:
+        return int(round(self.output_every_s / self.dt))
+
+    @property
+    def n_samples(self) -> int:
+        return self.n_steps // self.steps_per_sample
+
+    @property
+    def damping_vehicle_rows_only(self) -> bool:
+        """The plant's flag (`Plant.damping_vehicle_rows_only`) for `damping_rows`."""
+        if self.damping_rows == DampingRows.ALL:
+            return False
+        if self.damping_rows == DampingRows.VEHICLE:
+            return True
+        raise unknown("scenario.damping_rows", self.damping_rows)
+
+    @property
+    def jnp_dtype(self):
+        if self.dtype == Dtype.FLOAT64:
+            return jnp.float64
+        if self.dtype == Dtype.FLOAT32:
+            return jnp.float32
+        raise unknown("scenario.dtype", self.dtype)
+
+
+def options_from_values(values: Mapping[str, Any]) -> Options:
+    """Options from a flat dict of config values (key -> value, as `Config.values`)."""
+    return Options(**{name: values[key] for name, key in OPTION_KEYS.items()})
+
+
+def default_options(**changes) -> Options:
+    """The schema defaults, with `changes` by field name (e.g. ``actuation="mma"``), validated."""
+    from mmauv_jax.config import schema  # read at call time: schema takes its choices from here
+
+    return dataclasses.replace(options_from_values({f.key: f.default for f in schema.FIELDS}),
+                               **changes)
