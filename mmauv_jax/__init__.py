@@ -17,7 +17,8 @@ __version__ = "0.1.0"
 
 # Importing changes nothing in JAX's configuration: `configure_jax` does, when called.
 from mmauv_jax.config.loading import Config, ConfigError, config_from_dict, load_config
-from mmauv_jax.config.params import Options, Params, default_options, default_params, replace
+from mmauv_jax.config.options import Options, default_options
+from mmauv_jax.config.params import Params, default_params, replace
 from mmauv_jax.sim.rollout import METRICS, TRACE_CHANNELS, simulate
 from mmauv_jax.sim.single import run_single, simulate_jit
 from mmauv_jax.xla.setup import configure_jax

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from mmauv_jax.config.loading import ConfigError
-from mmauv_jax.config.params import default_options, default_params, replace
+from mmauv_jax.config.options import default_options
+from mmauv_jax.config.params import default_params, replace
 from mmauv_jax.sim.batch import (
     BatchedSimulate,
     block_rows,

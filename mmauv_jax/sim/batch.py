@@ -39,7 +39,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mmauv_jax.config.loading import ConfigError
 from mmauv_jax.config.params import default_params
-from mmauv_jax.sim.rollout import simulate_batch, validate_options
+from mmauv_jax.sim.rollout import simulate_batch
 from mmauv_jax.xla.setup import check_dtype
 
 
@@ -146,7 +146,6 @@ class BatchedSimulate:
     devices; see the module."""
 
     def __init__(self, opts, n_devices: int = 1, chunk: int = CHUNK, varying: tuple | None = None):
-        validate_options(opts)
         check_dtype(opts)
         if chunk < 1:
             raise ValueError(f"chunk = {chunk}: must be >= 1")
