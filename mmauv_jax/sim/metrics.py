@@ -11,7 +11,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mmauv_jax.config.params import Options, Params
+from mmauv_jax.config.options import Options
+from mmauv_jax.config.params import Params
 from mmauv_jax.control.controller import ControlOutput, Gains
 from mmauv_jax.model.dynamics import Controls, Measurement, Plant
 from mmauv_jax.model.state import PlantState

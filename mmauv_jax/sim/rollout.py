@@ -11,9 +11,9 @@ sim/integrators.py.
 
 Speed (DESIGN.md "Numerics and speed", benchmarks/throughput.py): the step is cut into
 `stages.make_stage` units so that XLA:CPU evaluates each shared value (trig, flow, theta_d,
-momentum rates) once; per-run constants are computed once in `prepare`; and importing this
-module sets the XLA:CPU options of `xla_defaults` (one kernel per while loop, and how LLVM
-vectorises it).
+momentum rates) once; per-run constants are computed once in `prepare`; and
+`mmauv_jax.configure_jax` sets the XLA:CPU options of `xla/flags.py` (one kernel per while
+loop, and how LLVM vectorises it).
 
 A run diverges when its state is not finite or a speed/rate bound of `scenario.max_speed`,
 `scenario.max_rate` is exceeded: from that step on the run stops changing, `diverged` is set
@@ -25,22 +25,20 @@ import functools
 import operator
 from typing import NamedTuple
 
-from mmauv_jax.xla.flags import set_xla_defaults
+import jax
+import jax.numpy as jnp
 
-set_xla_defaults()  # before jax starts its backend (see xla_defaults.py)
-
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-
-from mmauv_jax.config.params import Options, Params  # noqa: E402
-from mmauv_jax.control import controller as ctl  # noqa: E402
-from mmauv_jax.model import dynamics as dyn  # noqa: E402
-from mmauv_jax.model.state import PlantState  # noqa: E402
-from mmauv_jax.sim import metrics  # noqa: E402
-from mmauv_jax.sim.integrators import integrate  # noqa: E402
-from mmauv_jax.sim.trace import TRACE_CHANNELS, Observation, Sample, sample  # noqa: E402
-from mmauv_jax.xla.consts_loop import consts_by_run, dependent_outputs  # noqa: E402
-from mmauv_jax.xla.stages import Stage, direct, make_stage  # noqa: E402
+from mmauv_jax.config.options import Options
+from mmauv_jax.config.params import Params
+from mmauv_jax.control import controller as ctl
+from mmauv_jax.model import dynamics as dyn
+from mmauv_jax.model.state import PlantState
+from mmauv_jax.sim import metrics
+from mmauv_jax.sim.integrators import integrate
+from mmauv_jax.sim.trace import TRACE_CHANNELS, Observation, Sample, sample
+from mmauv_jax.xla.consts_loop import consts_by_run, dependent_outputs
+from mmauv_jax.xla.setup import check_dtype
+from mmauv_jax.xla.stages import Stage, direct, make_stage
 
 
 class Consts(NamedTuple):
@@ -62,7 +60,7 @@ class Carry(NamedTuple):
 def prepare(params: Params, opts: Options, stage: Stage = direct) -> Consts:
     """Per-run constants (plant factorisation, gains): once per parameter set, outside the scan.
     `stage` is passed to `dyn.plant_constants` (`simulate_batch` uses it)."""
-    c = dyn.plant_constants(params, opts.damping_rows == "vehicle", stage)
+    c = dyn.plant_constants(params, opts.damping_vehicle_rows_only, stage)
     return Consts(c, ctl.gains(params, c, opts))
 
 
@@ -135,20 +133,6 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     return new_carry, Observation(t, x, m, carry.cs, out, u)
 
 
-def validate_options(opts: Options) -> None:
-    """Step counts must be whole: t_end and output_every_s multiples of dt, and t_end of the latter."""
-    n = opts.t_end / opts.dt
-    if abs(n - round(n)) > 1e-6 * max(1.0, n):
-        raise ValueError(f"scenario.t_end = {opts.t_end} is not a multiple of scenario.dt = {opts.dt}")
-    s = opts.output_every_s / opts.dt
-    if abs(s - round(s)) > 1e-6 * max(1.0, s) or round(s) < 1:
-        raise ValueError(f"scenario.output_every_s = {opts.output_every_s} is not a positive "
-                         f"multiple of scenario.dt = {opts.dt}")
-    if opts.n_steps % opts.steps_per_sample:
-        raise ValueError(f"scenario.t_end = {opts.t_end} is not a multiple of "
-                         f"scenario.output_every_s = {opts.output_every_s}")
-
-
 def _time_loop(params: Params, consts: Consts, carry: Carry, opts: Options, stacked=False):
     """The horizon from `carry`: (carry at t_end, the samples). The leaves of params, consts and
     carry (but the step index) are scalars for one run (`simulate`) or (B,) arrays for a batch
@@ -204,6 +188,7 @@ def simulate(params: Params, opts: Options):
     to a scalar. Jittable with `opts` static. For a batch use `simulate_batch` (equal to
     `jax.vmap` of this, traced in about half the time).
     """
+    check_dtype(opts)
     consts = prepare(params, opts)
     carry = initial_carry(params, consts, opts)
     carry, samples = _time_loop(params, consts, carry, opts)
@@ -251,6 +236,7 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
     Returns (samples, metrics): samples is ONE array (B, len(TRACE_CHANNELS), n_samples + 1)
     (`trace.trace_dict` names its channels: the trace of vmap(simulate)), metric leaves are (B,).
     """
+    check_dtype(opts)
     leaves, treedef = jax.tree_util.tree_flatten(params_b)
     varying = (True,) * len(leaves) if varying is None else tuple(varying)
     if len(varying) != len(leaves) or not any(varying):
@@ -260,7 +246,7 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
     # prepare's one Python flag (Plant.damping_vehicle_rows_only) is no array: it crosses the
     # loop over runs and the vmaps as None (no leaves) and is put back where the step branches
     # on it at trace time
-    flag = opts.damping_rows == "vehicle"
+    flag = opts.damping_vehicle_rows_only
     example = jax.tree_util.tree_unflatten(treedef, [
         jax.ShapeDtypeStruct(x.shape[1:] if v else x.shape, x.dtype) for x, v in zip(leaves, varying)])
     index = jax.ShapeDtypeStruct((), jnp.int32)

@@ -8,14 +8,15 @@ import numpy as np
 import pandas as pd
 
 from mmauv_jax.config.loading import Config
-from mmauv_jax.sim.rollout import simulate, validate_options
+from mmauv_jax.sim.rollout import simulate
 from mmauv_jax.sim.trace import TRACE_CHANNELS
+from mmauv_jax.xla.setup import check_dtype
 
 
 @functools.lru_cache(maxsize=None)
 def simulate_jit(opts):
     """`simulate` compiled for the static options `opts` (cached per options value)."""
-    validate_options(opts)
+    check_dtype(opts)
     return jax.jit(functools.partial(simulate, opts=opts))
 
 

@@ -1,4 +1,4 @@
-"""Sweep execution: fixed-size chunks of runs through one compiled batch (`batch.py`) per variant,
+"""Sweep execution: fixed-size chunks of runs through one compiled batch (`sim/batch.py`) per variant,
 optionally sharded over devices, each chunk written atomically as it finishes; resume; assembly;
 loading.
 
@@ -66,6 +66,7 @@ from mmauv_jax.config.loading import Config, ConfigError
 from mmauv_jax.output import io
 from mmauv_jax.sim.metrics import METRICS
 from mmauv_jax.sweep.grid import DEFAULT_CHUNK, SweepPlan, build_plan
+from mmauv_jax.xla.setup import check_dtype
 
 FORMAT = 1
 CHUNK_DIR = "chunks"
@@ -115,8 +116,11 @@ def process_chunks(chunks: Sequence[Chunk], process_index: int, process_count: i
 
 
 def _chunk_positions(ch: Chunk) -> np.ndarray:
-    """Positions (within the variant) of the chunk's runs, padded by repeating the last one."""
-    return np.minimum(np.arange(ch.start, ch.start + ch.size), ch.start + ch.n - 1)
+    """Positions (within the variant) of the chunk's runs, padded to `ch.size` by `batch.pad_rows`
+    (repeating the last one)."""
+    from mmauv_jax.sim.batch import pad_rows
+
+    return pad_rows(np.arange(ch.start, ch.start + ch.n), ch.size)
 
 
 # --- fingerprint and manifest ----------------------------------------------------------------
@@ -250,9 +254,8 @@ def _chunk_done(out_dir: Path, ch: Chunk, fp: str, traces: bool) -> bool:
 def dictionary_columns(schema: pa.Schema) -> list[str]:
     """Columns worth parquet's dictionary encoding: ids, labels and the sample times.
 
-    The simulated float channels almost never repeat a value, so a dictionary only costs: with
-    it on every column, writing a 1024-run trace chunk took 0.55 s and 135 MB, without it on
-    the floats 0.25 s and 129 MB (pyarrow, this machine)."""
+    The simulated float channels almost never repeat a value, so a dictionary on them only costs
+    write time and space (benchmarks/RESULTS.md)."""
     return [f.name for f in schema if not pa.types.is_floating(f.type) or f.name == "t"]
 
 
@@ -438,6 +441,8 @@ def run_sweep(cfg: Config, out_dir: str | Path, chunk: int | None = None, resume
     called after each chunk is written.
     """
     plan = build_plan(cfg, yes=yes)  # no compute before this has passed
+    for v in plan.variants:  # float64 needs JAX's 64-bit mode: say so before writing anything
+        check_dtype(v.options)
     if chunk is not None and (isinstance(chunk, bool) or chunk < 1):
         raise ConfigError(f"--chunk {chunk}: must be a whole number >= 1")
     simulated = process is not None
@@ -554,7 +559,7 @@ def _execute(plan: SweepPlan, out_dir: Path, todo: Sequence[Chunk], n_dev: int, 
     from mmauv_jax.sweep.grid import trace_stride
 
     # which parameters vary, over ALL runs of each variant (not per chunk: one compiled program
-    # per variant); the others enter the compiled call once (batch.py)
+    # per variant); the others enter the compiled call once (sim/batch.py)
     varying = {}
     for vi in sorted({c.variant for c in todo}):
         v = plan.variants[vi]

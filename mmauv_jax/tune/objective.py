@@ -2,7 +2,7 @@
 
 One run is the same closed loop as `rollout.simulate` (it calls `rollout.prepare`,
 `rollout.initial_carry` and `rollout.step`), but instead of traces and metrics it accumulates
-the objective terms of `tune_spec.TERMS` over every step t_k, k = 0 .. n-1 (while the run is
+the objective terms of `tune.spec.TERMS` over every step t_k, k = 0 .. n-1 (while the run is
 alive, like the rollout metrics):
 
 * ``ise``        sum e_z^2 dt, e_z = z_d - z (the same number as the metric `ise_e_z`), m^2 s
@@ -18,11 +18,11 @@ The terms are the same function in the tuning (smooth) and the exact model; only
 
 Memory: the horizon is a two-level scan. The outer scan runs over `jax.checkpoint`-ed segments
 of `segment_steps` inner steps, so reverse mode stores one carry per segment and recomputes one
-segment at a time (DESIGN.md "Numerics and speed": ~0.6 GB for 64 runs over 60 000 steps).
+segment at a time (DESIGN.md "Numerics and speed"; memory in benchmarks/RESULTS.md).
 
 The controls are evaluated a second time from the same carry for the loss terms (the step does
-not expose tau_p), staged like the step's own evaluation; measured, the loss forward pass costs
-about what `simulate` does (64 runs x 60 000 steps: 4.35 s vs 4.66 s), since it skips the traces.
+not expose tau_p), staged like the step's own evaluation; the loss forward pass costs about what
+`simulate` does, since it skips the traces (benchmarks/RESULTS.md, "Tuning").
 
 A diverged run (rollout.step freezes its state) stops accumulating terms; so that divergence is
 never rewarded it pays DIVERGENCE_PENALTY x sum(weights) x (lost fraction of the horizon).
@@ -38,13 +38,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mmauv_jax.config.params import Options, Params
+from mmauv_jax.config.options import Options, Reference, unknown
+from mmauv_jax.config.params import Params
 from mmauv_jax.control import controller as ctl
 from mmauv_jax.model import dynamics as dyn
 from mmauv_jax.sim import rollout
+from mmauv_jax.sim.batch import device_mesh, pad_batch
+from mmauv_jax.xla.setup import check_dtype
 from mmauv_jax.xla.stages import make_stage
 
-N_TERMS = 5  # order of tune_spec.TERMS
+N_TERMS = 5  # order of tune.spec.TERMS
 DIVERGENCE_PENALTY = 10.0  # per full horizon lost, times the sum of the weights
 _MMA_EPS = 1e-4  # W, smooth abs of the MMA power
 _ABS_EPS = 1e-9
@@ -76,13 +79,15 @@ def step_terms(carry: rollout.Carry, params: Params, consts: rollout.Consts, opt
     live = (~carry.diverged).astype(z.dtype) * dt
 
     ise = out.e_z * out.e_z
-    if opts.reference == "depth_steps":
+    if opts.reference == Reference.DEPTH_STEPS:
         prev = jnp.where(t < sp.t_dive, sp.z0, jnp.where(t < sp.t_rise, 0.0 * sp.z_step, sp.z_step))
         s = jnp.sign(out.z_ref - prev)
         over = jnp.maximum(s * (z - out.z_ref), 0.0)
         overshoot = over * over
-    else:
+    elif opts.reference in (Reference.PITCH_SINE, Reference.PITCH_CONST):
         overshoot = 0.0 * z
+    else:
+        raise unknown("scenario.reference", opts.reference)
     dp_drag = out.q_dp * u.delta * u.delta * _safe_sqrt(m.flow.U2)
     v = m.vel.v_bp
     power = u.tau_p[0] * v[0] + u.tau_p[1] * v[1] + u.tau_p[2] * v[2]
@@ -102,6 +107,7 @@ def rollout_terms(params: Params, opts: Options, segment_steps: int = 200):
 
     Returns (terms (5,), diverged, t_diverged). Differentiable w.r.t. every leaf of `params`.
     """
+    check_dtype(opts)
     consts = rollout.prepare(params, opts)
     carry = rollout.initial_carry(params, consts, opts)
     zero = jnp.zeros((), opts.jnp_dtype)
@@ -168,6 +174,7 @@ class Problem:
                  devices: int = 1, mode: str = "reverse"):
         if mode not in ("reverse", "forward"):
             raise ValueError(f"gradient mode {mode!r}: allowed 'reverse', 'forward'")
+        check_dtype(opts)
         self.mode = mode
         self.opts = opts
         self.gains = tuple(gains)
@@ -214,31 +221,19 @@ class Problem:
         batched = jax.vmap(fn, in_axes=(None, 0, None, None))
         if self.devices <= 1:
             return jax.jit(batched)
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+        from jax.sharding import NamedSharding, PartitionSpec
 
-        devs = jax.devices()[: self.devices]
-        if len(devs) < self.devices:
-            raise ValueError(f"tune.devices = {self.devices}: only {len(jax.devices())} device(s); "
-                             "start the process with jax_num_cpu_devices set")
-        mesh = Mesh(np.array(devs), ("runs",))
+        mesh = device_mesh(self.devices, "tune.devices")
         rep, shard = NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("runs"))
         return jax.jit(batched, in_shardings=(rep, shard, rep, rep), out_shardings=shard)
 
-    def _pad(self, params_b):
-        s = int(jax.tree_util.tree_leaves(params_b)[0].shape[0])
-        pad = (-s) % self.devices
-        if pad:
-            params_b = jax.tree_util.tree_map(
-                lambda a: np.concatenate([np.asarray(a)] + [np.asarray(a)[-1:]] * pad), params_b)
-        return params_b, s
-
     def evaluate(self, values, params_b, weights, scales):
-        params_b, s = self._pad(params_b)
+        params_b, s = pad_batch(params_b, self.devices)
         out = self._eval(jnp.asarray(values), params_b, jnp.asarray(weights), jnp.asarray(scales))
         return tuple(np.asarray(o)[:s] for o in out)
 
     def value_and_grad(self, y, params_b, weights, scales):
-        params_b, s = self._pad(params_b)
+        params_b, s = pad_batch(params_b, self.devices)
         out = self._vg(jnp.asarray(y), params_b, jnp.asarray(weights), jnp.asarray(scales))
         return tuple(np.asarray(o)[:s] for o in out)
 
