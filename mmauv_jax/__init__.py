@@ -19,8 +19,10 @@ __version__ = "0.1.0"
 from mmauv_jax.config.loading import Config, ConfigError, config_from_dict, load_config
 from mmauv_jax.config.options import Options, default_options
 from mmauv_jax.config.params import Params, default_params, replace
-from mmauv_jax.sim.rollout import METRICS, TRACE_CHANNELS, simulate
+from mmauv_jax.sim.metrics import METRICS
+from mmauv_jax.sim.rollout import simulate
 from mmauv_jax.sim.single import run_single, simulate_jit
+from mmauv_jax.sim.trace import TRACE_CHANNELS
 from mmauv_jax.xla.setup import configure_jax
 
 __all__ = [

@@ -4,7 +4,7 @@ split across a 1-D mesh).
 
     fn = batched_simulate(opts, n_devices=2)
     samples, metrics = fn(params_b)   # every leaf of params_b has a leading axis of size B
-    trace = rollout.trace_dict(np.asarray(samples))   # channel -> (B, n_samples + 1)
+    trace = trace_dict(np.asarray(samples))   # sim.trace.trace_dict: channel -> (B, n_samples + 1)
 
 Any B works: the batch is cut into blocks of at most `n_devices * chunk` runs (the last one
 padded with copies of the last run, dropped from the outputs), each block is one call of the
@@ -201,7 +201,7 @@ class BatchedSimulate:
 
     def __call__(self, params_b, call=None):
         """(samples, metrics) of every run of params_b, leading axis B: samples is one array
-        (B, len(TRACE_CHANNELS), n_samples + 1), `rollout.trace_dict` names its channels."""
+        (B, len(TRACE_CHANNELS), n_samples + 1), `trace.trace_dict` names its channels."""
         call = call or self.jitted
         b = batch_size(params_b)
         outs = [call(blk) for blk in self.blocks(params_b)]
