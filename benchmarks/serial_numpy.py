@@ -14,7 +14,7 @@ the jitted step (`mmauv_jax.sim.rollout.step`), so that "steps per second" measu
 * forward Euler (or RK4) for the plant, divergence freezing, 27 trace channels sampled every
   `output_every_s` (no metrics: the comparison is on the traces).
 
-It is NOT part of the package and shares no code with it: tests/test_benchmark_port.py checks
+It is NOT part of the package and shares no code with it: tests/sim/test_benchmark_port.py checks
 that it agrees with the JAX step to ~1e-9 (float64). The smooth (gradient) variants are not
 ported. Parameters are read from a `mmauv_jax.Params` of one run and an `Options`.
 """

@@ -7,7 +7,7 @@ What is measured (medians of --reps runs, warm-up excluded, `block_until_ready` 
 stops; compile times are `lower().compile()` of the same function, ahead of the timed runs):
 
 * serial NumPy steps/s: benchmarks/serial_numpy.py, the same step one run at a time (checked
-  against the JAX step by tests/test_benchmark_port.py);
+  against the JAX step by tests/sim/test_benchmark_port.py);
 * JAX single run: `jit(simulate)` over the full horizon (600 s, dt = 0.01, 1 s samples, online
   metrics), steps/s and compile time;
 * batched sim-steps/s (runs x steps / wall) of `batch.batched_simulate(opts, n_devices)` at
@@ -20,7 +20,7 @@ stops; compile times are `lower().compile()` of the same function, ahead of the 
   control.u_ref x vehicle.m_p, the other leaves the same in every run and passed once
   (`batch.varying_leaves`); it is printed apart from the headline;
 * flops per step from XLA's cost analysis of one jitted step, the transcendental ops left in
-  the compiled step loop (benchmarks/hlo_ops.py; the step's sin/cos/atan2 are mmauv_jax.xla.vmath
+  the compiled step loop (mmauv_jax/xla/hlo_ops.py; the step's sin/cos/atan2 are mmauv_jax.xla.vmath
   polynomials, so only square roots remain), and the fraction of the machine's flop peak,
   measured here as NumPy's BLAS matrix product (2048^2, both cores: the fastest flops this
   machine does); a chain of sin on both devices with jnp.sin (XLA's libm call) and with
@@ -48,7 +48,6 @@ import numpy as np  # noqa: E402
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-import hlo_ops  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import serial_numpy  # noqa: E402
@@ -57,7 +56,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
 import mmauv_jax as mm  # noqa: E402  (sets the XLA:CPU loop option before jax starts)
 from mmauv_jax.sim import rollout
 from mmauv_jax.sim.batch import batch_size, batched_simulate, varying_leaves  # noqa: E402
-from mmauv_jax.xla import vmath  # noqa: E402
+from mmauv_jax.xla import hlo_ops, vmath  # noqa: E402
 
 CPU_TIMES = []  # process CPU seconds of the last median_time call, per rep
 

@@ -1,7 +1,7 @@
 """Op counts of compiled XLA HLO text (`jax.jit(f).lower(...).compile().as_text()`).
 
-Used by benchmarks/throughput.py (ops per step in the table) and tests/test_transcendentals.py
-(the guard against duplicated transcendentals).
+Used by benchmarks/throughput.py (ops per step in the table) and the compiler-structure tests
+(tests/compiler/).
 """
 from __future__ import annotations
 

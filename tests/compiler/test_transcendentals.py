@@ -20,8 +20,6 @@ and the step exists once: the samples are the step's own observations (`rollout.
 the module has the step's 5 sin/cos evaluations and no second copy of measurement and controller.
 """
 import functools
-import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -29,9 +27,7 @@ import pytest
 
 from mmauv_jax.config.params import default_options, default_params
 from mmauv_jax.sim.rollout import simulate_batch
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import hlo_ops  # noqa: E402
+from mmauv_jax.xla import hlo_ops
 
 STEP_BOUND = {"sqrt": 3, "rsqrt": 1}  # the only transcendentals left in the step loop
 SIN_COS_PER_STEP = 5

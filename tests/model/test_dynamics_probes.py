@@ -1,6 +1,6 @@
 """The plant right-hand side against test vectors from an independent NumPy implementation.
 
-tests/rhs_probes.json is a copy of ../shared/testdata/rhs_probes.json (made with the conventions
+tests/data/rhs_probes.json is a copy of ../shared/testdata/rhs_probes.json (made with the conventions
 of DESIGN.md: Table 4.1-4.2 parameters, Cl_max = 1, thruster at CO, rail locking the mass in body
 y/z, D = M(r) D* on all nine rows, no current). nu' is compared to 1e-9 relative; the force parts
 one by one, so that a disagreement points at its term.
@@ -15,7 +15,7 @@ import pytest
 from mmauv_jax.config.params import default_params
 from mmauv_jax.model import dynamics as dyn
 
-PROBES = json.loads((Path(__file__).parent / "rhs_probes.json").read_text())["probes"]
+PROBES = json.loads((Path(__file__).parents[1] / "data" / "rhs_probes.json").read_text())["probes"]
 
 
 def _setup(probe, vehicle_rows_only=False):

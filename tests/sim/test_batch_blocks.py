@@ -5,8 +5,6 @@ The blocks are calls of ONE compiled function (no loop around `simulate` inside 
 blocking: every run equals the same run in one big call.
 """
 import re
-import sys
-from pathlib import Path
 
 import jax
 import numpy as np
@@ -15,9 +13,7 @@ import pytest
 from mmauv_jax.config.params import default_options, default_params, replace
 from mmauv_jax.sim.batch import BatchedSimulate, block_rows, stack_params, varying_flags, varying_leaves
 from mmauv_jax.sim.rollout import TRACE_CHANNELS, trace_dict
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import hlo_ops  # noqa: E402
+from mmauv_jax.xla import hlo_ops
 
 OPTS = default_options(t_end=4.0, output_every_s=0.5)
 

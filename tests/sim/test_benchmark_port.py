@@ -8,18 +8,14 @@ pi_sat, forward Euler; (2) moving mass only with a short stroke (the end stops a
 kappa = 0.002 and the reference limiter, a current, RK4.
 """
 import dataclasses
-import sys
-from pathlib import Path
 
 import jax
 import numpy as np
 import pytest
 
+from benchmarks import serial_numpy
 from mmauv_jax.config.params import default_options, default_params, replace
 from mmauv_jax.sim.rollout import TRACE_CHANNELS, simulate
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import serial_numpy  # noqa: E402
 
 BASE = {"scenario.t_dive": 2.0, "scenario.t_rise": 12.0}
 CASES = {

@@ -7,7 +7,7 @@ import pytest
 from mmauv_jax.cli.main import main
 from mmauv_jax.studies import report
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 STUDIES = report.discover(ROOT / "sweeps")
 
 

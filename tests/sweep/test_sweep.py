@@ -26,7 +26,7 @@ from mmauv_jax.config.loading import ConfigError, config_from_dict
 from mmauv_jax.sim.batch import batched_simulate, varying_flags
 from mmauv_jax.sweep.run import load_sweep, run_sweep
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BASE = {"scenario": {"t_end": 20.0, "output_every_s": 1.0}, "control": {"actuation": "dp"}}
 U24 = [round(0.25 + 0.1 * i, 2) for i in range(24)]  # 3 chunks of 8
 FILES = ("summary.parquet", "traces.parquet", "config.toml", "chunks/manifest.json")

@@ -1,7 +1,7 @@
 """Gain tuning: transforms, bad input, gradient vs finite differences, the `mmauv tune` CLI.
 
 All runs are short (20 s horizon, two scenarios); every test reuses the compiled functions of
-one tiny config (tests/tune_tiny.toml), so the suite compiles each loss function once.
+one tiny config (tests/data/tune_tiny.toml), so the suite compiles each loss function once.
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from mmauv_jax.tune import optimise as tune
 from mmauv_jax.tune.objective import get_problem
 from mmauv_jax.tune.spec import TERMS, GainSpec, parse_tune
 
-TINY = Path(__file__).parent / "tune_tiny.toml"
+TINY = Path(__file__).parents[1] / "data" / "tune_tiny.toml"
 
 
 def _raw():
