@@ -1,16 +1,14 @@
-"""Guard the step's transcendental work in the compiled (batched) simulate.
+"""The step's transcendental work in the compiled (batched) simulate. A failure here is a speed
+regression, not wrong physics: the values are checked elsewhere (tests/xla/test_vmath.py).
 
-Two regressions are guarded:
-
-* libm calls: XLA:CPU lowers float64 sine, cosine, tan and atan2 to scalar libm calls (~45 % of
-  the batched step's time in a perf profile); the step computes them with `mmauv_jax.xla.vmath`
-  (polynomials in plain arithmetic), so none of those ops may appear in the time-step loop.
-* duplication: XLA:CPU fuses an elementwise producer into every consumer kernel, so a sin(theta)
-  that feeds twenty outputs was evaluated twenty times (before `stages.make_stage`, ~100
-  transcendental ops per step instead of 15). Each `vmath.sin_cos` leaves exactly one `floor`
-  (its quadrant) per evaluation, so the floor count is the number of sin/cos evaluations per
-  step: phi, theta, psi (3), tan of the mass reference (1), sin/cos of theta_d in the explicit
-  plane law (1). The multiply count bounds everything else (measured 708, jax 0.10.2).
+* libm calls: XLA:CPU lowers float64 sine, cosine, tan and atan2 to scalar libm calls; the step
+  computes them with `mmauv_jax.xla.vmath` (polynomials in plain arithmetic), so none of those
+  ops may appear in the time-step loop.
+* duplication: XLA:CPU fuses an elementwise producer into every consumer kernel, so without
+  `stages.make_stage` one sin(theta) is evaluated once per consumer. Each `vmath.sin_cos` leaves
+  exactly one `floor` (its quadrant) per evaluation, so the floor count is the number of sin/cos
+  evaluations per step: phi, theta, psi (3), tan of the mass reference (1), sin/cos of theta_d in
+  the explicit plane law (1). The multiply count bounds everything else.
 
 The remaining transcendentals are square roots: |(u, w)| and 1/U_r (sqrt, rsqrt) for the
 relative flow, sqrt(1 - x^2) of the asin in theta_max, and U_r of the trace channel (in the
@@ -29,12 +27,17 @@ from mmauv_jax.config.params import default_options, default_params
 from mmauv_jax.sim.rollout import simulate_batch
 from mmauv_jax.xla import hlo_ops
 
+pytestmark = pytest.mark.compiler_structure
+
 STEP_BOUND = {"sqrt": 3, "rsqrt": 1}  # the only transcendentals left in the step loop
 SIN_COS_PER_STEP = 5
 STEP_MULTIPLY_BOUND = 780
-# whole module (jax 0.10.2, measured): the step (5 sin/cos) and the per-run constants:
-# atan2 2, sqrt 9, rsqrt 2
+# whole module: the step (5 sin/cos) and the per-run constants
 MODULE_BOUND = {"atan2": 2, "sqrt": 9, "rsqrt": 2}
+
+
+def changed(detail):
+    return f"compile structure changed: {detail}. This is a speed regression, not wrong physics."
 
 
 @pytest.fixture(scope="module")
@@ -52,18 +55,18 @@ def step_counts(compiled_text):
 
 def test_step_loop_has_no_libm_transcendentals(step_counts):
     found = hlo_ops.transcendentals(step_counts)
-    assert step_counts["multiply"] > 100, "time-step loop not found in the compiled simulate"
+    assert step_counts["multiply"] > 100, changed("time-step loop not found in the compiled simulate")
     extra = set(found) - set(STEP_BOUND)
-    assert not extra, f"libm transcendentals in the step loop (use mmauv_jax.xla.vmath): {found}"
+    assert not extra, changed(f"libm transcendentals in the step loop (use mmauv_jax.xla.vmath): {found}")
     for op, bound in STEP_BOUND.items():
-        assert step_counts[op] <= bound, f"step loop has {step_counts[op]} {op} ops (bound {bound})"
+        assert step_counts[op] <= bound, changed(f"step loop has {step_counts[op]} {op} ops (bound {bound})")
 
 
 def test_step_loop_evaluates_each_sin_cos_once(step_counts):
-    assert step_counts["floor"] == SIN_COS_PER_STEP, (
+    assert step_counts["floor"] == SIN_COS_PER_STEP, changed(
         f"{step_counts['floor']} sin/cos evaluations per step, expected {SIN_COS_PER_STEP}: "
         "a stage was removed (duplication) or simplified away")
-    assert step_counts["multiply"] <= STEP_MULTIPLY_BOUND, (
+    assert step_counts["multiply"] <= STEP_MULTIPLY_BOUND, changed(
         f"{step_counts['multiply']} multiplies per step (bound {STEP_MULTIPLY_BOUND}): duplicated work?")
 
 
@@ -71,10 +74,10 @@ def test_module_transcendentals_only_in_the_per_run_constants(compiled_text):
     counts = hlo_ops.module_counts(compiled_text)
     found = hlo_ops.transcendentals(counts)
     extra = set(found) - set(MODULE_BOUND)
-    assert not extra, f"unexpected transcendentals in the module: {found}"
+    assert not extra, changed(f"unexpected transcendentals in the module: {found}")
     for op, bound in MODULE_BOUND.items():
-        assert counts[op] <= bound, f"module has {counts[op]} {op} ops (bound {bound}): {found}"
-    assert counts["floor"] == SIN_COS_PER_STEP, (
+        assert counts[op] <= bound, changed(f"module has {counts[op]} {op} ops (bound {bound}): {found}")
+    assert counts["floor"] == SIN_COS_PER_STEP, changed(
         f"{counts['floor']} sin/cos evaluations in the module: a second copy of the step?")
-    assert counts["while"] == 3, (f"{counts['while']} loops: expected the sample and step scans "
-                                  "and the loop over runs of the per-run constants")
+    assert counts["while"] == 3, changed(f"{counts['while']} loops: expected the sample and step scans "
+                                         "and the loop over runs of the per-run constants")

@@ -1,11 +1,9 @@
 """`batch.BatchedSimulate`: a batch larger than one compiled call is cut into padded blocks.
 
-The blocks are calls of ONE compiled function (no loop around `simulate` inside it: a
-`lax.map` over blocks doubled XLA's compile time), and the result must not depend on the
-blocking: every run equals the same run in one big call.
+The blocks are calls of ONE compiled function (no loop around `simulate` inside it; the
+structure of that function: tests/compiler/test_batch_structure.py), and the result must not
+depend on the blocking: every run equals the same run in one big call.
 """
-import re
-
 import jax
 import numpy as np
 import pytest
@@ -13,7 +11,6 @@ import pytest
 from mmauv_jax.config.params import default_options, default_params, replace
 from mmauv_jax.sim.batch import BatchedSimulate, block_rows, stack_params, varying_flags, varying_leaves
 from mmauv_jax.sim.rollout import TRACE_CHANNELS, trace_dict
-from mmauv_jax.xla import hlo_ops
 
 OPTS = default_options(t_end=4.0, output_every_s=0.5)
 
@@ -50,31 +47,6 @@ def test_blocks_are_padded_calls_of_one_compiled_function(batch):
                                    err_msg=k)
     # and the runs differ (the comparison is not of eleven copies of one run)
     assert np.ptp(np.asarray(metrics["max_abs_theta_deg"])) > 0.1
-
-
-def _loops_and_entry_fusions(text):
-    """(per while loop of the module, how many loops its body holds; fusion kernels of the
-    entry computation, i.e. outside every loop)."""
-    comps = hlo_ops.computations(text)
-    bodies = {m.group(1) for lines in comps.values() for line in lines
-              for m in [re.search(r" while\(.*body=%?([\w.\-]+)", line)] if m}
-    entry = re.search(r"^ENTRY %?([\w.\-]+) ", text, re.M).group(1)
-    fusions = sum(" fusion(" in line for line in comps[entry])
-    return sorted(hlo_ops.counts(comps, b)["while"] for b in bodies), fusions
-
-
-@pytest.mark.parametrize("varying", [None, "sweep"])
-def test_compiled_block_loops_and_kernels_outside_them(batch, varying):
-    """Outer loop over samples holding the inner loop over steps, and one loop over the runs for
-    their constants: nothing wraps simulate. Outside the loops only a few dozen kernels: each
-    one outside a loop is its own LLVM module, and moving the vmapped per-run constants into one
-    loop cut XLA's compile CPU by 12-36 % (rollout._consts_by_run). Without the select on the
-    run index in that loop XLA hoists the shared constants out again (101 kernels here)."""
-    flags = varying_flags(varying_leaves(batch)) if varying else None
-    text = BatchedSimulate(OPTS, 1, chunk=4, varying=flags).compile(batch).as_text()
-    loops, fusions = _loops_and_entry_fusions(text)
-    assert loops == [0, 0, 1], loops  # step loop, loop over runs; sample loop (holds the step loop)
-    assert fusions <= 60, f"{fusions} kernels outside the loops (39 in jax 0.10.2, 154 vmapped)"
 
 
 def test_block_arithmetic():

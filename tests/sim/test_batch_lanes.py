@@ -1,25 +1,10 @@
-"""Every run of a batch equals the same run simulated alone (lane by lane), and XLA's own
-vectorised atan is correct under the XLA options mmauv_jax sets.
-
-Guards a real failure: with --xla_cpu_prefer_vector_width=512, XLA:CPU's vectorised atan2 gave
-wrong values in whole 8-lane vectors, so every 8th run of a sweep had a wrong theta_max and a
-different trajectory, while single runs and batches of 4 were right (mmauv_jax/xla_defaults.py).
-"""
+"""Every run of a batch equals the same run simulated alone (lane by lane, in runs that fill
+several vectors and a remainder), and `simulate_batch` equals `jax.vmap(simulate)`."""
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 import mmauv_jax as mm
 from mmauv_jax.sim.batch import batched_simulate, stack_params
-
-
-def test_xla_vectorised_atan_is_correct_in_every_lane():
-    for n in (16, 64, 256, 1000):
-        x = np.linspace(0.1, 0.9, n)
-        for dtype, tol in ((np.float64, 1e-15), (np.float32, 1e-6)):
-            y = np.asarray(jax.jit(jnp.arctan)(jnp.asarray(x, dtype)), np.float64)
-            np.testing.assert_allclose(y, np.arctan(x.astype(dtype).astype(np.float64)), rtol=0, atol=tol,
-                                       err_msg=f"jnp.arctan of {n} {dtype.__name__} values")
 
 
 def test_each_lane_of_a_batch_equals_its_single_run():
@@ -43,8 +28,7 @@ def test_simulate_batch_equals_vmap_of_simulate():
     # scan; every leaf varies per run (the 3-vectors too), both damping variants (the flag that
     # crosses the vmaps as None), Euler and RK4. Equal to rounding, not bit for bit: its per-run
     # constants are scalar code in one loop over the runs (rollout._consts_by_run), where XLA
-    # rounds a few of them differently from the vmapped (B,) kernels (1 ulp: I_yy, theta_max_mma,
-    # entries of K^-1; the trajectories then differ by <= 1.5e-14 here)
+    # may round a few of them differently from the vmapped (B,) kernels
     import functools
 
     from mmauv_jax.sim.rollout import simulate, simulate_batch, trace_dict

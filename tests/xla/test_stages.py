@@ -1,6 +1,5 @@
-"""stages.make_stage: a fusion barrier that is the identity on values and gradients, and
-traces the function it wraps once (it is most of the step, so a second trace doubled the
-step's trace time)."""
+"""stages.make_stage: a fusion barrier that is the identity on values and gradients (its structure,
+a cond that traces its function once: tests/compiler/test_stage_structure.py)."""
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -23,14 +22,6 @@ def _fn_and_calls():
         return jnp.sum(out["s"]) + jnp.sum(out["pair"][0]) + out["pair"][1]
 
     return outer, calls
-
-
-def test_stage_traces_its_function_once_and_is_a_real_cond():
-    f, calls = _fn_and_calls()
-    x = jnp.array([0.3, -1.2, 2.0])
-    jaxpr = jax.make_jaxpr(f)(x)
-    assert len(calls) == 1, f"stage traced its function {len(calls)} times"
-    assert "cond" in {e.primitive.name for e in jaxpr.jaxpr.eqns}
 
 
 def test_stage_value_and_gradient_equal_the_plain_function():

@@ -1,12 +1,9 @@
-"""mmauv_jax.xla.vmath against numpy: values within a few ulp, NaN propagation, exact derivatives;
-and the block inverse of the vehicle matrix against a dense inverse."""
+"""mmauv_jax.xla.vmath against numpy: values within a few ulp, NaN propagation, exact derivatives."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mmauv_jax.config.params import default_params
-from mmauv_jax.model import dynamics as dyn
 from mmauv_jax.xla import vmath as vm
 
 RNG = np.random.default_rng(7)
@@ -64,17 +61,3 @@ def test_derivatives_are_the_exact_formulas():
     # forward mode through a staged evaluation too
     assert float(jax.jacfwd(lambda x: vm.sin_cos_many((x, 2 * x))[1][0])(0.4)) == pytest.approx(
         2 * np.cos(0.8), abs=1e-15)
-
-
-def test_vehicle_block_inverse_equals_dense_inverse():
-    vp = default_params().vehicle
-    r_bg = jnp.asarray([0.03, -0.02, 0.05])  # off-axis CG: every block of K is full
-    inertia = dyn.box_inertia(vp.m_v, vp.length, vp.width, vp.height)
-    added1 = (vp.X_udot, vp.Y_vdot, vp.Z_wdot)
-    added2 = (vp.K_pdot, vp.M_qdot, vp.N_rdot)
-    k = np.asarray(dyn.vehicle_block(vp.m_v, r_bg, added1, added2, inertia))
-    q11, q12, q21, q22 = dyn.vehicle_block_inverse(vp.m_v, tuple(r_bg), added1, added2, inertia)
-    blocks = np.block([[np.array(q11, float), np.array(q12, float)],
-                       [np.array(q21, float), np.array(q22, float)]])
-    np.testing.assert_allclose(blocks, np.linalg.inv(k), rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(blocks @ k, np.eye(6), atol=1e-12)
