@@ -1,0 +1,116 @@
+"""The layer rules of mmauv_jax, read from the imports (ast) of every module of the package, lazy
+imports inside functions included:
+
+* model/ (physics) imports nothing of control, sim, sweep, tune, cli, output, studies;
+* control/ imports nothing of sim, sweep, tune, cli, studies;
+* config/ and xla/ import nothing of model, control, sim, sweep, tune, cli, studies;
+* nothing outside cli/ imports mmauv_jax.cli; nothing imports `analysis` (the study scripts).
+
+Importing the package root (`import mmauv_jax`, `from mmauv_jax import x`) counts as importing
+every layer the root imports.
+"""
+import ast
+from pathlib import Path
+
+import pytest
+
+import mmauv_jax
+
+PKG = Path(mmauv_jax.__file__).resolve().parent
+LAYERS = ("config", "model", "control", "sim", "xla", "sweep", "tune", "cli", "output", "studies")
+FORBIDDEN = {
+    "model": {"control", "sim", "sweep", "tune", "cli", "output", "studies"},
+    "control": {"sim", "sweep", "tune", "cli", "studies"},
+    "config": {"model", "control", "sim", "sweep", "tune", "cli", "studies"},
+    "xla": {"model", "control", "sim", "sweep", "tune", "cli", "studies"},
+}
+ROOT = "<root>"
+
+
+def imported_modules(source: str, module: str):
+    """(dotted module name, line) of every import in `source` (module `module`, e.g.
+    "mmauv_jax.sim.rollout"), at any depth: `import a.b`, `from a import b` (as a.b),
+    relative imports resolved, and importlib.import_module("...") with a literal name."""
+    package = module.rsplit(".", 1)[0] if not module.endswith("__init__") else module[: -len(".__init__")]
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found += [(a.name, node.lineno) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")
+                parts = parts[: len(parts) - node.level + 1]
+                base = ".".join(parts + ([base] if base else []))
+            found += [(f"{base}.{a.name}", node.lineno) for a in node.names]
+        elif (isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", None))
+              == "import_module" and node.args and isinstance(node.args[0], ast.Constant)):
+            found.append((str(node.args[0].value), node.lineno))
+    return found
+
+
+def layer_of(name: str):
+    """The layer a dotted name imports: a subpackage of mmauv_jax, ROOT for the package itself
+    (or a name defined in its __init__), "analysis", or None (another library)."""
+    parts = name.split(".")
+    if parts[0] == "analysis":
+        return "analysis"
+    if parts[0] != "mmauv_jax":
+        return None
+    return parts[1] if len(parts) > 1 and parts[1] in LAYERS else ROOT
+
+
+def _modules():
+    for path in sorted(PKG.rglob("*.py")):
+        rel = path.relative_to(PKG)
+        yield rel, "mmauv_jax." + ".".join(rel.with_suffix("").parts)
+
+
+def _root_layers():
+    src = (PKG / "__init__.py").read_text()
+    return {layer_of(n) for n, _ in imported_modules(src, "mmauv_jax.__init__")} - {None, ROOT}
+
+
+def violations(rel: Path, module: str, source: str, root_layers=None):
+    """The rules `module` (at `rel` inside the package) breaks: [(line, imported name, rule)]."""
+    root_layers = _root_layers() if root_layers is None else root_layers
+    own = rel.parts[0] if len(rel.parts) > 1 else ROOT
+    out = []
+    for name, line in imported_modules(source, module):
+        layer = layer_of(name)
+        reached = root_layers if layer == ROOT else {layer} - {None}
+        if "analysis" in reached:
+            out.append((line, name, "nothing imports analysis/"))
+        if "cli" in reached and own != "cli":
+            out.append((line, name, "only cli/ imports mmauv_jax.cli"))
+        bad = reached & FORBIDDEN.get(own, set())
+        if bad and own != ROOT:
+            out.append((line, name, f"{own}/ imports nothing of {', '.join(sorted(bad))}"))
+    return out
+
+
+def test_every_layer_has_modules():
+    owners = {rel.parts[0] for rel, _ in _modules() if len(rel.parts) > 1}
+    assert set(FORBIDDEN) <= owners and "cli" in owners, owners
+
+
+def test_the_scanner_sees_direct_relative_and_lazy_imports():
+    src = ("import numpy\nfrom . import dynamics\n"
+           "def f():\n    from mmauv_jax.cli import main\n    import mmauv_jax.sim.rollout\n"
+           "    import importlib\n    importlib.import_module('analysis.stability')\n"
+           "    from mmauv_jax import load_config\n")
+    got = violations(Path("model/x.py"), "mmauv_jax.model.x", src, root_layers={"config", "sim"})
+    rules = {(line, rule) for line, _, rule in got}
+    assert (4, "only cli/ imports mmauv_jax.cli") in rules
+    assert (4, "model/ imports nothing of cli") in rules
+    assert (5, "model/ imports nothing of sim") in rules
+    assert (7, "nothing imports analysis/") in rules
+    assert (8, "model/ imports nothing of sim") in rules  # through the package root
+    assert not [v for v in got if v[0] in (1, 2)]  # numpy; model.dynamics is model's own
+    assert ("mmauv_jax.model.dynamics", 2) in imported_modules(src, "mmauv_jax.model.x")
+
+
+@pytest.mark.parametrize("rel,module", list(_modules()), ids=[str(r) for r, _ in _modules()])
+def test_module_keeps_the_layer_rules(rel, module):
+    bad = violations(rel, module, (PKG / rel).read_text())
+    assert not bad, "\n".join(f"mmauv_jax/{rel}:{line}: imports {name}: {rule}" for line, name, rule in bad)
