@@ -2,8 +2,13 @@
 
 tests/data/rhs_probes.json is a copy of ../shared/testdata/rhs_probes.json (made with the conventions
 of DESIGN.md: Table 4.1-4.2 parameters, Cl_max = 1, thruster at CO, rail locking the mass in body
-y/z, D = M(r) D* on all nine rows, no current). nu' is compared to 1e-9 relative; the force parts
-one by one, so that a disagreement points at its term.
+y/z, D = M(r) D* on all nine rows, no current). tests/data/rhs_probes_more.json is a copy of
+../shared/testdata/rhs_probes_more.json, from the same implementation: an ocean current, post-stall
+(alpha ~ 40 deg) and reverse-flow (alpha ~ 120 deg) angles of attack, and another vehicle (m_p = 4 kg,
+m_v = 60 kg, CG aft and lower, neutrally buoyant); each of its probes lists the parameters that
+differ from the defaults. Both have the variant with damping on the vehicle rows only.
+nu' is compared to 1e-9 relative; the force parts one by one, so that a disagreement points at
+its term.
 """
 import json
 from pathlib import Path
@@ -12,14 +17,24 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mmauv_jax.config.params import default_params
+from mmauv_jax.config.loading import config_from_dict
 from mmauv_jax.model import dynamics as dyn
 
-PROBES = json.loads((Path(__file__).parents[1] / "data" / "rhs_probes.json").read_text())["probes"]
+DATA = Path(__file__).parents[1] / "data"
+PROBES = {f"{stem}-{i}": probe for stem in ("rhs_probes", "rhs_probes_more")
+          for i, probe in enumerate(json.loads((DATA / f"{stem}.json").read_text())["probes"])}
+# the names of rhs_probes_more.json's "params" as config keys
+PARAM_KEYS = {"v_c_n": "environment.current_ned", "m_p": "vehicle.m_p", "m_v": "vehicle.m_v",
+              "r_bg": "vehicle.r_bg", "neutral_buoyancy": "vehicle.neutral_buoyancy"}
+
+
+def _params(probe):
+    return config_from_dict({}).with_values(
+        {PARAM_KEYS[k]: v for k, v in probe.get("params", {}).items()}).params()
 
 
 def _setup(probe, vehicle_rows_only=False):
-    c = dyn.plant_constants(default_params(), vehicle_rows_only)
+    c = dyn.plant_constants(_params(probe), vehicle_rows_only)
     i = probe["input"]
     nu, eta = i["nu"], i["eta"]
     x = dyn.state_from_velocities(c, tuple(nu[0:3]), tuple(nu[3:6]), tuple(nu[6:9]), i["r"][0], eta)
@@ -34,12 +49,12 @@ def _close(a, b, rtol=1e-9, atol=1e-12):
     np.testing.assert_allclose(a, b, rtol=rtol, atol=atol + rtol * scale)
 
 
-@pytest.mark.parametrize("k", range(len(PROBES)))
+@pytest.mark.parametrize("k", list(PROBES))
 def test_momenta_and_mass_matrix(k):
     probe = PROBES[k]
     c, x, _ = _setup(probe)
     _close(x[:9], probe["P"])
-    vp = default_params().vehicle
+    vp = _params(probe).vehicle
     m = dyn.mass_matrix(vp.m_v, vp.m_p, jnp.asarray(probe["input"]["r"]), vp.r_bg, c.added1, c.added2,
                         c.inertia)
     _close(m, probe["M"])
@@ -48,7 +63,7 @@ def test_momenta_and_mass_matrix(k):
     _close(np.concatenate([vel.v_bp, vel.nu1, vel.nu2]), probe["input"]["nu"])
 
 
-@pytest.mark.parametrize("k", range(len(PROBES)))
+@pytest.mark.parametrize("k", list(PROBES))
 def test_force_parts(k):
     probe = PROBES[k]
     c, x, u = _setup(probe)
@@ -63,7 +78,7 @@ def test_force_parts(k):
     _close(fr.tau_p, parts["tau_p"])
 
 
-@pytest.mark.parametrize("k", range(len(PROBES)))
+@pytest.mark.parametrize("k", list(PROBES))
 @pytest.mark.parametrize("rows", [False, True])
 def test_state_derivative(k, rows):
     probe = PROBES[k]
@@ -75,7 +90,7 @@ def test_state_derivative(k, rows):
     _close(xd18, probe["xdot_vehicle_rows_damping" if rows else "xdot"])
 
 
-@pytest.mark.parametrize("k", range(len(PROBES)))
+@pytest.mark.parametrize("k", list(PROBES))
 def test_velocity_derivative(k):
     probe = PROBES[k]
     c, x, u = _setup(probe)
