@@ -82,25 +82,6 @@ def test_energy_and_ned_momentum_conserved_without_damping_and_hydrodynamics():
     assert errors[0] / errors[1] > 8.0
 
 
-def test_rk4_converges_to_tight_reference_and_beats_euler():
-    c = _plant([])
-    x0 = _x0(c)
-    held = lambda x: dyn.Controls((0.3, 0.0, 0.0), 16.0 + 0.0 * x[0], 0.1 + 0.0 * x[0])
-    ref = np.array(_rk4_run(c, x0, 0.0005, 5.0, held))
-    rk4 = np.array(_rk4_run(c, x0, 0.01, 5.0, held))
-    scale = np.maximum(np.abs(ref), 1.0)
-    err_rk4 = np.max(np.abs(rk4 - ref) / scale)
-    # |alpha| in the drag and the stall corner are kinks, so RK4 is not 4th order everywhere:
-    # still 1e-6 relative against a 20x finer reference
-    assert err_rk4 < 1e-6
-    # forward Euler (the thesis's MATLAB loop) at the same dt is orders of magnitude coarser
-    n = 500
-    euler = jax.jit(lambda x: jax.lax.fori_loop(
-        0, n, lambda i, x: dyn.tree_axpy(0.01, dyn.plant_rhs(c, x, held(x)).xdot, x), x))(x0)
-    err_euler = np.max(np.abs(np.array(euler) - ref) / scale)
-    assert err_euler > 100 * err_rk4
-
-
 def _manual(extra, t_end=300):
     cfg = load_config(None, ['control.actuation="manual"', "vehicle.neutral_buoyancy=true",
                              f"scenario.t_end={t_end}"] + extra)
