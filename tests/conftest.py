@@ -12,8 +12,15 @@ jax.config.update("jax_enable_x64", True)
 import mmauv_jax  # noqa: E402,F401
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _backend_started():
+    """JAX's backend starts with the session: the device count is fixed before any test, so no
+    test (or the CLI's request_cpu_devices) changes it for the tests after it."""
+    jax.devices()
+
+
 @pytest.fixture(autouse=True)
-def _isolated_jax_config(monkeypatch):
+def _isolated_jax_config(_backend_started, monkeypatch):
     """No compilation cache in the home folder (the CLI's MMAUV_CACHE_DIR is off unless a test
     sets it), and jax.config as before the test: a test (or the CLI it calls) that changes a
     JAX option has it restored."""

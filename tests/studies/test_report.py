@@ -1,5 +1,6 @@
 """`mmauv report`: every study config validates (full and --quick) without compute, and a few
-studies run end to end with --quick."""
+studies run end to end with --quick, their tables checked against values computed here."""
+import math
 from pathlib import Path
 
 import pytest
@@ -29,6 +30,31 @@ def test_md_table():
     assert "x\\|y" in t and "yes" in t
 
 
+def md_rows(md, title):
+    """The body rows (lists of cell strings) of the markdown table after the line `**title**`."""
+    lines = md.splitlines()
+    start = lines.index(f"**{title}**")
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            if rows:
+                break
+            continue
+        rows.append([c.strip() for c in line.strip("|").split(" | ")])
+    return rows[2:]  # past the header and |---|
+
+
+def _s5_5_expected():
+    """eq 5.7-5.17 from Table 4 (rho 997, A_dp 0.1, C_dp 0.4, r_bdp,x = -l/2 = -1.01, m_p 1,
+    g 9.81, r_max = l/2 = 1.01): the stroke coefficient of eq 5.8 for the vehicle's arm and
+    for a unit arm, the stroke of eq 5.7, and the limits of eq 5.10, 5.12, 5.17 (eq 5.6)."""
+    k_unit = 0.5 * 997.0 * 0.1 * 0.4 / (1.0 * 9.81)
+    k = k_unit * 1.01
+    d45, d10 = math.radians(45.0), math.radians(10.0)
+    return {"5.7": (k * 25.0 * d45, k_unit * 25.0 * d45), "5.8": (k, k_unit),
+            "5.10": (math.sqrt(1.01 / (k * d45)),) * 2, "5.17": (math.sqrt(1.01 / (k * d10)) / 1.1,) * 2}
+
+
 def test_report_quick(tmp_path):
     out = tmp_path / "rep"
     rc = main(["report", "--quick", "--out", str(out), "--sweeps", str(ROOT / "sweeps"),
@@ -39,7 +65,26 @@ def test_report_quick(tmp_path):
     assert "![" in md and "fig5_1_actuation/fig5_1.png" in md
     assert (out / "fig5_1_actuation" / "fig5_1.png").is_file()
     assert (out / "fig4_14_saturation" / "fig4_14.png").is_file()
-    assert "Reproduced within 1 %" in md
+    # s5.5: the computed columns are eq 5.6-5.17 for this vehicle; "reproduced" is within 1 %
+    rows = md_rows(md, "Printed vs computed (this vehicle: r_bdp,x = -l/2; and with |r_bdp,x| = r_max = 1 m)")
+    expected = _s5_5_expected()
+    for eq, (computed, unit_arm) in expected.items():
+        (row,) = [r for r in rows if r[0] == eq]
+        assert float(row[3]) == pytest.approx(computed, rel=6e-4), row
+        assert float(row[4]) == pytest.approx(unit_arm, rel=6e-4), row
+    for row in rows:
+        within = abs(float(row[4]) - float(row[2])) <= 0.01 * abs(float(row[2]))
+        assert row[5] == ("yes" if within else "no"), row
+    reproduced = ", ".join(r[0] for r in rows if r[5] == "yes")
+    missed = ", ".join(r[0] for r in rows if r[5] == "no")
+    assert f"Reproduced within 1 %: eq {reproduced}; not reproduced: eq {missed}." in md
+    assert "5.10" in missed and "5.17" in missed and "5.7" in reproduced
+    # Fig 4.14: eq 4.39 at x = x_lim and 2 x_lim, sat(x) = x / (1 + x^(2o))^(1/(2o))
+    for order, sat1, dsat1, sat2 in md_rows(md, "Values at x = x_lim and 2 x_lim"):
+        o = float(order)
+        assert float(sat1) == pytest.approx(2 ** (-1 / (2 * o)), rel=6e-4)
+        assert float(dsat1) == pytest.approx(2 ** (-1 - 1 / (2 * o)), rel=6e-4)
+        assert float(sat2) == pytest.approx(2 / (1 + 4 ** o) ** (1 / (2 * o)), rel=6e-4)
     # --reuse keeps the finished sweep (same summary file, not rewritten) and redraws the figures
     summary = out / "fig5_1_actuation" / "summary.parquet"
     stamp = summary.stat().st_mtime_ns
