@@ -13,19 +13,22 @@ import mmauv_jax  # noqa: E402,F401
 
 
 @pytest.fixture(autouse=True, scope="session")
-def _backend_started():
-    """JAX's backend starts with the session: the device count is fixed before any test, so no
-    test (or the CLI's request_cpu_devices) changes it for the tests after it."""
+def _isolated_session():
+    """JAX's backend starts with the session (the device count is fixed before any test, so no
+    test, nor the CLI's request_cpu_devices, changes it for the tests after it), and the CLI
+    keeps no compilation cache (MMAUV_CACHE_DIR=off: none in the home folder, jax.config left
+    alone) unless a test sets one."""
     jax.devices()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MMAUV_CACHE_DIR", "off")
+        mp.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+        yield
 
 
 @pytest.fixture(autouse=True)
-def _isolated_jax_config(_backend_started, monkeypatch):
-    """No compilation cache in the home folder (the CLI's MMAUV_CACHE_DIR is off unless a test
-    sets it), and jax.config as before the test: a test (or the CLI it calls) that changes a
-    JAX option has it restored."""
-    monkeypatch.setenv("MMAUV_CACHE_DIR", "off")
-    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+def _isolated_jax_config(_isolated_session):
+    """jax.config as before the test: a JAX option a test (or the CLI it calls) changes is
+    restored."""
     before = dict(jax.config.values)
     yield
     for name, value in before.items():

@@ -1,4 +1,5 @@
-"""Gain tuning: transforms, bad input, gradient vs finite differences, the `mmauv tune` CLI.
+"""Gain tuning: transforms, bad input, gradient vs finite differences, random search, the
+`mmauv tune` CLI, and that tuning lowers the held-out objective.
 
 All runs are short (20 s horizon, two scenarios); every test reuses the compiled functions of
 one tiny config (tests/data/tune_tiny.toml), so the suite compiles each loss function once.
@@ -16,6 +17,7 @@ import pytest
 
 from mmauv_jax.cli import main as cli
 from mmauv_jax.config.loading import ConfigError, config_from_dict, load_config
+from mmauv_jax.sim.single import run_single
 from mmauv_jax.tune import optimise as tune
 from mmauv_jax.tune.objective import get_problem
 from mmauv_jax.tune.spec import TERMS, GainSpec, parse_tune
@@ -23,8 +25,16 @@ from mmauv_jax.tune.spec import TERMS, GainSpec, parse_tune
 TINY = Path(__file__).parents[1] / "data" / "tune_tiny.toml"
 
 
+# an interior point of the gains (kappa > 0: its gradient is not squashed by the sigmoid)
+INSIDE = {"control.K_pz": 1.0, "control.kappa": 0.05, "control.omega_mma": 0.5}
+
+
 def _raw():
     return tomllib.loads(TINY.read_text())
+
+
+def _inside(spec):
+    return np.array([g.to_unbounded(INSIDE[g.key]) for g in spec.gains])
 
 
 # --- transforms ----------------------------------------------------------------------------
@@ -126,7 +136,7 @@ def test_gradient_matches_central_differences_float64():
     assert cfg.options().dtype == "float64"
     w = np.array([spec.weights[t] for t in TERMS])
     s = np.ones(len(TERMS))
-    y = np.array([g.to_unbounded(g.init) for g in spec.gains])
+    y = _inside(spec)
     _j, terms, div, g = prob.value_and_grad(y, batch, w, s)
     assert np.all(np.isfinite(g)) and not np.any(div)
     assert np.all(terms[:, TERMS.index("ise")] > 0)
@@ -145,7 +155,7 @@ def test_forward_mode_gradient_equals_reverse_mode():
     _cfg, spec, prob, batch = _problem_and_batch()
     fwd = get_problem(prob.opts, spec.gains, spec.tie_lookahead, spec.segment_steps, 1, "forward")
     w = np.array([spec.weights[t] for t in TERMS])
-    y = np.array([g.to_unbounded(g.init) for g in spec.gains]) + 0.1
+    y = _inside(spec) + 0.1
     jr, _t, _d, gr = prob.value_and_grad(y, batch, w, np.ones(5))
     jf, _t, _d, gf = fwd.value_and_grad(y, batch, w, np.ones(5))
     np.testing.assert_allclose(jf, jr, rtol=1e-12)
@@ -157,17 +167,79 @@ def test_loss_rollout_ise_equals_simulate_metric():
     opts = cfg.options()
     exact = get_problem(opts, spec.gains, spec.tie_lookahead, spec.segment_steps, 1, "reverse")
     _j, terms, _d = exact.evaluate(spec.baseline_vector(), batch, np.ones(5), np.ones(5))
-    from mmauv_jax.sim.single import run_single
-
     for i, sc in enumerate(spec.train):
         metrics = run_single(cfg.with_values(sc))[1]
         np.testing.assert_allclose(terms[i, TERMS.index("ise")], metrics["ise_e_z"], rtol=1e-10)
 
 
+# --- random search ------------------------------------------------------------------------
+class _Bowl:
+    """A stand-in for the compiled objective: J = sum of squared distances from OPTIMUM in the
+    transformed space (log for log gains), the same for every scenario; no simulation."""
+
+    OPTIMUM = {"control.K_pz": 0.4, "control.kappa": 0.3, "control.omega_mma": 1.5}
+
+    def __init__(self, spec):
+        self.gains = spec.gains
+
+    def evaluate(self, values, params_b, weights, scales):
+        n = len(np.asarray(params_b.control.u_ref))
+        d = [(np.log(v) - np.log(self.OPTIMUM[g.key])) if g.transform == "log" else v - self.OPTIMUM[g.key]
+             for g, v in zip(self.gains, values)]
+        j = np.full(n, float(np.sum(np.square(d))))
+        return j, np.ones((n, len(TERMS))), np.zeros(n, bool)
+
+
+def _random_search(monkeypatch, iterations, seed=0):
+    raw = _raw()
+    raw["tune"].update(iterations=iterations, seed=seed)
+    cfg = config_from_dict(raw)
+    spec = parse_tune(cfg, method="random")
+    monkeypatch.setattr(tune, "get_problem", lambda *a, **k: _Bowl(spec))
+    return spec, tune.run_tune(cfg, spec, progress=False, log=lambda s: None)
+
+
+def test_random_search_draws_uniformly_in_the_transformed_space_and_keeps_the_best(monkeypatch):
+    spec, res = _random_search(monkeypatch, 400)
+    h = res.history
+    np.testing.assert_array_equal(h.loc[0, list(spec.keys)].to_numpy(float), spec.init_vector())
+    draws = h.iloc[1:]
+    for g in spec.gains:
+        x = draws[g.key].to_numpy()
+        assert np.all((x > g.lo) & (x < g.hi)), g.key
+        u = (np.log(x / g.lo) / np.log(g.hi / g.lo)) if g.transform == "log" else (x - g.lo) / (g.hi - g.lo)
+        # uniform on [0, 1]: mean 1/2 and quartiles 1/4, 3/4 (399 draws: std of the mean 0.014)
+        assert abs(u.mean() - 0.5) < 0.06, g.key
+        np.testing.assert_allclose(np.quantile(u, [0.25, 0.75]), [0.25, 0.75], atol=0.07, err_msg=g.key)
+    best = int(np.argmin(h["objective"].to_numpy()))
+    assert best > 0  # a draw beat the start point
+    np.testing.assert_array_equal(res.tuned, h.loc[best, list(spec.keys)].to_numpy(float))
+    assert res.evaluation["train"]["tuned"]["objective"] == pytest.approx(h["objective"].min(), rel=1e-12)
+    # the nearest of 400 uniform draws in the (4.6 x 1 x 3.4) box: expected squared distance ~0.05
+    assert h["objective"].min() < 0.2 < 2.0 < h.loc[0, "objective"]
+    assert res.runs == 400 * len(spec.train)
+
+
+def test_random_search_is_seeded(monkeypatch):
+    keys = ["control.K_pz", "control.kappa", "control.omega_mma"]
+    a = _random_search(monkeypatch, 5, seed=1)[1].history[keys]
+    b = _random_search(monkeypatch, 5, seed=1)[1].history[keys]
+    c = _random_search(monkeypatch, 5, seed=2)[1].history[keys]
+    pd.testing.assert_frame_equal(a, b)
+    assert not np.any(np.isclose(a.iloc[1:].to_numpy(), c.iloc[1:].to_numpy()))
+
+
 # --- CLI end to end -------------------------------------------------------------------------
-def test_cli_tune_end_to_end(tmp_path):
-    out = tmp_path / "grad"
+@pytest.fixture(scope="module")
+def cli_tuned(tmp_path_factory):
+    """`mmauv tune tests/data/tune_tiny.toml` (gradient method), run once for the tests below."""
+    out = tmp_path_factory.mktemp("tune") / "grad"
     assert cli.main(["tune", str(TINY), "--out", str(out)]) == 0
+    return out
+
+
+def test_cli_tune_end_to_end(tmp_path, cli_tuned):
+    out = cli_tuned
     for name in ("history.parquet", "tuned.toml", "tune.png", "summary.json"):
         assert (out / name).is_file(), name
     hist = pd.read_parquet(out / "history.parquet")
@@ -197,7 +269,21 @@ def test_cli_tune_end_to_end(tmp_path):
     hr = pd.read_parquet(rnd / "history.parquet")
     sr = json.loads((rnd / "summary.json").read_text())
     assert len(hr) == 3 and sr["runs"] == summary["runs"]
-    assert hr["best_objective"].is_monotonic_decreasing
-    # the first candidate is the start point: never worse than the start on the training set
-    assert sr["evaluation"]["train"]["tuned"]["objective"] <= hr["objective"].iloc[0] + 1e-12
-    load_config(rnd / "tuned.toml")
+    # the tuned gains are the best candidate, and its recorded objective is the final evaluation's
+    best = hr.loc[hr["objective"].idxmin()]
+    rtuned = load_config(rnd / "tuned.toml").resolved()
+    for key in ("control.K_pz", "control.kappa", "control.omega_mma"):
+        assert rtuned[key] == pytest.approx(best[key], rel=1e-12), key
+    assert sr["evaluation"]["train"]["tuned"]["objective"] == pytest.approx(best["objective"], rel=1e-9)
+
+
+def test_tuning_lowers_the_held_out_objective(cli_tuned):
+    """The tuned gains beat the config gains on the held-out speeds (exact model), and the tuned
+    config a user gets (tuned.toml) simulates to the held-out ISE of the summary."""
+    summary = json.loads((cli_tuned / "summary.json").read_text())
+    held = summary["evaluation"]["holdout"]
+    assert held["tuned"]["objective"] < 0.98 * held["baseline"]["objective"], held
+    assert summary["holdout_change_pct"] < -2.0
+    tuned = load_config(cli_tuned / "tuned.toml")
+    ise = [run_single(tuned.with_values(sc))[1]["ise_e_z"] for sc in summary["holdout"]]
+    assert np.mean(ise) == pytest.approx(held["tuned"]["ise"], rel=1e-9)
