@@ -1,7 +1,7 @@
 """Sweep engine: vmap == single runs, one compile per variant across padded chunks, divergence
 isolation, bit-identical reruns, resume after a full disk and after kill -9, refusing another
-config, multi-host slices + merge, sharded == unsharded (4 host devices, subprocess), CLI end
-to end.
+config, multi-host slices + merge, two real jax.distributed processes, sharded == unsharded (4
+host devices, subprocess), CLI end to end.
 
 Every compute test uses the same static options (dp actuation, 20 s horizon) and chunks of 8
 runs, so one compile serves them; a persistent compilation cache in a temporary folder lets the
@@ -331,24 +331,29 @@ DISTRIBUTED = textwrap.dedent("""
 """) % (U24,)
 
 
-@pytest.mark.skipif(not os.environ.get("MMAUV_SLOW_TESTS"),
-                    reason="two real jax.distributed processes on localhost (slow); MMAUV_SLOW_TESTS=1")
 def test_real_jax_distributed_two_processes(tmp_path, cache_dir, reference):
+    """Two processes joined by jax.distributed on the loopback interface (~10 s; killed after
+    120 s): each runs its slice of the chunks, process 0 assembles the files after the barrier."""
     import socket
 
     with socket.socket() as sock:
-        sock.bind(("localhost", 0))
+        sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
     out = tmp_path / "dist"
     procs = [subprocess.Popen([sys.executable, "-c", DISTRIBUTED, str(out)], cwd=ROOT,
                               env=_env(cache_dir, JAX_NUM_PROCESSES="2", JAX_PROCESS_ID=str(i),
                                        XLA_FLAGS="--xla_force_host_platform_device_count=1")
-                              | {"JAX_COORDINATOR_ADDRESS": f"localhost:{port}"},
+                              | {"JAX_COORDINATOR_ADDRESS": f"127.0.0.1:{port}"},
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
              for i in range(2)]
-    for p in procs:
-        text, _ = p.communicate(timeout=900)
-        assert p.returncode == 0, text[-3000:]
+    try:
+        for p in procs:
+            text, _ = p.communicate(timeout=120)
+            assert p.returncode == 0, text[-3000:]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
     assert_same_files(reference, out)  # process 0 assembled after the barrier
 
 
