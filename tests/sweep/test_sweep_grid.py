@@ -5,6 +5,7 @@ import pytest
 
 from mmauv_jax.cli import main as cli
 from mmauv_jax.config.loading import ConfigError, config_from_dict
+from mmauv_jax.output.io import dumps_toml
 from mmauv_jax.sweep.grid import build_plan
 from mmauv_jax.sweep.run import all_chunks, chunk_sizes, process_chunks
 
@@ -129,36 +130,67 @@ def test_chunks_padding_and_process_slices():
         assert [c for part in parts for c in part] == chunks
 
 
+# (axes, [sweep] table, the message: it names the axis, and the allowed range or values)
 BAD = [
-    ({"control.u_reff": [1.0]}, {}, "control.u_reff"),
-    ({"control.u_ref": []}, {}, "control.u_ref"),
-    ({"control.u_ref": ["fast", 2.0]}, {}, "control.u_ref"),
-    ({"control.u_ref": 2.0}, {}, "control.u_ref"),
-    ({"control.u_ref": {"start": 0, "stop": 1, "num": 0}}, {}, "control.u_ref"),
-    ({"control.u_ref": {"start": 0, "stop": 1}}, {}, "control.u_ref"),
-    ({"vehicle.m_p": [1.0, -2.0]}, {}, "vehicle.m_p"),
-    ({"vehicle.sigma_p": [0.5, 1.5]}, {}, "vehicle.sigma_p"),
-    ({"failure.stuck_dp_deg": [10.0, 60.0]}, {}, "failure.stuck_dp_deg"),
-    ({"environment.current_ned[3]": [0.1]}, {}, "environment.current_ned[3]"),
-    ({"environment.current_ned.x": [0.1]}, {}, "environment.current_ned[0]"),
-    ({"environment.current_ned[1]": [9.0]}, {}, "environment.current_ned"),
-    ({"control.actuation": ["dp", "sails"]}, {}, "control.actuation"),
-    ({"control.K_pz": {"dist": "normal", "std": 0.1}}, {}, "control.K_pz"),
-    ({"control.K_pz": {"dist": "normal", "std": 0.1}}, {"mode": "random"}, "samples"),
-    ({"control.K_pz": {"dist": "normal", "std": 0.1}}, {"mode": "random"}, "control.K_pz"),
-    ({"control.K_pz": {"dist": "gamma", "std": 0.1}}, {"mode": "random", "samples": 3}, "control.K_pz"),
-    ({"control.u_ref": [1.0, 2.0], "vehicle.m_p": [1.0]}, {"mode": "zip"}, "vehicle.m_p"),
-    ({"control.u_ref": [1.0]}, {"mode": "spiral"}, "mode"),
-    ({"vehicle.length": [2.0, 1.0]}, {}, "vehicle.r_max"),  # r_max = 1.0 set below > l/2
-    ({}, {}, "[sweep.axes]"),
+    ({"control.u_reff": [1.0]}, {}, "unknown sweep axis key 'control.u_reff' (did you mean 'control.u_ref'?)"),
+    ({"control.u_ref": []}, {}, "sweep axis 'control.u_ref': the axis is empty: give at least one value"),
+    ({"control.u_ref": ["fast", 2.0]}, {},
+     "sweep axis 'control.u_ref': value 'fast' is not numeric: the axis must be a list of numbers"),
+    ({"control.u_ref": 2.0}, {}, "sweep axis 'control.u_ref': 2.0 is not an axis: give a list, "
+     "{start, stop, num[, log]} or, in random mode, {dist = ...}"),
+    ({"control.u_ref": {"start": 0, "stop": 1, "num": 0}}, {},
+     "sweep axis 'control.u_ref': num = 0 gives an empty axis: need num >= 1"),
+    ({"control.u_ref": {"start": 0, "stop": 1}}, {},
+     "sweep axis 'control.u_ref': range needs start, stop and num (missing num)"),
+    ({"vehicle.m_p": [1.0, -2.0]}, {}, "sweep axis 'vehicle.m_p': vehicle.m_p = "),
+    ({"vehicle.m_p": [1.0, -2.0]}, {}, "is out of range: allowed (0, 10000] kg"),
+    ({"vehicle.sigma_p": [0.5, 1.5]}, {}, "is out of range: allowed (0, 1]"),
+    ({"failure.stuck_dp_deg": [10.0, 60.0]}, {}, "failure.stuck_dp_deg = "),
+    ({"failure.stuck_dp_deg": [10.0, 60.0]}, {},
+     "is out of range: allowed [-delta_max, delta_max] = [-45, 45] deg (vehicle.delta_max_deg)"),
+    ({"environment.current_ned[3]": [0.1]}, {},
+     "sweep axis 'environment.current_ned[3]': component index must be 0, 1 or 2"),
+    ({"environment.current_ned.x": [0.1]}, {}, "unknown sweep axis key 'environment.current_ned.x' (a vector "
+     "component is written environment.current_ned[0], [1] or [2])"),
+    ({"environment.current_ned[1]": [9.0]}, {}, "sweep axis 'environment.current_ned[1]': "),
+    ({"environment.current_ned[1]": [9.0]}, {}, "is out of range: allowed a list of 3 numbers, each in [-5, 5] m/s"),
+    ({"control.actuation": ["dp", "sails"]}, {}, "sweep axis 'control.actuation': control.actuation = 'sails' "
+     "is not allowed: one of 'dp', 'mma', 'combined', 'manual'"),
+    ({"control.K_pz": {"dist": "normal", "std": 0.1}}, {},
+     "sweep axis 'control.K_pz': a distribution {dist = ...} needs [sweep] mode = \"random\""),
+    ({"control.K_pz": {"dist": "normal", "std": 0.1}}, {"mode": "random"},
+     "[sweep] mode = \"random\" needs samples = N (the number of draws of the axes control.K_pz)"),
+    ({"control.K_pz": {"dist": "gamma", "std": 0.1}}, {"mode": "random", "samples": 3},
+     "sweep axis 'control.K_pz': dist = 'gamma': allowed \"uniform\" or \"normal\""),
+    ({"control.u_ref": [1.0, 2.0], "vehicle.m_p": [1.0]}, {"mode": "zip"},
+     "[sweep] mode = \"zip\" needs axes of equal length: control.u_ref has 2, vehicle.m_p has 1"),
+    ({"control.u_ref": [1.0]}, {"mode": "spiral"}, "[sweep] mode = 'spiral': allowed 'grid', 'zip', 'random'"),
+    # r_max = 1.0 set in [vehicle] > l/2 = 0.5
+    ({"vehicle.length": [2.0, 1.0]}, {}, "vehicle.r_max = [1. 1.] m is longer than the hull allows: "
+     "allowed [0, l/2] = [0, 0.5] m (vehicle.length / 2)"),
+    ({}, {}, "[sweep.axes] is missing or empty: name at least one axis"),
 ]
+
+
+def _sections(axes):
+    return {"vehicle": {"r_max": 1.0}} if "vehicle.length" in axes else {}
 
 
 @pytest.mark.parametrize("axes, sweep, needle", BAD)
 def test_bad_axes_name_the_axis(axes, sweep, needle):
-    sections = {"vehicle": {"r_max": 1.0}} if needle == "vehicle.r_max" else {}
-    with pytest.raises(ConfigError, match=needle.replace("[", r"\[").replace("]", r"\]")):
-        plan_of(axes, sweep, **sections)
+    with pytest.raises(ConfigError) as err:
+        plan_of(axes, sweep, **_sections(axes))
+    assert needle in str(err.value)
+
+
+@pytest.mark.parametrize("axes, sweep, needle", BAD)
+def test_cli_bad_axes_exit_2_before_compute(axes, sweep, needle, tmp_path, capsys):
+    cfgfile = tmp_path / "bad.toml"
+    cfgfile.write_text(dumps_toml({"sweep": {"axes": axes, **sweep}, **_sections(axes)}))
+    assert cli.main(["sweep", str(cfgfile), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mmauv sweep: error: ") and needle in err
+    assert not (tmp_path / "o").exists()
 
 
 def test_huge_grid_needs_yes_and_is_refused_before_building_anything():
@@ -168,14 +200,26 @@ def test_huge_grid_needs_yes_and_is_refused_before_building_anything():
         plan_of(axes)
 
 
-def test_output_table_is_checked():
-    with pytest.raises(ConfigError, match="channels"):
-        plan_of({"control.u_ref": [1.0]}, output={"channels": ["z", "depth"]})
-    with pytest.raises(ConfigError, match="trace_every_s"):
-        plan_of({"control.u_ref": [1.0]}, output={"trace_every_s": 1.5})
-    with pytest.raises(ConfigError, match="not a numeric sweep axis"):
-        plan_of({"control.u_ref": [1.0]}, output={"figures": [{"kind": "heatmap", "x": "control.u_ref",
-                                                                 "y": "vehicle.m_p"}]})
+BAD_OUTPUT = [
+    ({"channels": ["z", "depth"]}, "[output] channels: unknown channel(s) ['depth']: allowed t, x_n, y_n, z,"),
+    ({"trace_every_s": 1.5},
+     "[output] trace_every_s = 1.5 s must be a whole multiple of scenario.output_every_s = 1 s"),
+    ({"figures": [{"kind": "heatmap", "x": "control.u_ref", "y": "vehicle.m_p"}]},
+     "[output] figures[0] (kind = 'heatmap'): y = 'vehicle.m_p' is not a numeric sweep axis: "
+     "allowed control.u_ref"),
+]
+
+
+@pytest.mark.parametrize("output, needle", BAD_OUTPUT)
+def test_output_table_is_checked(output, needle, tmp_path, capsys):
+    with pytest.raises(ConfigError) as err:
+        plan_of({"control.u_ref": [1.0]}, output=output)
+    assert needle in str(err.value)
+    cfgfile = tmp_path / "bad.toml"
+    cfgfile.write_text(dumps_toml({"sweep": {"axes": {"control.u_ref": [1.0]}}, "output": output}))
+    assert cli.main(["sweep", str(cfgfile), "--out", str(tmp_path / "o")]) == 2
+    assert needle in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 def test_cli_bad_axis_exits_2_before_compute(tmp_path, capsys):

@@ -17,6 +17,7 @@ import pytest
 
 from mmauv_jax.cli import main as cli
 from mmauv_jax.config.loading import ConfigError, config_from_dict, load_config
+from mmauv_jax.output.io import dumps_toml
 from mmauv_jax.sim.single import run_single
 from mmauv_jax.tune import optimise as tune
 from mmauv_jax.tune.objective import get_problem
@@ -69,57 +70,77 @@ def _bad(mutate):
     return raw
 
 
+# case: (mutation of the [tune] table, the message: it names the key, and the allowed range or values)
 BAD = {
     "unknown gain": (lambda t: t["gains"].update({"control.Kpz": {"lo": 0.1, "hi": 2.0}}),
-                     "control.Kpz"),
+                     "tune.gains.control.Kpz: unknown gain 'control.Kpz' (did you mean 'control.K_pz'?)"),
     "static gain": (lambda t: t["gains"].update({"control.depth_law": {"lo": 0.1, "hi": 2.0}}),
-                    "control.depth_law"),
+                    "tune.gains.control.depth_law: 'control.depth_law' is a static (discrete) setting and "
+                    "cannot be tuned; tunable gains are the continuous control.* keys"),
     "not a controller gain": (lambda t: t["gains"].update({"vehicle.m_p": {"lo": 0.1, "hi": 2.0}}),
-                              "vehicle.m_p"),
+                              "tune.gains.vehicle.m_p: 'vehicle.m_p' is not a controller gain; tunable gains "
+                              "are the continuous control.* keys"),
     "lo >= hi": (lambda t: t["gains"].update({"control.K_pz": {"lo": 2.0, "hi": 1.0}}),
-                 "control.K_pz"),
+                 "tune.gains.control.K_pz: lo = 2 must be < hi = 1"),
     "init outside bounds": (lambda t: t["gains"].update(
-        {"control.omega_mma": {"init": 5.0, "lo": 0.1, "hi": 3.0}}), "control.omega_mma"),
+        {"control.omega_mma": {"init": 5.0, "lo": 0.1, "hi": 3.0}}),
+        "tune.gains.control.omega_mma: start value 5 (init) is outside the bounds [lo, hi] = [0.1, 3]"),
     "config value outside bounds": (lambda t: t["gains"].update(
-        {"control.K_pz": {"lo": 2.0, "hi": 5.0}}), "control.K_pz"),
-    "missing bound": (lambda t: t["gains"].update({"control.K_pz": {"lo": 0.1}}), "control.K_pz"),
+        {"control.K_pz": {"lo": 2.0, "hi": 5.0}}), "tune.gains.control.K_pz: start value 1 (the config "
+        "value of control.K_pz) is outside the bounds [lo, hi] = [2, 5]"),
+    "missing bound": (lambda t: t["gains"].update({"control.K_pz": {"lo": 0.1}}),
+                      "tune.gains.control.K_pz: missing 'hi' (bounds are required)"),
     "log with lo <= 0": (lambda t: t["gains"].update(
         {"control.kappa": {"init": 0.1, "lo": 0.0, "hi": 1.0, "transform": "log"}}),
-        "control.kappa"),
+        "tune.gains.control.kappa.transform = 'log' needs lo > 0 (got lo = 0); use transform = 'sigmoid'"),
     "bound outside schema range": (lambda t: t["gains"].update(
-        {"control.K_pz": {"lo": -1.0, "hi": 5.0}}), "control.K_pz"),
-    "empty scenario axis": (lambda t: t["train"].update({"control.u_ref": []}), "control.u_ref"),
-    "empty scenario table": (lambda t: t.update({"train": {}}), "tune.train"),
-    "no training batch": (lambda t: t.pop("train"), "tune.train"),
-    "empty holdout": (lambda t: t.update({"holdout": {"control.u_ref": []}}), "tune.holdout"),
-    "unknown scenario key": (lambda t: t["train"].update({"control.uref": [1.0]}), "control.uref"),
-    "static scenario key": (lambda t: t["train"].update({"scenario.dt": [0.01]}), "scenario.dt"),
+        {"control.K_pz": {"lo": -1.0, "hi": 5.0}}),
+        "tune.gains.control.K_pz.lo: control.K_pz = -1.0 is out of range: allowed [0, 10000]"),
+    "empty scenario axis": (lambda t: t["train"].update({"control.u_ref": []}),
+                            "tune.train.control.u_ref = []: empty scenario batch (give at least one value)"),
+    "empty scenario table": (lambda t: t.update({"train": {}}),
+                             "tune.train: empty scenario batch (give at least one key = [values])"),
+    "no training batch": (lambda t: t.pop("train"), "tune.train: missing: the training scenario batch is "
+                          "required"),
+    "empty holdout": (lambda t: t.update({"holdout": {"control.u_ref": []}}),
+                      "tune.holdout.control.u_ref = []: empty scenario batch (give at least one value)"),
+    "unknown scenario key": (lambda t: t["train"].update({"control.uref": [1.0]}),
+                             "tune.train.control.uref: unknown key 'control.uref' (did you mean "
+                             "'control.u_ref'?)"),
+    "static scenario key": (lambda t: t["train"].update({"scenario.dt": [0.01]}),
+                            "tune.train.scenario.dt: 'scenario.dt' is static (changing it recompiles) and "
+                            "cannot vary across the scenarios of one batch"),
     "tuned gain as scenario axis": (lambda t: t["train"].update({"control.K_pz": [1.0]}),
-                                    "control.K_pz"),
-    "unknown objective term": (lambda t: t["objective"].update({"ise2": 1.0}), "ise2"),
-    "unknown tune key": (lambda t: t.update({"iterationz": 3}), "iterationz"),
-    "no gains": (lambda t: t.update({"gains": {}}), "tune.gains"),
-    "bad gradient mode": (lambda t: t.update({"gradient": "backward"}), "tune.gradient"),
-    "bad iterations": (lambda t: t.update({"iterations": 0}), "tune.iterations"),
+                                    "tune.train.control.K_pz: 'control.K_pz' is tuned (tune.gains) and "
+                                    "cannot also be a scenario axis"),
+    "unknown objective term": (lambda t: t["objective"].update({"ise2": 1.0}),
+                               "tune.objective.ise2: unknown term; allowed ise, overshoot, dp_drag, mma_work, "
+                               "saturation, normalise"),
+    "unknown tune key": (lambda t: t.update({"iterationz": 3}),
+                         "tune.iterationz: unknown key (did you mean 'iterations'?); allowed iterations,"),
+    "no gains": (lambda t: t.update({"gains": {}}), "tune.gains: no gains to tune"),
+    "bad gradient mode": (lambda t: t.update({"gradient": "backward"}),
+                          "tune.gradient = 'backward': allowed 'auto', 'reverse', 'forward'"),
+    "bad iterations": (lambda t: t.update({"iterations": 0}), "tune.iterations = 0 must be a positive integer"),
 }
 
 
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_bad_tune_input_names_the_key(case):
-    mutate, key = BAD[case]
+    mutate, needle = BAD[case]
     with pytest.raises(ConfigError) as exc:
         parse_tune(config_from_dict(_bad(mutate)))
-    assert key in str(exc.value), str(exc.value)
+    assert needle in str(exc.value)
 
 
-def test_cli_bad_tune_input_exits_2(tmp_path, capsys):
-    raw = _bad(BAD["unknown gain"][0])
-    from mmauv_jax.output.io import dumps_toml
-
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_cli_bad_tune_input_exits_2_before_compute(case, tmp_path, capsys):
+    mutate, needle = BAD[case]
     p = tmp_path / "bad.toml"
-    p.write_text(dumps_toml(raw))
+    p.write_text(dumps_toml(_bad(mutate)))
     assert cli.main(["tune", str(p), "--out", str(tmp_path / "out")]) == 2
-    assert "control.Kpz" in capsys.readouterr().err
+    assert f"mmauv tune: error: {needle}" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 # --- gradient -------------------------------------------------------------------------------
