@@ -275,7 +275,7 @@ def test_vmap_of_runs_equals_single_runs(sharded_job, reference):
     for i in SINGLE:
         row = s.iloc[i]
         assert row["control.u_ref"] == U24[i]
-        # equal up to rounding: XLA may vectorise a reduction differently under vmap (1 ulp seen)
+        # equal up to rounding: XLA may vectorise a reduction differently under vmap
         for m in mm.METRICS:
             np.testing.assert_allclose(float(row[m]), single[f"{i}/m/{m}"], rtol=1e-12, atol=1e-15,
                                        equal_nan=True, err_msg=f"run {i}: {m}")
@@ -291,7 +291,7 @@ def test_sharded_equals_unsharded(sharded_job, reference):
     code, text = sharded_job.result()
     assert code == 0, text[-3000:]
     out = sharded_job.out
-    # equal up to rounding: 2 runs per device vectorise differently from 8 on one (~1e-14)
+    # equal up to rounding: 2 runs per device vectorise differently from 8 on one
     for f in ("summary.parquet", "traces.parquet"):
         pd.testing.assert_frame_equal(pd.read_parquet(out / f), pd.read_parquet(reference / f),
                                       check_exact=False, rtol=1e-10, atol=1e-12)
@@ -332,8 +332,8 @@ DISTRIBUTED = textwrap.dedent("""
 
 
 def test_real_jax_distributed_two_processes(tmp_path, cache_dir, reference):
-    """Two processes joined by jax.distributed on the loopback interface (~10 s; killed after
-    120 s): each runs its slice of the chunks, process 0 assembles the files after the barrier."""
+    """Two processes joined by jax.distributed on the loopback interface (killed after 120 s):
+    each runs its slice of the chunks, process 0 assembles the files after the barrier."""
     import socket
 
     with socket.socket() as sock:
