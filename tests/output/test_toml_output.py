@@ -12,7 +12,7 @@ from mmauv_jax.output.io import dumps_toml, write_toml
 from mmauv_jax.sweep.grid import build_plan
 from mmauv_jax.tune.spec import parse_tune
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _same(a, b) -> bool:

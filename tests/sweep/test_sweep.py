@@ -1,7 +1,7 @@
 """Sweep engine: vmap == single runs, one compile per variant across padded chunks, divergence
 isolation, bit-identical reruns, resume after a full disk and after kill -9, refusing another
-config, multi-host slices + merge, sharded == unsharded (4 host devices, subprocess), CLI end
-to end.
+config, multi-host slices + merge, two real jax.distributed processes, sharded == unsharded (4
+host devices, subprocess), CLI end to end.
 
 Every compute test uses the same static options (dp actuation, 20 s horizon) and chunks of 8
 runs, so one compile serves them; a persistent compilation cache in a temporary folder lets the
@@ -26,7 +26,7 @@ from mmauv_jax.config.loading import ConfigError, config_from_dict
 from mmauv_jax.sim.batch import batched_simulate, varying_flags
 from mmauv_jax.sweep.run import load_sweep, run_sweep
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BASE = {"scenario": {"t_end": 20.0, "output_every_s": 1.0}, "control": {"actuation": "dp"}}
 U24 = [round(0.25 + 0.1 * i, 2) for i in range(24)]  # 3 chunks of 8
 FILES = ("summary.parquet", "traces.parquet", "config.toml", "chunks/manifest.json")
@@ -277,7 +277,7 @@ def test_vmap_of_runs_equals_single_runs(sharded_job, reference):
     for i in SINGLE:
         row = s.iloc[i]
         assert row["control.u_ref"] == U24[i]
-        # equal up to rounding: XLA may vectorise a reduction differently under vmap (1 ulp seen)
+        # equal up to rounding: XLA may vectorise a reduction differently under vmap
         for m in mm.METRICS:
             np.testing.assert_allclose(float(row[m]), single[f"{i}/m/{m}"], rtol=1e-12, atol=1e-15,
                                        equal_nan=True, err_msg=f"run {i}: {m}")
@@ -293,7 +293,7 @@ def test_sharded_equals_unsharded(sharded_job, reference):
     code, text = sharded_job.result()
     assert code == 0, text[-3000:]
     out = sharded_job.out
-    # equal up to rounding: 2 runs per device vectorise differently from 8 on one (~1e-14)
+    # equal up to rounding: 2 runs per device vectorise differently from 8 on one
     for f in ("summary.parquet", "traces.parquet"):
         pd.testing.assert_frame_equal(pd.read_parquet(out / f), pd.read_parquet(reference / f),
                                       check_exact=False, rtol=1e-10, atol=1e-12)
@@ -334,24 +334,29 @@ DISTRIBUTED = textwrap.dedent("""
 """) % (U24,)
 
 
-@pytest.mark.skipif(not os.environ.get("MMAUV_SLOW_TESTS"),
-                    reason="two real jax.distributed processes on localhost (slow); MMAUV_SLOW_TESTS=1")
 def test_real_jax_distributed_two_processes(tmp_path, cache_dir, reference):
+    """Two processes joined by jax.distributed on the loopback interface (killed after 120 s):
+    each runs its slice of the chunks, process 0 assembles the files after the barrier."""
     import socket
 
     with socket.socket() as sock:
-        sock.bind(("localhost", 0))
+        sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
     out = tmp_path / "dist"
     procs = [subprocess.Popen([sys.executable, "-c", DISTRIBUTED, str(out)], cwd=ROOT,
                               env=_env(cache_dir, JAX_NUM_PROCESSES="2", JAX_PROCESS_ID=str(i),
                                        XLA_FLAGS="--xla_force_host_platform_device_count=1")
-                              | {"JAX_COORDINATOR_ADDRESS": f"localhost:{port}"},
+                              | {"JAX_COORDINATOR_ADDRESS": f"127.0.0.1:{port}"},
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
              for i in range(2)]
-    for p in procs:
-        text, _ = p.communicate(timeout=900)
-        assert p.returncode == 0, text[-3000:]
+    try:
+        for p in procs:
+            text, _ = p.communicate(timeout=120)
+            assert p.returncode == 0, text[-3000:]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
     assert_same_files(reference, out)  # process 0 assembled after the barrier
 
 

@@ -15,7 +15,7 @@ from mmauv_jax.sim.single import run_single
 from mmauv_jax.xla.flags import BACKEND_OPTIONS, with_defaults
 from mmauv_jax.xla.setup import X64_MESSAGE
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 USER_FLAGS = "--xla_force_host_platform_device_count=1"  # the user's own XLA_FLAGS
 
 

@@ -1,13 +1,9 @@
 """`batch.BatchedSimulate`: a batch larger than one compiled call is cut into padded blocks.
 
-The blocks are calls of ONE compiled function (no loop around `simulate` inside it: a
-`lax.map` over blocks doubled XLA's compile time), and the result must not depend on the
-blocking: every run equals the same run in one big call.
+The blocks are calls of ONE compiled function (no loop around `simulate` inside it; the
+structure of that function: tests/compiler/test_batch_structure.py), and the result must not
+depend on the blocking: every run equals the same run in one big call.
 """
-import re
-import sys
-from pathlib import Path
-
 import jax
 import numpy as np
 import pytest
@@ -26,9 +22,6 @@ from mmauv_jax.sim.batch import (
     varying_leaves,
 )
 from mmauv_jax.sim.trace import TRACE_CHANNELS, trace_dict
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import hlo_ops  # noqa: E402
 
 OPTS = default_options(t_end=4.0, output_every_s=0.5)
 
@@ -81,31 +74,6 @@ def test_device_mesh_names_the_key_when_devices_are_missing():
     assert device_mesh(n).devices.shape == (n,) and device_mesh(n).axis_names == ("runs",)
     with pytest.raises(ConfigError, match=rf"tune.devices = {n + 1}: only {n} local device\(s\)"):
         device_mesh(n + 1, "tune.devices")
-
-
-def _loops_and_entry_fusions(text):
-    """(per while loop of the module, how many loops its body holds; fusion kernels of the
-    entry computation, i.e. outside every loop)."""
-    comps = hlo_ops.computations(text)
-    bodies = {m.group(1) for lines in comps.values() for line in lines
-              for m in [re.search(r" while\(.*body=%?([\w.\-]+)", line)] if m}
-    entry = re.search(r"^ENTRY %?([\w.\-]+) ", text, re.M).group(1)
-    fusions = sum(" fusion(" in line for line in comps[entry])
-    return sorted(hlo_ops.counts(comps, b)["while"] for b in bodies), fusions
-
-
-@pytest.mark.parametrize("varying", [None, "sweep"])
-def test_compiled_block_loops_and_kernels_outside_them(batch, varying):
-    """Outer loop over samples holding the inner loop over steps, and one loop over the runs for
-    their constants: nothing wraps simulate. Outside the loops only a few dozen kernels: each
-    one outside a loop is its own LLVM module, and moving the vmapped per-run constants into one
-    loop cut XLA's compile CPU by 12-36 % (xla.consts_loop.consts_by_run). Without the select on the
-    run index in that loop XLA hoists the shared constants out again (101 kernels here)."""
-    flags = varying_flags(varying_leaves(batch)) if varying else None
-    text = BatchedSimulate(OPTS, 1, chunk=4, varying=flags).compile(batch).as_text()
-    loops, fusions = _loops_and_entry_fusions(text)
-    assert loops == [0, 0, 1], loops  # step loop, loop over runs; sample loop (holds the step loop)
-    assert fusions <= 60, f"{fusions} kernels outside the loops (39 in jax 0.10.2, 154 vmapped)"
 
 
 def test_block_arithmetic():
