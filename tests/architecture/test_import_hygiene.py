@@ -120,7 +120,7 @@ FLOAT64_OFF = """
         "simulate_jit": lambda: single.simulate_jit(opts),
         "run_single": lambda: mm.run_single(config_from_dict(raw)),
         "rollout_terms": lambda: objective.rollout_terms(p, opts),
-        "run_tune": lambda: optimise.run_tune(load_config("tests/tune_tiny.toml"), progress=False),
+        "run_tune": lambda: optimise.run_tune(load_config("tests/data/tune_tiny.toml"), progress=False),
         "run_sweep": lambda: run_sweep(config_from_dict(
             {**raw, "sweep": {"axes": {"control.u_ref": [1.0, 2.0]}}}), out_dir, progress=False),
     }

@@ -58,7 +58,7 @@ def test_sweep_config_toml_reads_back_equal_and_loads_as_the_same_config(tmp_pat
 
 
 def test_tuned_toml_reads_back_equal(tmp_path):
-    cfg = load_config(ROOT / "tests" / "tune_tiny.toml")
+    cfg = load_config(ROOT / "tests" / "data" / "tune_tiny.toml")
     spec = parse_tune(cfg)
     tuned = np.array([1.2345678901234567, 0.0625, 2.5])
     doc = _tuned_toml_dict(cfg, spec, tuned)
