@@ -498,7 +498,7 @@ def parse_output(cfg: Config) -> OutputSpec:
 def build_plan(cfg: Config, yes: bool = False) -> SweepPlan:
     """Parse and validate the sweep of `cfg` and build every run's values. No jax compute."""
     if "sweep" not in cfg.tables:
-        raise ConfigError("the config has no [sweep] table (see `mmauv_jax.sweep_grid` for the syntax)")
+        raise ConfigError("the config has no [sweep] table (see `mmauv_jax.sweep.grid` for the syntax)")
     table = dict(cfg.tables["sweep"])
     unknown = set(table) - set(SWEEP_KEYS)
     if unknown:

@@ -286,7 +286,7 @@ def parse_tune(cfg: Config, method: str | None = None) -> TuneSpec:
     """Validate `cfg.tables["tune"]` against the config; raises ConfigError naming the key."""
     raw = cfg.tables.get("tune")
     if raw is None:
-        raise ConfigError("the config has no [tune] table (see `mmauv_jax.tune_spec` for the format)")
+        raise ConfigError("the config has no [tune] table (see `mmauv_jax.tune.spec` or docs for the format)")
     if not isinstance(raw, Mapping):
         raise ConfigError("[tune] must be a table")
     for k in raw:

@@ -39,7 +39,7 @@ def consts_by_run(closed, c_dep, leaves, varying) -> list:
     run index, so that XLA does not hoist the shared constants out of it (loop-invariant code
     motion), back into one kernel each. Results equal the vmap's to rounding: XLA rounds a few
     constants of the scalar code differently (1 ulp, e.g. I_yy, theta_max_mma;
-    tests/test_batch_lanes.py).
+    tests/sim/test_batch_lanes.py).
     """
     prep_flat = jax_core.jaxpr_as_fun(closed)
     outvars = closed.jaxpr.outvars
@@ -50,7 +50,7 @@ def consts_by_run(closed, c_dep, leaves, varying) -> list:
     def one_run(shared, xs):
         i, rows = xs
         it = iter(rows)
-        # always x; tests/test_batch_blocks.py guards that XLA does not see through it
+        # always x; tests/compiler/test_batch_structure.py guards that XLA does not see through it
         args = [next(it) if v else jnp.where(i >= 0, x, jnp.zeros_like(x))
                 for x, v in zip(leaves, varying)]
         outs = prep_flat(i, *args)

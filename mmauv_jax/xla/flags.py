@@ -13,7 +13,7 @@ compile of the process and change how loops are compiled, never results.
   kernel stays small enough for the instruction cache and LLVM compiles it faster.
 
 Not set, on purpose: `--xla_cpu_prefer_vector_width=512`, faster on AVX-512, makes XLA's
-vectorised atan2 return wrong values in whole vectors (tests/test_batch_lanes.py). The
+vectorised atan2 return wrong values in whole vectors (tests/sim/test_batch_lanes.py). The
 measurements behind these choices, and the options measured and rejected: benchmarks/RESULTS.md.
 """
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Fusion barriers for XLA:CPU: `make_stage` evaluates a function as one unit that XLA computes
-once and does not re-fuse into every consumer (guarded by tests/test_transcendentals.py)."""
+once and does not re-fuse into every consumer (guarded by tests/compiler/test_transcendentals.py)."""
 from __future__ import annotations
 
 from collections.abc import Callable

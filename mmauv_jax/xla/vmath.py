@@ -5,7 +5,7 @@ and those few calls per step took the largest share of the batched step's time (
 benchmarks/RESULTS.md). These versions are plain multiplies, adds, one or two divisions and
 selects, which XLA fuses and vectorises like the rest of the step (benchmarks/throughput.py
 measures the gain). Accuracy: within 2 (sin/cos) and 3 (atan2) machine epsilons of numpy over
-the tested ranges (tests/test_vmath.py); NaN in, NaN out. Derivatives are the exact formulas (custom_jvp),
+the tested ranges (tests/xla/test_vmath.py); NaN in, NaN out. Derivatives are the exact formulas (custom_jvp),
 so gradients do not differentiate the polynomial or its branch selects.
 
 Algorithms (S. L. Moshier, Cephes Math Library, sin.c / atan.c, public domain):
