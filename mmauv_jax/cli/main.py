@@ -13,13 +13,16 @@ from mmauv_jax.config.loading import ConfigError
 
 
 def _add_config_args(p: argparse.ArgumentParser, config_required: bool = False) -> None:
+    merged = "; several files are merged in order, a later file's values replacing earlier ones"
     if config_required:
-        p.add_argument("config", help="TOML config file")
+        p.add_argument("config", nargs="+", help="TOML config file(s)" + merged)
     else:
-        p.add_argument("config", nargs="?", default=None,
-                       help="TOML config file (default: the Table 4 baseline manoeuvre)")
+        p.add_argument("config", nargs="*", default=[],
+                       help="TOML config file(s) (default: the Table 4 baseline manoeuvre)" + merged)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. --set control.u_ref=2 (repeatable)")
+    p.add_argument("--check", action="store_true",
+                   help="validate the config (and the sweep or tuning plan) and exit: no compute")
 
 
 def _lazy(module: str, func: str):
@@ -57,7 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("tune", help="tune controller gains with jax.grad (or random search)")
     _add_config_args(p, config_required=True)
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--method", choices=("grad", "random"), default="grad")
+    p.add_argument("--method", choices=("grad", "random"), default="grad",
+                   help="grad: Adam on the gradient through the full horizon (default); random: "
+                        "random search over the same gain bounds at the same budget (a baseline)")
     p.set_defaults(func=_lazy("cli.tune", "cmd_tune"))
 
     p = sub.add_parser("report", help="run the study configs and write figures and report.md")
@@ -68,11 +73,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="keep each study's finished sweep in --out (summary.parquet) and redo only "
                         "its figures, tables and analysis; a study whose config changed needs its "
                         "folder removed first")
-    p.add_argument("--sweeps", default="sweeps", help="folder of study configs (default ./sweeps)")
-    p.add_argument("--analysis", default="analysis", help="folder of study analysis code")
+    p.add_argument("--sweeps", default="sweeps",
+                   help="folder of study configs (default ./sweeps: run from the repository root, "
+                        "or point it at the repository's sweeps/)")
+    p.add_argument("--analysis", default="analysis",
+                   help="folder of study analysis code (default ./analysis)")
     p.set_defaults(func=_lazy("cli.report", "cmd_report"))
 
     p = sub.add_parser("keys", help="list every config key with its default, unit and range")
+    p.add_argument("--section", default=None, metavar="NAME",
+                   help="only the keys of one table, e.g. vehicle, control, scenario")
     p.set_defaults(func=_lazy("cli.keys", "cmd_keys"))
     return ap
 
@@ -114,6 +124,9 @@ def main(argv=None) -> int:
     except ConfigError as exc:
         print(f"mmauv {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `mmauv keys | head`: the reader left, nothing to report
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print(f"mmauv {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -4,6 +4,19 @@ from __future__ import annotations
 from pathlib import Path
 
 
+def run_title(cfg, overrides=()) -> str:
+    """The figure title of one run: actuation, depth law, u_ref and the --set overrides."""
+    o = cfg.options()
+    title = (f"{o.actuation} actuation, depth law {o.depth_law}, u_ref = "
+             f"{cfg.resolved()['control.u_ref']:g} m/s")
+    if cfg.source:
+        title += f"  [{Path(cfg.source.split(' + ')[-1]).name}" + (
+            " + ...]" if " + " in cfg.source else "]")
+    if overrides:
+        title += "\n--set " + ", ".join(overrides)
+    return title
+
+
 def cmd_simulate(args) -> int:
     import time
 
@@ -12,6 +25,12 @@ def cmd_simulate(args) -> int:
     from mmauv_jax.sim.single import run_single
 
     cfg = load_config(args.config, args.overrides)
+    o = cfg.options()
+    if getattr(args, "check", False):
+        cfg.params()
+        print(f"simulate: config OK ({o.t_end:g} s, {o.n_steps} steps, {o.actuation} actuation); "
+              "nothing written (--check)")
+        return 0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -20,14 +39,21 @@ def cmd_simulate(args) -> int:
     io.write_parquet(trace, out / "trace.parquet", {"config": cfg.to_toml_dict(), **io.versions()})
     io.write_json({"metrics": metrics, "config": cfg.to_toml_dict(), "versions": io.versions(),
                    "wall_s": wall}, out / "summary.json")
-    o = cfg.options()
-    title = (f"{o.actuation} actuation, depth law {o.depth_law}, u_ref = "
-             f"{cfg.resolved()['control.u_ref']:g} m/s")
-    plotting.time_series_panels({"run": trace}, out / "simulate.png", title=title)
-    flag = (f"DIVERGED at t = {metrics['t_diverged']:.2f} s" if metrics["diverged"] else "ok")
-    print(f"simulated {o.t_end:g} s ({o.n_steps} steps, {o.integrator}) in {wall:.2f} s: {flag}")
+    title = run_title(cfg, args.overrides)
+    flags = []
+    if metrics["diverged"]:
+        flags.append(f"DIVERGED at t = {metrics['t_diverged']:.2f} s (a state left the "
+                     "scenario.max_speed / max_pitch_deg / max_rate bounds; the trace is frozen after)")
+    if metrics.get("lost_depth"):
+        flags.append(f"LOST DEPTH: max |e_z| = {metrics['max_abs_e_z']:.1f} m > "
+                     f"scenario.max_depth_error = {cfg.resolved()['scenario.max_depth_error']:g} m")
+    plotting.time_series_panels({"run": trace}, out / "simulate.png", title=title,
+                                t_diverged=metrics["t_diverged"] if metrics["diverged"] else None)
+    print(f"simulated {o.t_end:g} s ({o.n_steps} steps, {o.integrator}) in {wall:.2f} s: "
+          + ("; ".join(flags) if flags else "ok"))
     print(f"max |e_z| = {metrics['max_abs_e_z']:.3f} m, rms e_z = {metrics['rms_e_z']:.3f} m, "
           f"max |theta| = {metrics['max_abs_theta_deg']:.1f} deg, mean thrust = "
           f"{metrics['mean_thrust']:.2f} N")
-    print(f"wrote {out / 'trace.parquet'}, {out / 'summary.json'}, {out / 'simulate.png'}")
+    print(f"simulate: wrote {len(trace)} trace rows and {len(metrics)} metrics to {out}/ "
+          "(trace.parquet, summary.json, simulate.png)")
     return 0

@@ -25,6 +25,10 @@ def cmd_sweep(args) -> int:
 
     cfg = load_config(args.config, args.overrides)
     plan = build_plan(cfg, yes=args.yes)  # every axis checked before anything starts
+    if getattr(args, "check", False):
+        print(f"sweep: config OK: {plan.n_runs} runs in {len(plan.variants)} variant(s) "
+              f"({', '.join(v.label for v in plan.variants)}); nothing written (--check)")
+        return 0
     request_cpu_devices()  # one device per core (xla/host_devices.py) before jax starts
     print(f"sweep: {plan.n_runs} runs in {len(plan.variants)} variant(s) "
           f"({', '.join(v.label for v in plan.variants)}), mode {plan.mode}", file=sys.stderr)
@@ -46,12 +50,24 @@ def cmd_sweep(args) -> int:
               f"{out / 'chunks'}; process 0 assembles the final files when it sees every chunk, "
               f"otherwise gather the chunk files and run `mmauv merge {out}`")
         return 0
-    print(f"diverged: {rep.diverged} of {rep.n_runs} runs")
+    print(f"diverged: {rep.diverged} of {rep.n_runs} runs" + _lost_depth_text(out))
     written = ["summary.parquet"] + (["traces.parquet"] if plan.output.traces else []) + ["config.toml"]
     if not args.no_figure and plan.output.figure:
         written += [p.name for p in _figures(out)]
-    print(f"wrote {', '.join(str(out / w) for w in written)}")
+    print(f"sweep: wrote {rep.n_runs} runs to {out}/ ({', '.join(written)})")
     return 0
+
+
+def _lost_depth_text(out: Path) -> str:
+    """', lost their depth (|e_z| > scenario.max_depth_error) without diverging: N' or ''."""
+    import pyarrow.parquet as pq
+
+    try:
+        t = pq.read_table(out / "summary.parquet", columns=["diverged", "lost_depth"])
+    except (KeyError, ValueError, OSError):  # a summary written before the flag existed
+        return ""
+    lost = t.column("lost_depth").to_numpy() & ~t.column("diverged").to_numpy()
+    return f"; alive but lost their depth (|e_z| > scenario.max_depth_error): {int(lost.sum())}"
 
 
 def _figures(out: Path):

@@ -4,8 +4,9 @@ Writes
 * DIR/history.parquet: one row per iteration (grad) or candidate (random): iteration, method,
   objective and its terms (training-batch means), every gain, cumulative simulated runs, wall
   time (and grad_norm / dropped_runs (non-finite gradient or diverged), or best_objective);
-* DIR/tuned.toml: the config with the tuned gains, accepted by `mmauv simulate` and `mmauv
-  sweep` (derived defaults such as control.lookahead = 1/K_pz stay derived; no [tune] table);
+* DIR/tuned.toml: only the tuned gains (e.g. [control] K_pz, kappa), so it drops into any config:
+  `mmauv sweep study.toml DIR/tuned.toml` (files merge in order; derived defaults such as
+  control.lookahead = 1/K_pz stay derived);
 * DIR/summary.json: baseline vs tuned objective and terms on the training and held-out batches
   (exact model), the normalisation scales, runs and wall times;
 * DIR/tune.png: objective over iterations; baseline vs tuned depth and pitch on the first
@@ -33,15 +34,12 @@ def _set_devices(n: int) -> int:
 
 
 def _tuned_toml_dict(cfg, spec, values) -> dict:
-    from mmauv_jax.config import schema
-    from mmauv_jax.tune.optimise import tuned_config
-
-    tcfg = tuned_config(cfg, spec, values)
-    out = tcfg.to_toml_dict()
-    out.pop("tune", None)
-    for f in schema.FIELDS:  # keep derived defaults derived (e.g. lookahead = 1/K_pz)
-        if f.derived and f.key not in tcfg.explicit:
-            out.get(f.section, {}).pop(f.name, None)
+    """Only what tuning changed (the tuned gains, by table), so the file drops into any study:
+    `mmauv sweep study.toml tuned.toml`. Derived defaults (lookahead = 1/K_pz) stay derived."""
+    out: dict = {}
+    for g, v in zip(spec.gains, values):
+        section, name = g.key.split(".", 1)
+        out.setdefault(section, {})[name] = float(v)
     return out
 
 
@@ -115,6 +113,10 @@ def cmd_tune(args) -> int:
 
     cfg = load_config(args.config, args.overrides)
     spec = parse_tune(cfg, method=getattr(args, "method", None))
+    if getattr(args, "check", False):
+        print(f"tune: config OK: {', '.join(spec.keys)} ({spec.method}, {spec.iterations} iterations); "
+              "nothing written (--check)")
+        return 0
     devices = _set_devices(spec.devices)
     if devices != spec.devices:
         import dataclasses
@@ -138,10 +140,9 @@ def cmd_tune(args) -> int:
     meta = {"config": cfg.to_toml_dict(), "summary": {k: v for k, v in summary.items()
                                                       if k != "config"}, **io.versions()}
     io.write_parquet(result.history, out / "history.parquet", meta)
-    header = (f"# written by `mmauv tune --method {spec.method}` from "
-              f"{args.config}; tuned: "
-              + ", ".join(f"{g.key} = {float(v):.6g}" for g, v in zip(spec.gains, result.tuned))
-              + "\n")
+    header = (f"# written by `mmauv tune --method {spec.method}` from {' '.join(args.config)}.\n"
+              "# Only the tuned gains: use it after any config, e.g.\n"
+              f"#   mmauv sweep sweeps/baseline_speed.toml {out / 'tuned.toml'} --out runs/tuned\n")
     io.atomic_write_bytes(out / "tuned.toml",
                           (header + io.dumps_toml(_tuned_toml_dict(cfg, spec, result.tuned))).encode())
     io.write_json(summary, out / "summary.json")
@@ -161,6 +162,6 @@ def cmd_tune(args) -> int:
         terms = ", ".join(f"{k} {b[k]:.4g} -> {t[k]:.4g}" for k in active)
         print(f"  {name:8s} objective (exact model) {b['objective']:.4f} -> {t['objective']:.4f} "
               f"({pct:+.1f} %); {terms}; diverged {b['diverged']} -> {t['diverged']}")
-    print(f"wrote {out / 'history.parquet'}, {out / 'tuned.toml'}, {out / 'summary.json'}, "
-          f"{out / 'tune.png'}")
+    print(f"tune: wrote {len(result.history)} history rows and {len(spec.gains)} tuned gain(s) to {out}/ "
+          "(history.parquet, tuned.toml, summary.json, tune.png)")
     return 0

@@ -27,6 +27,9 @@ from mmauv_jax.config.options import Options, check_choice, check_step_counts, o
 from mmauv_jax.config.params import Params, default_values, params_from_values, resolve_derived
 
 EXTRA_TABLES = ("sweep", "tune", "study", "output")
+# the key each derived default is computed from (params.resolve_derived), for messages
+DERIVED_FROM = {"vehicle.r_max": "vehicle.length", "vehicle.r_bdp": "vehicle.length",
+                "control.lookahead": "control.K_pz"}
 
 
 def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -76,18 +79,45 @@ def check_value(key: str, value: Any) -> Any:
         if isinstance(value, (list, tuple, np.ndarray)) and f.kind == "bool" and all(
                 isinstance(v, (bool, np.bool_)) for v in np.ravel(value)):
             return np.asarray(value, dtype=bool)
-        raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed true or false")
+        raise ConfigError(f"{key} = {_show(value)} has the wrong type: expected true or false")
     if f.kind == "choice":
         return check_choice(key, value).value  # a plain string in the config values
     if f.kind == "vec3":
-        arr = _as_float_array(key, value, f.range_text())
+        arr = _as_float_array(key, value, _expected(f))
         if arr.shape[-1:] != (3,):
             raise ConfigError(f"{key} = {_show(value)} must be {f.range_text()}")
         _check_range(f, arr, value)
         return tuple(float(v) for v in arr) if arr.ndim == 1 else arr
-    arr = _as_float_array(key, value, f.range_text())
+    arr = _as_float_array(key, value, _expected(f))
+    if f.kind == "static_float" and arr.ndim:
+        raise ConfigError(f"{key} = {_show(value)} has the wrong type: expected one number in "
+                          f"{f.range_text()} {f.unit} (a list of values is a sweep axis: [sweep.axes])")
     _check_range(f, arr, value)
     return float(arr) if arr.ndim == 0 else arr
+
+
+def _expected(f: schema.Field) -> str:
+    unit = f" {f.unit}" if f.unit != "-" else ""
+    if f.kind == "vec3":
+        return f"{f.range_text()}{unit}"
+    return f"a number in {f.range_text()}{unit}"
+
+
+def check_scalar_value(key: str, value: Any) -> Any:
+    """`check_value` for one run's config value: a number (or 3 for a vector), never a batch."""
+    out = check_value(key, value)
+    f = schema.FIELD_BY_KEY.get(key)
+    shape = np.shape(out) if isinstance(out, np.ndarray) else ()
+    if f is not None and f.kind == "vec3":
+        ok = out is None or isinstance(out, tuple)
+    else:
+        ok = shape == ()
+    if not ok:
+        what = _expected(f) if f is not None and f.kind not in ("bool", "static_bool") else (
+            "true or false" if f is not None else "a number")
+        raise ConfigError(f"{key} = {_show(value)} has the wrong type: expected {what}, one value "
+                          f"(to run several values, make {key} an axis in [sweep.axes])")
+    return out
 
 
 def _show(v) -> str:
@@ -98,13 +128,13 @@ def _show(v) -> str:
 
 def _as_float_array(key, value, allowed) -> np.ndarray:
     if isinstance(value, (bool, np.bool_, str)):
-        raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed {allowed}")
+        raise ConfigError(f"{key} = {_show(value)} has the wrong type: expected {allowed}")
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed {allowed}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise ConfigError(f"{key} = {_show(value)} has the wrong type: expected {allowed}") from None
     if arr.dtype == object:
-        raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed {allowed}")
+        raise ConfigError(f"{key} = {_show(value)} has the wrong type: expected {allowed}")
     return arr
 
 
@@ -119,6 +149,14 @@ def _check_range(f: schema.Field, arr: np.ndarray, value) -> None:
 
 def check_consistency(values: Mapping[str, Any]) -> None:
     """Cross-field checks on resolved values (scalars or arrays over a batch)."""
+    for f in schema.FIELDS:  # a derived default must be in range too (lookahead = 1/K_pz)
+        if f.derived and values.get(f.key) is not None:
+            try:
+                check_value(f.key, values[f.key])
+            except ConfigError as exc:
+                src = DERIVED_FROM.get(f.key, "")
+                raise ConfigError(f"{exc}: it is derived ({f.doc}) from {src} = "
+                                  f"{_show(values.get(src))}; set {f.key}, or {src} in its range") from None
     length = np.asarray(values["vehicle.length"], float)
     r_max = np.asarray(values["vehicle.r_max"], float)
     if np.any(r_max > 0.5 * length + 1e-12):
@@ -166,6 +204,7 @@ class Config:
     tables: Mapping[str, Any]
     source: str | None = None
     explicit: frozenset = frozenset()  # keys set by the file or --set
+    set_keys: frozenset = frozenset()  # keys set by --set (a swept one is an error in build_plan)
 
     def resolved(self) -> dict[str, Any]:
         return resolve_derived(self.values)
@@ -198,40 +237,96 @@ class Config:
         return out
 
 
-def load_config(path: str | Path | None = None, overrides: Iterable[str] = (),
+def load_config(path: str | Path | Iterable[str | Path] | None = None, overrides: Iterable[str] = (),
                 allowed_tables: Iterable[str] = EXTRA_TABLES) -> Config:
-    """Read a TOML file (or start from the Table 4 defaults), apply `--set` overrides, validate."""
+    """Read TOML file(s) (or start from the Table 4 defaults), apply `--set` overrides, validate.
+
+    Several files are merged in order, table by table and key by key: a later file's value
+    replaces an earlier one's (`mmauv sweep study.toml tuned.toml`). An error in a file names it
+    and, where it can be found, the line.
+    """
+    paths = [] if path is None else [path] if isinstance(path, (str, Path)) else list(path)
     raw: dict[str, Any] = {}
-    if path is not None:
-        p = Path(path)
+    origin: dict[str, str] = {}  # dotted key -> "file:line" of the value that won
+    for item in paths:
+        p = Path(item)
         if not p.is_file():
             raise ConfigError(f"config file {str(p)!r} not found")
+        text = p.read_text()
         try:
-            raw = tomllib.loads(p.read_text())
+            body = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{p}: not valid TOML: {exc}") from None
-    return config_from_dict(raw, overrides, allowed_tables, source=None if path is None else str(path))
+        for section, table in body.items():
+            if isinstance(table, dict) and section in schema.SECTIONS:
+                for key in _flatten(table, section + "."):
+                    origin[key] = f"{p}:{_line_of(text, key)}" if _line_of(text, key) else str(p)
+            elif section not in schema.SECTIONS:
+                origin.setdefault(f"[{section}]", str(p))
+        raw = _merge(raw, body)
+    source = None if not paths else " + ".join(str(p) for p in paths)
+    return config_from_dict(raw, overrides, allowed_tables, source=source, origin=origin)
+
+
+def _merge(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
+    """`b` over `a`: tables merged key by key, anything else (values, arrays of tables) replaced."""
+    out = dict(a)
+    for k, v in b.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and not _is_axis_spec(v):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _line_of(text: str, key: str) -> int | None:
+    """Line number (1-based) of `name = ...` under `[section]` in TOML text, or None."""
+    import re
+
+    section, name = key.split(".", 1)
+    current = None
+    leaf = name.rsplit(".", 1)[-1]
+    for n, line in enumerate(text.splitlines(), 1):
+        head = re.match(r"\s*\[([^\[\]]+)\]\s*(#.*)?$", line)
+        if head:
+            current = head.group(1).strip()
+            continue
+        if current is not None and current.split(".", 1)[0] == section and re.match(
+                rf"\s*\"?{re.escape(leaf)}\"?\s*=", line):
+            return n
+    return None
 
 
 def config_from_dict(raw: Mapping[str, Any], overrides: Iterable[str] = (),
-                     allowed_tables: Iterable[str] = EXTRA_TABLES, source: str | None = None) -> Config:
+                     allowed_tables: Iterable[str] = EXTRA_TABLES, source: str | None = None,
+                     origin: Mapping[str, str] | None = None) -> Config:
     allowed_tables = tuple(allowed_tables)
+    origin = origin or {}
     values = default_values()
     tables: dict[str, Any] = {}
     explicit: set[str] = set()
+    set_keys: set[str] = set()
+
+    def where(key: str) -> str:
+        at = origin.get(key) or source
+        return f"{at}: " if at else ""
+
     for section, body in raw.items():
         if section in allowed_tables:
             if not isinstance(body, dict):
-                raise ConfigError(f"[{section}] must be a table")
+                raise ConfigError(f"{where(section)}[{section}] must be a table")
             tables[section] = dict(body)
             continue
         if section not in schema.SECTIONS:
             known = ", ".join(f"[{s}]" for s in schema.SECTIONS + allowed_tables)
-            raise ConfigError(f"unknown table [{section}]: allowed {known}")
+            raise ConfigError(f"{where('[' + section + ']')}unknown table [{section}]: allowed {known}")
         if not isinstance(body, dict):
-            raise ConfigError(f"[{section}] must be a table, got {body!r}")
+            raise ConfigError(f"{where(section)}[{section}] must be a table, got {body!r}")
         for key, v in _flatten(body, section + ".").items():
-            values[key] = check_value(key, v)
+            try:
+                values[key] = check_scalar_value(key, v)
+            except ConfigError as exc:
+                raise ConfigError(f"{where(key)}{exc}") from None
             explicit.add(key)
     for text in overrides:
         key, v = parse_override(text)
@@ -239,13 +334,17 @@ def config_from_dict(raw: Mapping[str, Any], overrides: Iterable[str] = (),
         if top in allowed_tables:
             _set_nested(tables, key, v)
             continue
-        values[key] = check_value(key, v)
+        values[key] = check_scalar_value(key, v)  # the message names the key: no prefix needed
         explicit.add(key)
+        set_keys.add(key)
     for alias, field in schema.ALIAS_FIELD.items():
         if alias in values and field in explicit:
             raise ConfigError(f"{alias} and {field} are both set: give one of them")
-    check_consistency(resolve_derived(values))
-    return Config(values, tables, source, frozenset(explicit))
+    try:
+        check_consistency(resolve_derived(values))
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}" if source else str(exc)) from None
+    return Config(values, tables, source, frozenset(explicit), frozenset(set_keys))
 
 
 def _set_nested(tables: dict, key: str, value: Any) -> None:
@@ -258,15 +357,31 @@ def _set_nested(tables: dict, key: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
-def describe_fields() -> str:
-    """A table of every key, default, unit and range (for `mmauv keys`)."""
-    lines = []
+def describe_fields(section: str | None = None) -> str:
+    """A table of every key (or one section's): key, default, unit, range, meaning (`mmauv keys`)."""
+    if section is not None and section not in schema.SECTIONS:
+        import difflib
+
+        close = difflib.get_close_matches(section, schema.SECTIONS, n=1)
+        raise ConfigError(f"--section {section!r} is not a config table: allowed "
+                          + ", ".join(schema.SECTIONS) + (f" (did you mean {close[0]!r}?)" if close else ""))
+    rows = []
     for f in schema.FIELDS:
         default = "derived" if f.default is None else (
             f"{f.default:g}" if isinstance(f.default, float) and math.isfinite(f.default)
+            else "true" if f.default is True else "false" if f.default is False
+            else "[" + ", ".join(f"{v:g}" for v in f.default) + "]" if isinstance(f.default, tuple)
             else repr(f.default))
-        lines.append(f"{f.key:32s} {default:>14s}  {f.unit:8s} {f.range_text():28s} {f.doc}")
+        rows.append((f.key, default, f.unit, f.range_text(), f.doc))
     for k, doc in schema.ALIASES.items():
-        lines.append(f"{k:32s} {'-':>14s}  {schema.ALIAS_UNITS.get(k, '-'):8s} "
-                     f"{schema.alias_range_text(k):28s} {doc}")
-    return "\n".join(lines)
+        rows.append((k, "-", schema.ALIAS_UNITS.get(k, "-"), schema.alias_range_text(k), doc))
+    if section is not None:
+        rows = [r for r in rows if r[0].split(".", 1)[0] == section]
+    head = ("key", "default", "unit", "allowed", "meaning")
+    widths = [max(len(r[i]) for r in rows + [head]) for i in range(4)]
+    lines = []
+    for r in [head] + rows:
+        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:4], widths)) + "  " + r[4])
+        if r is head:
+            lines.append("  ".join("-" * w for w in widths) + "  " + "-" * 7)
+    return "\n".join(line.rstrip() for line in lines)

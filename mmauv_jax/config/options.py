@@ -142,7 +142,19 @@ def check_choice(key: str, value: Any) -> enum.StrEnum:
     choice = CHOICES[key]
     if isinstance(value, str) and value in allowed_values(choice):
         return choice(value)
-    raise ConfigError(f"{key} = {_show(value)} is not allowed: {allowed_text(choice)}")
+    raise ConfigError(f"{key} = {_show(value)} is not allowed: {allowed_text(choice)}"
+                      + _nearest(value, allowed_values(choice)))
+
+
+def _nearest(value: Any, allowed) -> str:
+    """' (did you mean 'mma'?)' for a near miss (case, typo), else ''."""
+    import difflib
+
+    if not isinstance(value, str):
+        return ""
+    by_lower = {a.lower(): a for a in allowed}
+    close = difflib.get_close_matches(value.lower(), list(by_lower), n=1, cutoff=0.6)
+    return f" (did you mean {by_lower[close[0]]!r}?)" if close else ""
 
 
 def unknown(key: str, value: Any) -> ValueError:
@@ -170,7 +182,7 @@ def _show(value: Any) -> str:
 def _check_bool(key: str, value: Any) -> bool:
     if isinstance(value, (bool, np.bool_)):
         return bool(value)
-    raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed true or false")
+    raise ConfigError(f"{key} = {_show(value)} has the wrong type: expected true or false")
 
 
 def _check_field(key: str, value: Any):
@@ -185,7 +197,8 @@ def _check_field(key: str, value: Any):
     if f.kind != "static_float":
         raise ValueError(f"{key}: kind {f.kind!r} is not an option")
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed {f.range_text()}")
+        raise ConfigError(f"{key} = {_show(value)} has the wrong type: expected a number in "
+                          f"{f.range_text()} {f.unit}")
     v = float(value)
     if math.isnan(v):
         raise ConfigError(f"{key} = {_show(value)} is not a number: allowed {f.range_text()}")

@@ -89,7 +89,7 @@ def resolve_derived(values: Mapping[str, Any]) -> dict[str, Any]:
         out["vehicle.r_bdp"] = np.stack([-0.5 * length, zeros, zeros], axis=-1)
     if out.get("control.lookahead") is None:
         kp = np.asarray(out["control.K_pz"], float)
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", over="ignore"):  # a tiny K_pz: range-checked after
             out["control.lookahead"] = np.where(kp > 0, 1.0 / np.where(kp > 0, kp, 1.0), 1.0)
     return out
 

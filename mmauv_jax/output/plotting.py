@@ -26,8 +26,13 @@ SIMULATE_PANELS = (
 
 
 def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, title: str = "",
-                       panels: Sequence = SIMULATE_PANELS, invert_depth: bool = True) -> Path:
-    """One panel per quantity, one line style per channel, one colour per labelled trace."""
+                       panels: Sequence = SIMULATE_PANELS, invert_depth: bool = True,
+                       t_diverged: float | None = None) -> Path:
+    """One panel per quantity, one line style per channel, one colour per labelled trace.
+
+    `t_diverged` (s): the run diverged then; the time after it is shaded on every panel (the
+    trace is frozen there, not a real state) and the title says so.
+    """
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, 2.3 * len(panels) + 0.6), sharex=True)
     axes = np.atleast_1d(axes)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -40,6 +45,12 @@ def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, tit
                 lab = label if len(traces) == 1 else f"{name}: {label}"
                 ax.plot(df["t"], df[col], style, color=colours[i % len(colours)], lw=1.2,
                         label=lab)
+        if t_diverged is not None and np.isfinite(t_diverged):
+            ax.axvspan(t_diverged, max(float(df["t"].max()) for df in traces.values()),
+                       color="red", alpha=0.12, lw=0,
+                       label=(f"diverged (t >= {t_diverged:.2f} s): frozen, not a state"
+                              if ax is axes[0] else None))
+            ax.axvline(t_diverged, color="red", lw=1)
         ax.set_title(ptitle, fontsize=10)
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
@@ -47,8 +58,10 @@ def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, tit
         if ptitle == "Depth" and invert_depth:
             ax.invert_yaxis()
     axes[-1].set_xlabel("time t [s]")
+    if t_diverged is not None and np.isfinite(t_diverged):
+        title = (title + "\n" if title else "") + f"DIVERGED at t = {t_diverged:.2f} s (shaded after)"
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

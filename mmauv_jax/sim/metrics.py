@@ -2,7 +2,8 @@
 
 A step counts while the run is alive and before t_end (`rollout.step`); e_z = z_d - z with z_d
 the reference-model output. `METRICS` names the outputs of `finalise` (the columns of
-summary.parquet), each () per run.
+summary.parquet), each () per run. `lost_depth`: max |e_z| over the counted steps beyond
+`scenario.max_depth_error` (a run that is alive but far off its depth, beside `diverged`).
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ METRICS = (
     "settling_dive_s", "settling_rise_s", "max_abs_theta_deg", "final_theta_deg",
     "mean_abs_e_theta_deg", "max_abs_e_theta_deg", "final_zdot", "max_abs_r_px",
     "mean_dp_drag", "mean_thrust", "mma_work", "dp_saturated_s", "mma_saturated_s",
-    "diverged", "t_diverged",
+    "diverged", "t_diverged", "lost_depth",
 )
 
 
@@ -120,4 +121,6 @@ def finalise(a: Acc, diverged, t_diverged, last: Sample, params: Params, opts: O
         "mma_saturated_s": a.n_sat_mma * dt,
         "diverged": diverged,
         "t_diverged": t_diverged,
+        # from the max over the counted steps, exact; no per-step work (the step is unchanged)
+        "lost_depth": a.max_abs_ez > sp.max_depth_error,
     }

@@ -145,6 +145,20 @@ def _need(spec, key, result=None):
     return v
 
 
+def robust_upper(values, q: float = 90.0, factor: float = 2.0) -> tuple[float, bool]:
+    """(upper limit, clipped): the max of the finite values, or - when a few outliers reach more
+    than `factor` x their q-th percentile (the u = 0 run of a speed sweep) - factor x that
+    percentile, so the outliers do not flatten every other run."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return 1.0, False
+    top, p = float(np.max(v)), float(np.percentile(v, q))
+    if p > 0 and top > factor * p:
+        return factor * p, True
+    return (top if top > 0 else 1.0), False
+
+
 def _save(fig, path: Path, title: str | None) -> None:
     if title:
         fig.suptitle(title)
@@ -162,9 +176,9 @@ def _time_heatmap(result, spec, path: Path) -> None:
     summary = _select(result, result.summary, [axis], spec.get("where"))
     variants = [v for v in _variants(result) if (summary["variant"] == v["index"]).any()]
     n = len(variants)
-    width = 12 if metrics else 9
-    fig = plt.figure(figsize=(width, 1.0 + 2.6 * n), layout="constrained")
-    gs = fig.add_gridspec(n, 2 if metrics else 1, width_ratios=[2.2, 1] if metrics else [1])
+    width = 15 if metrics else 9
+    fig = plt.figure(figsize=(width, max(1.0 + 2.6 * n, 1.4 + 2.2 * len(metrics))), layout="constrained")
+    gs = fig.add_gridspec(n, 2 if metrics else 1, width_ratios=[2.0, 1.1] if metrics else [1])
     tr = result.traces
     data = []
     for v in variants:
@@ -176,10 +190,11 @@ def _time_heatmap(result, spec, path: Path) -> None:
         td = rows["t_diverged"].to_numpy(float)
         c = np.where(t[None, :] >= np.where(np.isnan(td), np.inf, td)[:, None], np.nan, c)
         data.append((v, rows, t, np.abs(c) if absolute else c))
-    finite = [d[3][np.isfinite(d[3])] for d in data]
     vmax = spec.get("vmax")
-    if vmax is None:
-        vmax = max((float(np.max(x)) for x in finite if x.size), default=1.0)
+    clipped = False
+    if vmax is None:  # robust default: 99th percentile of all samples when outliers dominate
+        allv = np.concatenate([np.abs(d[3]).ravel() for d in data]) if data else np.zeros(1)
+        vmax, clipped = robust_upper(allv, q=99.0)
     vmin = 0.0 if absolute else spec.get("vmin", -vmax)
     cmap = plt.get_cmap(spec.get("cmap", "viridis"))
     cmap = cmap.with_extremes(bad="0.8", over=cmap(1.0))
@@ -197,16 +212,19 @@ def _time_heatmap(result, spec, path: Path) -> None:
         ax.set_title(title, fontsize=10)
         if i == n - 1:
             ax.set_xlabel("time t [s]")
-    cb = fig.colorbar(mesh, ax=heat_axes, extend="max" if spec.get("vmax") is not None else "neither")
+    given = spec.get("vmax") is not None
+    cb = fig.colorbar(mesh, ax=heat_axes, extend="max" if given or clipped else "neither")
     cb.set_label(channel_label(channel, absolute)
-                 + (f", clipped at {vmax:g}" if spec.get("vmax") is not None else ""))
-    if metrics:
-        axm = fig.add_subplot(gs[:, 1])
-        _metric_lines(axm, summary, axis, metrics, variants)
+                 + (f", clipped at {vmax:g}" if given else "")
+                 + (f", clipped at {vmax:.3g} (2 x the 99th percentile)" if clipped else ""))
+    if metrics:  # one quantity per axis: a panel per metric, stacked beside the heatmaps
+        sub = gs[:, 1].subgridspec(len(metrics), 1)
+        for k, m in enumerate(metrics):
+            _metric_lines(fig.add_subplot(sub[k, 0]), summary, axis, [m], variants, legend=k == 0)
     _save(fig, path, spec.get("title", f"{channel_label(channel, absolute)} over time and {axis}"))
 
 
-def _metric_lines(ax, summary, x, metrics, variants) -> None:
+def _metric_lines(ax, summary, x, metrics, variants, legend: bool = True) -> None:
     styles = ["-", "--", ":", "-."]
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     marked = False
@@ -226,9 +244,28 @@ def _metric_lines(ax, summary, x, metrics, variants) -> None:
     units = {METRIC_UNITS.get(m) for m in metrics}
     ax.set_ylabel(metric_label(metrics[0]) if len(metrics) == 1 else
                   ("metric" + (f" [{units.pop()}]" if len(units) == 1 and None not in units else "")))
+    _robust_ylim(ax, summary, metrics)
     ax.set_xlabel(axis_label(x))
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    if legend:
+        ax.legend(fontsize=7, loc="best")
+
+
+def _robust_ylim(ax, summary, metrics) -> None:
+    """Clip the y axis when a few runs dwarf the rest (say so in the panel); signed metrics
+    are clipped on both sides."""
+    y = np.concatenate([summary[m].to_numpy(float) for m in metrics])
+    y = y[np.isfinite(y)]
+    if not y.size:
+        return
+    hi, clip_hi = robust_upper(np.abs(y))
+    if not clip_hi:
+        return
+    lo = -hi if np.any(y < 0) else min(0.0, float(np.min(y)))
+    n_out = int(np.sum((y > hi) | (y < lo)))
+    ax.set_ylim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+    ax.set_title(f"y clipped at {hi:.3g} (2 x 90th percentile): {n_out} point(s) beyond",
+                 fontsize=8, color="0.3")
 
 
 def _heatmap(result, spec, path: Path) -> None:
@@ -242,8 +279,14 @@ def _heatmap(result, spec, path: Path) -> None:
     fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol + 1.2, 4.2 * nrow), squeeze=False,
                              layout="constrained")
     vals = summary[metric].to_numpy(float)
-    vmax = spec.get("vmax", float(np.nanmax(vals)) if np.isfinite(vals).any() else 1.0)
+    ok = ~summary["diverged"].to_numpy(bool)  # the worst (diverged) run does not set the scale
+    clipped = False
+    if "vmax" in spec:
+        vmax = spec["vmax"]
+    else:
+        vmax, clipped = robust_upper(np.abs(vals[ok]) if ok.any() else np.abs(vals), q=95.0)
     vmin = spec.get("vmin", float(np.nanmin(vals)) if np.isfinite(vals).any() else 0.0)
+    vmin = min(vmin, vmax)
     mesh = None
     for ax, v in zip(axes.flat, variants):
         rows = summary[summary["variant"] == v["index"]]
@@ -261,8 +304,10 @@ def _heatmap(result, spec, path: Path) -> None:
             ax.set_title(v["label"], fontsize=10)
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
-    cb = fig.colorbar(mesh, ax=axes[:, -1].tolist() if nrow > 1 else axes.ravel().tolist())
-    cb.set_label(metric_label(metric))
+    cb = fig.colorbar(mesh, ax=axes[:, -1].tolist() if nrow > 1 else axes.ravel().tolist(),
+                      extend="max" if clipped or "vmax" in spec else "neither")
+    cb.set_label(metric_label(metric) + (f", clipped at {vmax:.3g} (2 x the 95th percentile of "
+                                         "the runs that did not diverge)" if clipped else ""))
     _save(fig, path, spec.get("title", f"{metric} over {x} and {y}"))
 
 
@@ -271,8 +316,10 @@ def _lines(result, spec, path: Path) -> None:
     metrics = spec.get("metrics", ["rms_e_z", "max_abs_e_z"])
     summary = _select(result, result.summary, [x], spec.get("where"))
     variants = [v for v in _variants(result) if (summary["variant"] == v["index"]).any()]
-    fig, ax = plt.subplots(figsize=(8, 4.8), layout="constrained")
-    _metric_lines(ax, summary, x, metrics, variants)
+    fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 1.0 + 2.8 * len(metrics)), sharex=True,
+                             layout="constrained", squeeze=False)
+    for ax, m in zip(axes[:, 0], metrics):  # one quantity per axis
+        _metric_lines(ax, summary, x, [m], variants)
     _save(fig, path, spec.get("title", f"{', '.join(metrics)} over {x}"))
 
 

@@ -665,6 +665,12 @@ def _check_axis_set(cfg: Config, axes: Sequence[Axis]) -> None:
                 raise _axis_error(a.key, "given twice")
             seen_comp.add((a.base, a.component))
     keys = {a.base for a in axes}
+    for a in axes:  # a --set of a swept key would be silently replaced by the axis values
+        if a.base in getattr(cfg, "set_keys", ()):
+            raise ConfigError(
+                f"--set {a.base}=...: {a.base} is a sweep axis of this config ([sweep.axes] "
+                f"{a.key!r}), so the value would be ignored; to run other values of the axis, "
+                f"replace it: --set 'sweep.axes.{a.key}=[1.0, 2.0]'")
     for alias, field in schema.ALIAS_FIELD.items():
         if alias in keys and (field in keys or field in cfg.explicit):
             raise ConfigError(f"sweep axis {alias!r}: {field} is also set or swept: give one of them")

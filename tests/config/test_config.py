@@ -62,15 +62,15 @@ def test_override_parsing():
 # (overrides, the message: the key, and the allowed range or values where there is one)
 BAD_VALUES = [
     (["vehicle.foo=1"], "unknown key 'vehicle.foo' (did you mean"),
-    (["vehicle.m_v=-80"], "vehicle.m_v = -80 is out of range: allowed (0, 100000] kg"),
-    (["vehicle.m_p=0"], "vehicle.m_p = 0 is out of range: allowed (0, 10000] kg"),
-    (["vehicle.m_v=heavy"], "vehicle.m_v = 'heavy' has the wrong type: allowed (0, 100000]"),
-    (["vehicle.neutral_buoyancy=1"], "vehicle.neutral_buoyancy = 1 has the wrong type: allowed true or false"),
+    (["vehicle.m_v=-80"], "vehicle.m_v = -80 is out of range: allowed [0.001, 100000] kg"),
+    (["vehicle.m_p=0"], "vehicle.m_p = 0 is out of range: allowed [1e-06, 10000] kg"),
+    (["vehicle.m_v=heavy"], "vehicle.m_v = 'heavy' has the wrong type: expected a number in [0.001, 100000] kg"),
+    (["vehicle.neutral_buoyancy=1"], "vehicle.neutral_buoyancy = 1 has the wrong type: expected true or false"),
     (["vehicle.r_max=1.5"],
      "vehicle.r_max = 1.5 m is longer than the hull allows: allowed [0, l/2] = [0, 1.01] m"),
     (["vehicle.r_max=-0.1"], "vehicle.r_max = -0.1 is out of range: allowed [0, inf] m"),
-    (["scenario.dt=0"], "scenario.dt = 0 is out of range: allowed (0, 0.05] s"),
-    (["scenario.dt=-0.01"], "scenario.dt = -0.01 is out of range: allowed (0, 0.05] s"),
+    (["scenario.dt=0"], "scenario.dt = 0 is out of range: allowed [1e-05, 0.05] s"),
+    (["scenario.dt=-0.01"], "scenario.dt = -0.01 is out of range: allowed [1e-05, 0.05] s"),
     (["scenario.t_end=600.005"],
      "scenario.t_end = 600.005 s is not a positive multiple of scenario.dt = 0.01 s"),
     (["scenario.output_every_s=0.333"],
@@ -132,5 +132,7 @@ def test_bad_files_are_refused_by_the_api_and_by_the_cli_with_exit_2(text, needl
         load_config(p)
     assert needle in str(err.value)
     assert main(["simulate", str(p), "--out", str(tmp_path / "o")]) == 2
-    assert f"mmauv simulate: error: {needle}" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith(f"mmauv simulate: error: {p}") or err.startswith(f"mmauv simulate: error: {needle}")
+    assert needle in err
     assert not (tmp_path / "o").exists()

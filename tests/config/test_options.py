@@ -57,7 +57,7 @@ def test_every_choice_refuses_an_unknown_value_naming_key_and_allowed(name, key)
     allowed = ", ".join(repr(c) for c in schema.FIELD_BY_KEY[key].choices)
     with pytest.raises(ConfigError) as err:
         default_options(**{name: "nope"})
-    assert str(err.value) == f"{key} = 'nope' is not allowed: one of {allowed}"
+    assert str(err.value).startswith(f"{key} = 'nope' is not allowed: one of {allowed}")
     with pytest.raises(ConfigError, match=f"{key} = 3 is not allowed"):
         default_options(**{name: 3})
 
@@ -67,17 +67,18 @@ def test_wrong_case_actuation_is_an_error_not_a_run_without_actuator():
     for bad in ("MMA", "dive"):
         with pytest.raises(ConfigError) as err:
             default_options(actuation=bad)
+        hint = " (did you mean 'mma'?)" if bad == "MMA" else ""  # the nearest choice, if one is near
         assert str(err.value) == (f"control.actuation = {bad!r} is not allowed: one of 'dp', 'mma', "
-                                  "'combined', 'manual'")
+                                  "'combined', 'manual'" + hint)
 
 
 # (Options field, bad value, the same value as a --set override, message)
 BAD_SCALARS = [
-    ("dt", "abc", "scenario.dt=abc", "scenario.dt = 'abc' has the wrong type: allowed (0, 0.05]"),
-    ("dt", 0, "scenario.dt=0", "scenario.dt = 0 is out of range: allowed (0, 0.05] s"),
-    ("dt", 0.1, "scenario.dt=0.1", "scenario.dt = 0.1 is out of range: allowed (0, 0.05] s"),
-    ("dt", True, "scenario.dt=true", "scenario.dt = True has the wrong type: allowed (0, 0.05]"),
-    ("t_end", -1.0, "scenario.t_end=-1.0", "scenario.t_end = -1.0 is out of range: allowed (0, 1e+07] s"),
+    ("dt", "abc", "scenario.dt=abc", "scenario.dt = 'abc' has the wrong type: expected a number in [1e-05, 0.05] s"),
+    ("dt", 0, "scenario.dt=0", "scenario.dt = 0 is out of range: allowed [1e-05, 0.05] s"),
+    ("dt", 0.1, "scenario.dt=0.1", "scenario.dt = 0.1 is out of range: allowed [1e-05, 0.05] s"),
+    ("dt", True, "scenario.dt=true", "scenario.dt = True has the wrong type: expected a number in [1e-05, 0.05] s"),
+    ("t_end", -1.0, "scenario.t_end=-1.0", "scenario.t_end = -1.0 is out of range: allowed [1e-05, 1e+07] s"),
     ("t_end", float("nan"), "scenario.t_end=nan", "scenario.t_end = nan is not a number"),
     ("t_end", 600.005, "scenario.t_end=600.005",
      "scenario.t_end = 600.005 s is not a positive multiple of scenario.dt = 0.01 s"),
@@ -85,7 +86,7 @@ BAD_SCALARS = [
      "scenario.output_every_s = 0.333 s is not a positive multiple of scenario.dt = 0.01 s"),
     ("output_every_s", 0.001, "scenario.output_every_s=0.001",
      "scenario.output_every_s = 0.001 s is not a positive multiple of scenario.dt = 0.01 s"),
-    ("preload", 1, "control.preload=1", "control.preload = 1 has the wrong type: allowed true or false"),
+    ("preload", 1, "control.preload=1", "control.preload = 1 has the wrong type: expected true or false"),
 ]
 
 
@@ -125,9 +126,10 @@ def test_a_static_axis_value_with_bad_step_counts_names_the_variant():
 
 @pytest.mark.parametrize("override, message", [
     ("control.actuation=MMA", "control.actuation = 'MMA' is not allowed: one of 'dp', 'mma', "
-                              "'combined', 'manual'"),
-    ("scenario.integrator=RK4", "scenario.integrator = 'RK4' is not allowed: one of 'euler', 'rk4'"),
-    ("scenario.dt=abc", "scenario.dt = 'abc' has the wrong type: allowed (0, 0.05]"),
+                              "'combined', 'manual' (did you mean 'mma'?)"),
+    ("scenario.integrator=RK4", "scenario.integrator = 'RK4' is not allowed: one of 'euler', 'rk4' "
+                                "(did you mean 'rk4'?)"),
+    ("scenario.dt=abc", "scenario.dt = 'abc' has the wrong type: expected a number in [1e-05, 0.05] s"),
 ])
 def test_cli_exits_2_with_the_message_before_compute(override, message, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("MMAUV_CACHE_DIR", "off")

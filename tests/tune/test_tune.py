@@ -259,6 +259,10 @@ def cli_tuned(tmp_path_factory):
     return out
 
 
+def _tuned_gains(out):
+    return {k: g["tuned"] for k, g in json.loads((out / "summary.json").read_text())["gains"].items()}
+
+
 def test_cli_tune_end_to_end(tmp_path, cli_tuned):
     out = cli_tuned
     for name in ("history.parquet", "tuned.toml", "tune.png", "summary.json"):
@@ -269,8 +273,10 @@ def test_cli_tune_end_to_end(tmp_path, cli_tuned):
                 "grad_norm", "runs"):
         assert col in hist and np.all(np.isfinite(hist[col])), col
     assert hist["objective"].iloc[-1] < hist["objective"].iloc[0]  # it moves downhill
-    tuned = load_config(out / "tuned.toml")
-    assert "tune" not in tuned.tables
+    tuned = load_config([TINY, out / "tuned.toml"])  # the tuning config with the tuned gains
+    only = tomllib.loads((out / "tuned.toml").read_text())
+    assert only == {"control": {k.split(".")[1]: pytest.approx(summary_gain)
+                                for k, summary_gain in _tuned_gains(out).items()}}
     summary = json.loads((out / "summary.json").read_text())
     for key in ("control.K_pz", "control.kappa", "control.omega_mma"):
         assert tuned.resolved()[key] == pytest.approx(summary["gains"][key]["tuned"])
@@ -281,7 +287,7 @@ def test_cli_tune_end_to_end(tmp_path, cli_tuned):
     assert summary["runs"] == 3 * 2
     assert (out / "tune.png").stat().st_size > 20_000
     sim = tmp_path / "sim"
-    assert cli.main(["simulate", str(out / "tuned.toml"), "--out", str(sim)]) == 0
+    assert cli.main(["simulate", str(out / "tuned.toml"), "--set", "scenario.t_end=20", "--out", str(sim)]) == 0
     assert (sim / "trace.parquet").is_file()
 
     # random search with the same budget of simulated runs
@@ -292,7 +298,7 @@ def test_cli_tune_end_to_end(tmp_path, cli_tuned):
     assert len(hr) == 3 and sr["runs"] == summary["runs"]
     # the tuned gains are the best candidate, and its recorded objective is the final evaluation's
     best = hr.loc[hr["objective"].idxmin()]
-    rtuned = load_config(rnd / "tuned.toml").resolved()
+    rtuned = load_config([TINY, rnd / "tuned.toml"]).resolved()
     for key in ("control.K_pz", "control.kappa", "control.omega_mma"):
         assert rtuned[key] == pytest.approx(best[key], rel=1e-12), key
     assert sr["evaluation"]["train"]["tuned"]["objective"] == pytest.approx(best["objective"], rel=1e-9)
@@ -305,6 +311,6 @@ def test_tuning_lowers_the_held_out_objective(cli_tuned):
     held = summary["evaluation"]["holdout"]
     assert held["tuned"]["objective"] < 0.98 * held["baseline"]["objective"], held
     assert summary["holdout_change_pct"] < -2.0
-    tuned = load_config(cli_tuned / "tuned.toml")
+    tuned = load_config([TINY, cli_tuned / "tuned.toml"])
     ise = [run_single(tuned.with_values(sc))[1]["ise_e_z"] for sc in summary["holdout"]]
     assert np.mean(ise) == pytest.approx(held["tuned"]["ise"], rel=1e-9)
