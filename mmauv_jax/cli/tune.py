@@ -43,7 +43,7 @@ def _tuned_toml_dict(cfg, spec, values) -> dict:
     return out
 
 
-def write_figure(result, traces, path, title: str = "") -> Path:
+def write_figure(result, traces, path, title: str = "", keys=None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -51,7 +51,10 @@ def write_figure(result, traces, path, title: str = "") -> Path:
 
     sc, base, tuned = traces
     h = result.history
-    fig, axes = plt.subplots(3, 1, figsize=(10, 10))
+    fig = plt.figure(figsize=(10, 13.5))
+    gs = fig.add_gridspec(4, 2)
+    axes = [fig.add_subplot(gs[i, :]) for i in range(3)]
+    _before_after(fig.add_subplot(gs[3, 0]), fig.add_subplot(gs[3, 1]), result, keys)
     ax = axes[0]
     if result.method == "grad":
         ax.plot(h["iteration"], h["objective"], "o-", ms=3, label="objective (tuning model)")
@@ -106,6 +109,46 @@ def write_figure(result, traces, path, title: str = "") -> Path:
     return path
 
 
+def _before_after(ax_g, ax_t, result, keys) -> None:
+    """Gains (config -> tuned, as tuned/config) and the weighted objective terms before/after."""
+    import numpy as np
+
+    from mmauv_jax.tune.spec import TERMS
+
+    keys = list(keys) if keys is not None else [f"gain {i}" for i in range(len(result.tuned))]
+    base, tuned = np.asarray(result.baseline, float), np.asarray(result.tuned, float)
+    ratio = np.where(base != 0, tuned / np.where(base != 0, base, 1.0), np.nan)
+    y = np.arange(len(keys))
+    ax_g.barh(y, np.nan_to_num(ratio, nan=0.0), color="C3", alpha=0.7)
+    ax_g.axvline(1.0, color="k", lw=1, ls=":")
+    for i, (b, t) in enumerate(zip(base, tuned)):
+        ax_g.text(0.02, i, f"{b:.4g} -> {t:.4g}", transform=ax_g.get_yaxis_transform(),
+                  va="center", fontsize=8)
+    ax_g.set_yticks(y, [k.split(".", 1)[-1] for k in keys])
+    ax_g.set_xlabel("tuned / config value (1: unchanged)")
+    ax_g.set_title("Gains: config -> tuned", fontsize=10)
+    ax_g.grid(True, axis="x", alpha=0.3)
+    name = "holdout" if "holdout" in result.evaluation else "train"
+    ev = result.evaluation[name]
+    terms = [t for t, w in zip(TERMS, result.weights) if w > 0]
+    b = np.array([ev["baseline"][t] for t in terms], float)
+    t = np.array([ev["tuned"][t] for t in terms], float)
+    x = np.arange(len(terms))
+    ax_t.bar(x - 0.2, b, 0.4, label="config gains", color="C0")
+    ax_t.bar(x + 0.2, t, 0.4, label="tuned gains", color="C3")
+    for i in range(len(terms)):
+        ax_t.text(i, max(b[i], t[i]), f"{b[i]:.3g}\n-> {t[i]:.3g}", ha="center", va="bottom", fontsize=7)
+    ax_t.set_xticks(x, terms)
+    if np.all(np.concatenate([b, t]) > 0) and np.max(np.concatenate([b, t])) > 30 * np.min(np.concatenate([b, t])):
+        ax_t.set_yscale("log")  # the terms span decades: log so each is readable
+        ax_t.set_ylabel("term (log scale; units in summary.json)")
+    else:
+        ax_t.set_ylabel("term (units in summary.json)")
+    ax_t.margins(y=0.25)
+    ax_t.set_title(f"Weighted objective terms, {name} mean (exact model)", fontsize=10)
+    ax_t.legend(fontsize=8)
+
+
 def cmd_tune(args) -> int:
     from mmauv_jax.output import io
     from mmauv_jax.tune.optimise import held_out_traces, run_tune
@@ -148,7 +191,8 @@ def cmd_tune(args) -> int:
     io.write_json(summary, out / "summary.json")
     traces = held_out_traces(cfg, spec, result.tuned)
     write_figure(result, traces, out / "tune.png",
-                 title=f"mmauv tune ({spec.method}): {', '.join(spec.keys)}")
+                 title=f"mmauv tune ({spec.method}): {', '.join(spec.keys)}"
+                 + (f"\n--set {', '.join(args.overrides)}" if args.overrides else ""), keys=spec.keys)
 
     print(f"{result.runs} simulated runs in {result.search_wall_s:.1f} s "
           f"(+ {result.compile_s:.1f} s first call/compile), total {wall:.1f} s")

@@ -46,7 +46,8 @@ How axes combine (the run id is the row-major position in this order):
   from `numpy.random.default_rng([seed, crc32(axis key)])`, so adding an axis leaves the
   draws of the others unchanged.
 
-If an axis key is also set in the config or by `--set`, the axis wins; `--set
+If an axis key is also set in a config file, the axis wins; `--set` of a swept key is an
+error (it would be ignored) that says to replace the axis instead: `--set
 sweep.axes.control.u_ref=[1, 2]` replaces (or adds) an axis, `--set sweep.samples=100` a
 setting. Derived defaults
 (`vehicle.r_max` = l/2, `vehicle.r_bdp`, `control.lookahead`) follow swept values unless set.

@@ -1,0 +1,101 @@
+"""What a new user meets: configs that compose, messages that say what to do, commands that say
+what they wrote (issue 16)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mmauv_jax.cli.main import main
+from mmauv_jax.config.loading import ConfigError, load_config
+from mmauv_jax.sim.single import run_single
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(autouse=True)
+def _no_cache(monkeypatch):
+    monkeypatch.setenv("MMAUV_CACHE_DIR", "off")
+
+
+def test_config_files_merge_in_order_key_by_key(tmp_path):
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    a.write_text('[control]\nu_ref = 2.0\nK_pz = 0.5\n[sweep.axes]\n"control.kappa" = [0.0, 0.1]\n')
+    b.write_text('[control]\nK_pz = 0.8\n')
+    cfg = load_config([a, b])
+    assert cfg.values["control.u_ref"] == 2.0 and cfg.values["control.K_pz"] == 0.8
+    assert cfg.tables["sweep"]["axes"] == {"control.kappa": [0.0, 0.1]}
+    assert load_config([b, a]).values["control.K_pz"] == 0.5
+    assert cfg.source == f"{a} + {b}"
+
+
+def test_an_error_in_a_file_names_the_file_and_line(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text("# a study\n[control]\nu_ref = 1.0\nactuation = 'MMA'\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(p)
+    assert str(err.value) == (f"{p}:4: control.actuation = 'MMA' is not allowed: one of 'dp', 'mma', "
+                              "'combined', 'manual' (did you mean 'mma'?)")
+
+
+def test_set_on_a_swept_key_is_an_error_that_says_what_to_do(capsys, tmp_path):
+    rc = main(["sweep", str(ROOT / "sweeps" / "baseline_speed.toml"), "--set", "control.u_ref=1",
+               "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and not (tmp_path / "o").exists()
+    assert ("mmauv sweep: error: --set control.u_ref=...: control.u_ref is a sweep axis of this config "
+            "([sweep.axes] 'control.u_ref'), so the value would be ignored; to run other values of the "
+            "axis, replace it: --set 'sweep.axes.control.u_ref=[1.0, 2.0]'") in err
+    # what it suggests works: a one-value axis, checked without compute
+    rc = main(["sweep", str(ROOT / "sweeps" / "baseline_speed.toml"), "--check",
+               "--set", "sweep.axes.control.u_ref=[1.0]", "--out", str(tmp_path / "o")])
+    assert rc == 0 and "2 runs in 2 variant(s)" in capsys.readouterr().out
+
+
+def test_keys_has_a_header_aligned_columns_and_a_section_filter(capsys):
+    assert main(["keys", "--section", "scenario"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["key", "default", "unit", "allowed", "meaning"]
+    rows = [ln for ln in lines[2:] if ln.startswith("scenario.")]
+    assert rows and all(ln.startswith("scenario.") for ln in lines[2:-1])
+    col = lines[0].index("default")
+    assert all(ln[col - 2:col] == "  " and ln[col] != " " for ln in rows)  # defaults in one column
+    assert lines[-1].startswith("keys: ")
+    assert main(["keys", "--section", "vehicel"]) == 2
+    assert "(did you mean 'vehicle'?)" in capsys.readouterr().err
+
+
+def test_report_outside_the_repository_says_where_it_looked(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["report", "--quick"]) == 2
+    err = capsys.readouterr().err
+    assert f"looked for study configs in {tmp_path / 'sweeps'}, which does not exist" in err
+    assert "--sweeps REPO/sweeps --analysis REPO/analysis" in err
+    assert not (tmp_path / "report").exists()
+
+
+def test_lost_depth_is_max_abs_e_z_beyond_the_bound():
+    base = ["scenario.t_end=80", "control.u_ref=1"]
+    _, m = run_single(load_config(None, base))
+    bound = 0.5 * m["max_abs_e_z"]
+    _, lost = run_single(load_config(None, base + [f"scenario.max_depth_error={bound}"]))
+    assert not m["lost_depth"] and lost["lost_depth"] and not lost["diverged"]
+    assert lost["max_abs_e_z"] == m["max_abs_e_z"]  # the bound only flags, it changes nothing
+
+
+def test_simulate_prints_and_draws_a_divergence(capsys, tmp_path):
+    out = tmp_path / "sim"
+    assert main(["simulate", "--set", "control.u_ref=3", "--set", "scenario.t_end=80",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "DIVERGED at t = 65.99 s" in text
+    assert text.splitlines()[-1] == (f"simulate: wrote 81 trace rows and 22 metrics to {out}/ "
+                                     "(trace.parquet, summary.json, simulate.png)")
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(out / "simulate.png")
+    # the shaded span (light red) covers the time after t_diverged on the panels
+    reddish = (img[..., 0] > 0.95) & (img[..., 1] < 0.93) & (img[..., 1] > 0.8) & (img[..., 2] < 0.93)
+    assert reddish.mean() > 0.02
+    assert np.isfinite(img).all()
