@@ -99,3 +99,22 @@ def test_simulate_prints_and_draws_a_divergence(capsys, tmp_path):
     reddish = (img[..., 0] > 0.95) & (img[..., 1] < 0.93) & (img[..., 1] > 0.8) & (img[..., 2] < 0.93)
     assert reddish.mean() > 0.02
     assert np.isfinite(img).all()
+
+
+def test_a_tuned_gains_file_drops_into_a_study(tmp_path):
+    from mmauv_jax.sweep.grid import build_plan
+
+    tuned = tmp_path / "tuned.toml"
+    tuned.write_text("[control]\nK_pz = 0.9\nomega_mma = 0.7\n")  # what mmauv tune writes
+    cfg = load_config([ROOT / "sweeps" / "baseline_speed.toml", tuned])
+    plan = build_plan(cfg)
+    assert plan.n_runs == 82 and cfg.values["control.K_pz"] == 0.9
+    assert cfg.resolved()["control.lookahead"] == pytest.approx(1 / 0.9)  # derived stays derived
+
+
+def test_robust_scale_clips_only_when_a_few_runs_dwarf_the_rest():
+    from mmauv_jax.sweep.figures import robust_upper
+
+    assert robust_upper([60.0] + [1.0] * 20) == (2.0, True)    # the u = 0 run of a speed sweep
+    assert robust_upper([3.0, 1.0, 2.0, 2.5]) == (3.0, False)  # an ordinary spread: its max
+    assert robust_upper([np.nan, np.inf]) == (1.0, False)

@@ -3,7 +3,8 @@
 In a scratch folder that looks like the repository root (sweeps/ and tests/data/ linked, and
 runs/baseline_speed made by a short main job), the guide's blocks run in order: ```toml blocks
 that start with `# file: NAME` are written to NAME, ```bash lines `mmauv ...` go through the CLI
-with `--set scenario.t_end=20` (tune: its own 20 s config), ```python blocks are executed. The
+with `--set scenario.t_end=20` (tune: its own 20 s config, with --method random), ```python
+blocks are executed. The
 README's python block then runs in the same folder. ```text blocks are not run (a multi-host
 launch needs several processes).
 """
@@ -33,6 +34,8 @@ def run_cli(line: str) -> None:
     argv = argv[1:]
     if argv[0] in ("simulate", "sweep") and "--check" not in argv:
         argv += SHORT
+    if argv[0] == "tune":  # the gradient path compiles for ~1.5 min: tests/tune runs it; here the
+        argv += ["--method", "random"]  # same command with the random-search baseline (seconds)
     assert main(argv) == 0, line
 
 
