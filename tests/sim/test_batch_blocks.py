@@ -119,7 +119,8 @@ def test_a_leaf_marked_as_not_varying_must_not_vary(batch):
     with pytest.raises(ValueError, match=r"params\.vehicle\.m_p differs between runs but is "
                                          "marked as not varying"):
         next(BatchedSimulate(OPTS, 1, varying=flags).blocks(batch))
-    with pytest.raises(ValueError, match="varying: 3 flags for the 75 leaves of Params"):
+    n_leaves = len(jax.tree_util.tree_leaves(default_params()))  # grows as keys are added
+    with pytest.raises(ValueError, match=f"varying: 3 flags for the {n_leaves} leaves of Params"):
         varying_flags([True, False, True])
 
 
