@@ -4,8 +4,9 @@ Writes
 * DIR/history.parquet: one row per iteration (grad) or candidate (random): iteration, method,
   objective and its terms (training-batch means), every gain, cumulative simulated runs, wall
   time (and grad_norm / dropped_runs (non-finite gradient or diverged), or best_objective);
-* DIR/tuned.toml: the config with the tuned gains, accepted by `mmauv simulate` and `mmauv
-  sweep` (derived defaults such as control.lookahead = 1/K_pz stay derived; no [tune] table);
+* DIR/tuned.toml: only the tuned gains (e.g. [control] K_pz, kappa), so it drops into any config:
+  `mmauv sweep study.toml DIR/tuned.toml` (files merge in order; derived defaults such as
+  control.lookahead = 1/K_pz stay derived);
 * DIR/summary.json: baseline vs tuned objective and terms on the training and held-out batches
   (exact model), the normalisation scales, runs and wall times;
 * DIR/tune.png: objective over iterations; baseline vs tuned depth and pitch on the first
@@ -33,19 +34,16 @@ def _set_devices(n: int) -> int:
 
 
 def _tuned_toml_dict(cfg, spec, values) -> dict:
-    from mmauv_jax.config import schema
-    from mmauv_jax.tune.optimise import tuned_config
-
-    tcfg = tuned_config(cfg, spec, values)
-    out = tcfg.to_toml_dict()
-    out.pop("tune", None)
-    for f in schema.FIELDS:  # keep derived defaults derived (e.g. lookahead = 1/K_pz)
-        if f.derived and f.key not in tcfg.explicit:
-            out.get(f.section, {}).pop(f.name, None)
+    """Only what tuning changed (the tuned gains, by table), so the file drops into any study:
+    `mmauv sweep study.toml tuned.toml`. Derived defaults (lookahead = 1/K_pz) stay derived."""
+    out: dict = {}
+    for g, v in zip(spec.gains, values):
+        section, name = g.key.split(".", 1)
+        out.setdefault(section, {})[name] = float(v)
     return out
 
 
-def write_figure(result, traces, path, title: str = "") -> Path:
+def write_figure(result, traces, path, title: str = "", keys=None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -53,7 +51,10 @@ def write_figure(result, traces, path, title: str = "") -> Path:
 
     sc, base, tuned = traces
     h = result.history
-    fig, axes = plt.subplots(3, 1, figsize=(10, 10))
+    fig = plt.figure(figsize=(10, 13.5))
+    gs = fig.add_gridspec(4, 2)
+    axes = [fig.add_subplot(gs[i, :]) for i in range(3)]
+    _before_after(fig.add_subplot(gs[3, 0]), fig.add_subplot(gs[3, 1]), result, keys)
     ax = axes[0]
     if result.method == "grad":
         ax.plot(h["iteration"], h["objective"], "o-", ms=3, label="objective (tuning model)")
@@ -108,6 +109,46 @@ def write_figure(result, traces, path, title: str = "") -> Path:
     return path
 
 
+def _before_after(ax_g, ax_t, result, keys) -> None:
+    """Gains (config -> tuned, as tuned/config) and the weighted objective terms before/after."""
+    import numpy as np
+
+    from mmauv_jax.tune.spec import TERMS
+
+    keys = list(keys) if keys is not None else [f"gain {i}" for i in range(len(result.tuned))]
+    base, tuned = np.asarray(result.baseline, float), np.asarray(result.tuned, float)
+    ratio = np.where(base != 0, tuned / np.where(base != 0, base, 1.0), np.nan)
+    y = np.arange(len(keys))
+    ax_g.barh(y, np.nan_to_num(ratio, nan=0.0), color="C3", alpha=0.7)
+    ax_g.axvline(1.0, color="k", lw=1, ls=":")
+    for i, (b, t) in enumerate(zip(base, tuned)):
+        ax_g.text(0.02, i, f"{b:.4g} -> {t:.4g}", transform=ax_g.get_yaxis_transform(),
+                  va="center", fontsize=8)
+    ax_g.set_yticks(y, [k.split(".", 1)[-1] for k in keys])
+    ax_g.set_xlabel("tuned / config value (1: unchanged)")
+    ax_g.set_title("Gains: config -> tuned", fontsize=10)
+    ax_g.grid(True, axis="x", alpha=0.3)
+    name = "holdout" if "holdout" in result.evaluation else "train"
+    ev = result.evaluation[name]
+    terms = [t for t, w in zip(TERMS, result.weights) if w > 0]
+    b = np.array([ev["baseline"][t] for t in terms], float)
+    t = np.array([ev["tuned"][t] for t in terms], float)
+    x = np.arange(len(terms))
+    ax_t.bar(x - 0.2, b, 0.4, label="config gains", color="C0")
+    ax_t.bar(x + 0.2, t, 0.4, label="tuned gains", color="C3")
+    for i in range(len(terms)):
+        ax_t.text(i, max(b[i], t[i]), f"{b[i]:.3g}\n-> {t[i]:.3g}", ha="center", va="bottom", fontsize=7)
+    ax_t.set_xticks(x, terms)
+    if np.all(np.concatenate([b, t]) > 0) and np.max(np.concatenate([b, t])) > 30 * np.min(np.concatenate([b, t])):
+        ax_t.set_yscale("log")  # the terms span decades: log so each is readable
+        ax_t.set_ylabel("term (log scale; units in summary.json)")
+    else:
+        ax_t.set_ylabel("term (units in summary.json)")
+    ax_t.margins(y=0.25)
+    ax_t.set_title(f"Weighted objective terms, {name} mean (exact model)", fontsize=10)
+    ax_t.legend(fontsize=8)
+
+
 def cmd_tune(args) -> int:
     from mmauv_jax.output import io
     from mmauv_jax.tune.optimise import held_out_traces, run_tune
@@ -115,6 +156,10 @@ def cmd_tune(args) -> int:
 
     cfg = load_config(args.config, args.overrides)
     spec = parse_tune(cfg, method=getattr(args, "method", None))
+    if getattr(args, "check", False):
+        print(f"tune: config OK: {', '.join(spec.keys)} ({spec.method}, {spec.iterations} iterations); "
+              "nothing written (--check)")
+        return 0
     devices = _set_devices(spec.devices)
     if devices != spec.devices:
         import dataclasses
@@ -138,16 +183,16 @@ def cmd_tune(args) -> int:
     meta = {"config": cfg.to_toml_dict(), "summary": {k: v for k, v in summary.items()
                                                       if k != "config"}, **io.versions()}
     io.write_parquet(result.history, out / "history.parquet", meta)
-    header = (f"# written by `mmauv tune --method {spec.method}` from "
-              f"{args.config}; tuned: "
-              + ", ".join(f"{g.key} = {float(v):.6g}" for g, v in zip(spec.gains, result.tuned))
-              + "\n")
+    header = (f"# written by `mmauv tune --method {spec.method}` from {' '.join(args.config)}.\n"
+              "# Only the tuned gains: use it after any config, e.g.\n"
+              f"#   mmauv sweep sweeps/baseline_speed.toml {out / 'tuned.toml'} --out runs/tuned\n")
     io.atomic_write_bytes(out / "tuned.toml",
                           (header + io.dumps_toml(_tuned_toml_dict(cfg, spec, result.tuned))).encode())
     io.write_json(summary, out / "summary.json")
     traces = held_out_traces(cfg, spec, result.tuned)
     write_figure(result, traces, out / "tune.png",
-                 title=f"mmauv tune ({spec.method}): {', '.join(spec.keys)}")
+                 title=f"mmauv tune ({spec.method}): {', '.join(spec.keys)}"
+                 + (f"\n--set {', '.join(args.overrides)}" if args.overrides else ""), keys=spec.keys)
 
     print(f"{result.runs} simulated runs in {result.search_wall_s:.1f} s "
           f"(+ {result.compile_s:.1f} s first call/compile), total {wall:.1f} s")
@@ -161,6 +206,6 @@ def cmd_tune(args) -> int:
         terms = ", ".join(f"{k} {b[k]:.4g} -> {t[k]:.4g}" for k in active)
         print(f"  {name:8s} objective (exact model) {b['objective']:.4f} -> {t['objective']:.4f} "
               f"({pct:+.1f} %); {terms}; diverged {b['diverged']} -> {t['diverged']}")
-    print(f"wrote {out / 'history.parquet'}, {out / 'tuned.toml'}, {out / 'summary.json'}, "
-          f"{out / 'tune.png'}")
+    print(f"tune: wrote {len(result.history)} history rows and {len(spec.gains)} tuned gain(s) to {out}/ "
+          "(history.parquet, tuned.toml, summary.json, tune.png)")
     return 0
