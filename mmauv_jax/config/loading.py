@@ -23,7 +23,13 @@ import numpy as np
 
 from mmauv_jax.config import schema
 from mmauv_jax.config.errors import ConfigError  # importable from here as before
-from mmauv_jax.config.options import Options, check_choice, check_step_counts, options_from_values
+from mmauv_jax.config.options import (
+    Options,
+    check_choice,
+    check_points,
+    check_step_counts,
+    options_from_values,
+)
 from mmauv_jax.config.params import Params, default_values, params_from_values, resolve_derived
 
 EXTRA_TABLES = ("sweep", "tune", "study", "output")
@@ -79,6 +85,8 @@ def check_value(key: str, value: Any) -> Any:
         raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed true or false")
     if f.kind == "choice":
         return check_choice(key, value).value  # a plain string in the config values
+    if f.kind == "static_points":
+        return check_points(key, value)
     if f.kind == "vec3":
         arr = _as_float_array(key, value, f.range_text())
         if arr.shape[-1:] != (3,):

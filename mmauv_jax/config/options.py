@@ -87,6 +87,13 @@ class DampingRows(enum.StrEnum):
     VEHICLE = "vehicle"  # on the six vehicle rows only
 
 
+class HeadingLaw(enum.StrEnum):
+    NONE = "none"  # no heading loop: the rudder (if any) holds manual.delta_rudder_deg
+    PID = "pid"  # heading PID with yaw-rate feedback and a reference model (Fossen 2021 ch. 16)
+    LOS = "los"  # LOS guidance on the lines through scenario.waypoints (Fossen 2021 eq 12.87)
+    ILOS = "ilos"  # integral LOS, holds the track in a cross-current (Fossen 2021 eq 12.108)
+
+
 class Dtype(enum.StrEnum):
     FLOAT64 = "float64"
     FLOAT32 = "float32"
@@ -106,6 +113,7 @@ CHOICES: dict[str, type[enum.StrEnum]] = {
     "scenario.integrator": PlantIntegrator,
     "scenario.damping_rows": DampingRows,
     "scenario.dtype": Dtype,
+    "control.heading_law": HeadingLaw,
 }
 # Options field -> config key; `smooth` has none (tuning sets it)
 OPTION_KEYS: dict[str, str] = {
@@ -125,6 +133,9 @@ OPTION_KEYS: dict[str, str] = {
     "output_every_s": "scenario.output_every_s",
     "damping_rows": "scenario.damping_rows",
     "dtype": "scenario.dtype",
+    "rudder": "vehicle.rudder",
+    "heading_law": "control.heading_law",
+    "waypoints": "scenario.waypoints",
 }
 
 
@@ -163,6 +174,26 @@ def check_step_counts(t_end: float, dt: float, output_every_s: float) -> None:
                           f"scenario.output_every_s = {output_every_s:g} s")
 
 
+def check_points(key: str, value: Any) -> tuple:
+    """A list of at least two [x, y, z] points (m, NED) as a tuple of float 3-tuples (hashable:
+    a static value of Options); ConfigError naming the key otherwise."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.zeros((0,))
+    if isinstance(value, (str, bool)) or arr.ndim != 2 or arr.shape[1] != 3:
+        raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed a list of [x, y, z] "
+                          "points (m)")
+    if arr.shape[0] < 2:
+        raise ConfigError(f"{key} = {_show(value)} has {arr.shape[0]} point(s): allowed a list of "
+                          "at least 2 [x, y, z] points (m)")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{key} = {_show(value)} is not finite: allowed a list of [x, y, z] points")
+    if np.any(np.hypot(np.diff(arr[:, 0]), np.diff(arr[:, 1])) < 1e-6):
+        raise ConfigError(f"{key} = {_show(value)}: consecutive points must differ in x or y")
+    return tuple(tuple(float(c) for c in row) for row in arr)
+
+
 def _show(value: Any) -> str:
     return repr(value.item() if isinstance(value, np.generic) else value)
 
@@ -182,6 +213,8 @@ def _check_field(key: str, value: Any):
         return check_choice(key, value)
     if f.kind == "static_bool":
         return _check_bool(key, value)
+    if f.kind == "static_points":
+        return check_points(key, value)
     if f.kind != "static_float":
         raise ValueError(f"{key}: kind {f.kind!r} is not an option")
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -218,12 +251,18 @@ class Options:
     damping_rows: DampingRows = DampingRows.ALL
     dtype: Dtype = Dtype.FLOAT64
     smooth: bool = False  # smooth variants of saturations and end stops (for gradients)
+    rudder: bool = False  # vertical tail fins (model/hydrodynamics.rudder_force)
+    heading_law: HeadingLaw = HeadingLaw.NONE
+    waypoints: tuple = ((0.0, 0.0, 0.0), (1000.0, 0.0, 0.0))  # m, NED: LOS path (static)
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():
             object.__setattr__(self, name, _check_field(key, getattr(self, name)))
         object.__setattr__(self, "smooth", _check_bool("Options.smooth", self.smooth))
         check_step_counts(self.t_end, self.dt, self.output_every_s)
+        if self.heading_law != HeadingLaw.NONE and not self.rudder:
+            raise ConfigError(f"control.heading_law = {self.heading_law.value!r} steers with the rudder: "
+                              "it needs vehicle.rudder = true")
 
     @property
     def n_steps(self) -> int:

@@ -28,6 +28,7 @@ from mmauv_jax.config.options import (  # each choice's allowed values come from
     DepthLaw,
     DivePlaneLaw,
     Dtype,
+    HeadingLaw,
     MmaGainMass,
     PitchLaw,
     PlantIntegrator,
@@ -45,7 +46,7 @@ INF = math.inf
 class Field:
     key: str
     default: Any
-    kind: str  # float | vec3 | bool | choice | static_float | static_bool
+    kind: str  # float | vec3 | bool | choice | static_float | static_bool | static_points
     unit: str = "-"
     doc: str = ""
     lo: float = -INF
@@ -64,13 +65,15 @@ class Field:
 
     @property
     def is_static(self) -> bool:
-        return self.kind in ("choice", "static_float", "static_bool")
+        return self.kind in ("choice", "static_float", "static_bool", "static_points")
 
     def range_text(self) -> str:
         if self.kind == "choice":
             return "one of " + ", ".join(repr(c) for c in self.choices)
         if self.kind in ("bool", "static_bool"):
             return "true or false"
+        if self.kind == "static_points":
+            return "a list of at least 2 [x, y, z] points"
         left = "(" if self.lo_open else "["
         lo = "-inf" if self.lo == -INF else f"{self.lo:g}"
         hi = "inf" if self.hi == INF else f"{self.hi:g}"
@@ -124,6 +127,11 @@ FIELDS: tuple[Field, ...] = (
     F("vehicle.thrust_nominal", 15.0, "float", "N",
       "nominal thrust F_thrust (Table 4.2); used for A_z ~ F_thrust in the preload eq 4.34",
       0.0, 1e6, True),
+    F("vehicle.rudder", False, "static_bool", doc="vertical tail fins (rudder) at r_bdp, the "
+      "planes' twins (eq 2.101 in the sideslip plane); off: the thesis vehicle"),
+    F("vehicle.rudder_max_deg", 30.0, "float", "deg", "rudder deflection limit", 0.0, 90.0, True),
+    F("vehicle.A_rudder", 0.3, "float", "m^2", "rudder (vertical fin) area; its coefficient is C_dp",
+      0.0, 100.0),
     # --- control (Table 4.3) ---------------------------------------------------------------
     F("control.actuation", "combined", "choice", choices=allowed_values(Actuation),
       doc="dp: dive-planes only; mma: moving mass only; combined; manual: fixed r_px, delta, thrust"),
@@ -174,10 +182,26 @@ FIELDS: tuple[Field, ...] = (
       0.0, 10.0, True),
     F("control.governor_reserve", 0.5, "float", "-",
       "governor: fraction of the MMA stroke kept for manoeuvring (0: eq 5.16 as printed)", 0.0, 0.95),
+    F("control.heading_law", "none", "choice", choices=allowed_values(HeadingLaw),
+      doc="none; pid: heading autopilot to scenario.heading_cmd_deg; los / ilos: path following "
+          "on the lines through scenario.waypoints (needs vehicle.rudder)"),
+    F("control.omega_psi", 1.0, "float", "rad/s", "heading PID bandwidth (poles on I_zz + N_rdot)",
+      0.0, 100.0, True),
+    F("control.zeta_psi", 1.0, "float", "-", "heading PID damping", 0.0, 100.0, True),
+    F("control.omega_psi_ref", 0.1, "float", "rad/s", "heading reference model bandwidth",
+      0.0, 100.0, True),
+    F("control.los_lookahead", 10.0, "float", "m", "LOS look-ahead distance Delta_h", 0.0, 1e6, True),
+    F("control.ilos_gain", 0.5, "float", "-", "ILOS integral gain kappa (Fossen eq 12.108)", 0.0, 1e3),
+    F("control.yaw_rate_max", 0.1, "float", "rad/s", "heading loop: bound on the commanded yaw rate",
+      0.0, 100.0, True),
+    F("control.wp_accept", 5.0, "float", "m", "waypoint switch: this far before the segment's end",
+      0.0, 1e6),
     # --- manual actuation ------------------------------------------------------------------
     F("manual.r_px", 0.0, "float", "m", "fixed MMA position reference", -50.0, 50.0),
     F("manual.delta_dp_deg", 0.0, "float", "deg", "fixed dive-plane angle", -90.0, 90.0),
     F("manual.thrust", 15.0, "float", "N", "fixed thrust", -1e6, 1e6),
+    F("manual.delta_rudder_deg", 0.0, "float", "deg",
+      "fixed rudder angle with control.heading_law = none (> 0: tail to starboard)", -90.0, 90.0),
     # --- failures --------------------------------------------------------------------------
     F("failure.stuck_dp_deg", 0.0, "float", "deg", "angle at which the dive-planes stick",
       -90.0, 90.0),
@@ -205,6 +229,10 @@ FIELDS: tuple[Field, ...] = (
     F("scenario.damping_rows", "all", "choice", choices=allowed_values(DampingRows),
       doc="D = M(r) D* on all nine momentum rows (eq 2.41) or on the vehicle rows only"),
     F("scenario.dtype", "float64", "choice", choices=allowed_values(Dtype), doc="floating point precision"),
+    F("scenario.heading_cmd_deg", 0.0, "float", "deg", "heading command of control.heading_law = pid",
+      -360.0, 360.0),
+    F("scenario.waypoints", ((0.0, 0.0, 0.0), (1000.0, 0.0, 0.0)), "static_points", "m",
+      "LOS / ILOS path: straight lines through these [x, y, z] points (NED)"),
 )
 del F
 

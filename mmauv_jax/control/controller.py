@@ -14,13 +14,14 @@ import jax.numpy as jnp
 from mmauv_jax.config.options import (
     Actuation,
     DivePlaneLaw,
+    HeadingLaw,
     MmaGainMass,
     PitchLaw,
     Reference,
     ThetaMaxForm,
     unknown,
 )
-from mmauv_jax.control import allocation, depth, diveplane, governor, mma, surge
+from mmauv_jax.control import allocation, depth, diveplane, governor, heading, mma, surge
 from mmauv_jax.control.pitch_limit import theta_max_constants, theta_max_step
 from mmauv_jax.control.reference import reference_step
 from mmauv_jax.control.saturation import saturate
@@ -59,6 +60,7 @@ class Gains(NamedTuple):
     pitch_omega: jax.Array  # rad/s: 2 pi / scenario.pitch_period_s
     pitch_cmd: jax.Array  # rad: scenario.pitch_cmd_deg
     delta_manual: jax.Array  # rad: manual.delta_dp_deg
+    heading: heading.HeadingGains | None = None  # with vehicle.rudder only (static)
 
 
 class ControllerState(NamedTuple):
@@ -70,6 +72,7 @@ class ControllerState(NamedTuple):
     v_d: jax.Array  # m/s: reference model velocity
     a_d: jax.Array  # m/s^2: reference model acceleration
     delta_prev: jax.Array  # rad: plane angle applied over the last step (for F_lift, F_drag)
+    heading: heading.HeadingState | None = None  # with a control.heading_law only (static)
 
 
 class ControlOutput(NamedTuple):
@@ -82,6 +85,7 @@ class ControlOutput(NamedTuple):
     theta_max: jax.Array  # rad: pitch limit, eq 3.34
     r_d: jax.Array  # m: mass position reference
     q_dp: jax.Array  # N/rad: dive-plane dynamic pressure times area and coefficient
+    heading: heading.HeadingOutput | None = None  # with a control.heading_law only (static)
 
 
 def gains(params, c: Plant, opts) -> Gains:
@@ -119,12 +123,16 @@ def gains(params, c: Plant, opts) -> Gains:
                  delta_stuck=delta_stuck, theta_cap=jnp.deg2rad(cp.theta_cap_deg),
                  max_pitch=jnp.deg2rad(sp.max_pitch_deg), pitch_amp=jnp.deg2rad(sp.pitch_amp_deg),
                  pitch_omega=2.0 * jnp.pi / sp.pitch_period_s, pitch_cmd=jnp.deg2rad(sp.pitch_cmd_deg),
-                 delta_manual=jnp.deg2rad(params.manual.delta_dp_deg))
+                 delta_manual=jnp.deg2rad(params.manual.delta_dp_deg),
+                 heading=heading.heading_gains(params, c.inertia[2]) if opts.rudder else None)
 
 
-def initial_controller_state(k: Gains, z0):
+def initial_controller_state(k: Gains, z0, opts=None):
     zero = 0.0 * z0
-    return ControllerState(zero, k.z_int0 + zero, z0, zero, zero, zero)
+    hs = None
+    if opts is not None and opts.heading_law != HeadingLaw.NONE:
+        hs = heading.initial_heading_state(zero)
+    return ControllerState(zero, k.z_int0 + zero, z0, zero, zero, zero, hs)
 
 
 def depth_reference(t, sp):
@@ -270,6 +278,14 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
         z_int_next = cs.z_int + dt * rate
     x_d, v_d, a_d = reference_step(cs.x_d, cs.v_d, cs.a_d, z_ref, cp.omega_ref, cp.zeta_ref,
                                    cp.v_ref_max, dt)
-    cs_next = ControllerState(cs.u_int + dt * e_u, z_int_next, x_d, v_d, a_d, delta)
-    out = ControlOutput(z_ref, cs.x_d, e_z, theta_d, th_max, r_d, q_dp)
-    return Controls(tau_p, thrust, delta), cs_next, out
+    # rudder (vehicle.rudder) and heading loop (control/heading.py), beside the depth loop
+    delta_r, hs_next, h_out = None, None, None
+    if opts.rudder and opts.heading_law == HeadingLaw.NONE:
+        delta_r = jnp.clip(k.heading.delta_manual, -k.heading.rudder_max, k.heading.rudder_max) + 0.0 * t
+    elif opts.rudder:
+        delta_r, hs_next, h_out = heading.heading_step(
+            opts.heading_law, x, nu2, c.q_rudder * m.flow.U2, c.r_bdp[0], cs.heading, k.heading, opts.waypoints, dt,
+            smooth)
+    cs_next = ControllerState(cs.u_int + dt * e_u, z_int_next, x_d, v_d, a_d, delta, hs_next)
+    out = ControlOutput(z_ref, cs.x_d, e_z, theta_d, th_max, r_d, q_dp, h_out)
+    return Controls(tau_p, thrust, delta, delta_r), cs_next, out

@@ -22,7 +22,14 @@ import jax.numpy as jnp
 
 from mmauv_jax.model import mass
 from mmauv_jax.model import state as st
-from mmauv_jax.model.hydrodynamics import Flow, dive_plane_force, flow_to_body, hull_lift_drag, relative_flow
+from mmauv_jax.model.hydrodynamics import (
+    Flow,
+    dive_plane_force,
+    flow_to_body,
+    hull_lift_drag,
+    relative_flow,
+    rudder_force,
+)
 from mmauv_jax.model.kinematics import (
     Attitude,
     add,
@@ -89,6 +96,7 @@ class Plant(NamedTuple):
     q_dp: jax.Array  # () per run, kg/m: 1/2 rho A_dp C_dp, plane force per U_r^2 and rad, eq 2.101
     cl_pre: jax.Array  # () per run, 1/rad: Cl_max / alpha_stall, lift slope before stall, eq 2.53
     cl_post: jax.Array  # () per run, 1/rad: Cl_max / (alpha_max - alpha_stall), after stall
+    q_rudder: jax.Array  # () per run, kg/m: 1/2 rho A_rudder C_dp, rudder force per U_r^2 and rad
 
 
 def base_damping(vp, ep, inertia):
@@ -146,6 +154,7 @@ def plant_constants(params, damping_vehicle_rows_only: bool = False,
         q_dp=0.5 * ep.rho_w * vp.A_dp * vp.C_dp,
         cl_pre=vp.Cl_max / alpha_stall,
         cl_post=vp.Cl_max / (alpha_max - alpha_stall),
+        q_rudder=0.5 * ep.rho_w * vp.A_rudder * vp.C_dp,
     )
 
 
@@ -164,6 +173,7 @@ class Forces(NamedTuple):
     hull_lift: jax.Array  # () per run, N
     dp_drag: jax.Array  # () per run, N
     dp_lift: jax.Array  # () per run, N
+    rudder: tuple | None = None  # 3 x () per run, N: rudder force, {b}; None: no rudder (static)
 
 
 class Controls(NamedTuple):
@@ -172,6 +182,9 @@ class Controls(NamedTuple):
     tau_p: tuple  # 3 x () per run, N: force on the mass, {b}
     thrust: jax.Array  # () per run, N: along x_b
     delta: jax.Array  # () per run, rad: dive-plane angle (> 0: tail down)
+    # rad: rudder angle (> 0: tail to starboard); None: the vehicle has no rudder (a static
+    # switch, vehicle.rudder: the rudderless program is the thesis's)
+    delta_rudder: jax.Array | None = None
 
 
 class Measurement(NamedTuple):
@@ -231,8 +244,9 @@ def forces(c: Plant, x: PlantState, m: Measurement, u: Controls) -> Forces:
     env = flow_to_body(m.flow, -m.hull_drag, -m.hull_lift)
     dp, dp_drag, dp_lift = dive_plane_force(c, m.flow, u.delta)
     thrust = (u.thrust, 0.0, 0.0)
+    rudder = None if u.delta_rudder is None else rudder_force(c, m.flow, u.delta_rudder)
     return Forces(cor, rest, dmp, env, dp, thrust, u.tau_p, m.hull_drag, m.hull_lift,
-                  dp_drag, dp_lift)
+                  dp_drag, dp_lift, rudder)
 
 
 def momentum_rates_free(c: Plant, x: PlantState, fr: Forces):
@@ -240,6 +254,8 @@ def momentum_rates_free(c: Plant, x: PlantState, fr: Forces):
     # the thruster acts along x_b through CO (DESIGN choice 6): no moment
     ext = fr.tau_p + add(fr.env, fr.dp, fr.thrust) + add(cross(c.r_bl, fr.env),
                                                          cross(c.r_bdp, fr.dp))
+    if fr.rudder is not None:  # the rudder acts at the planes' arm r_bdp (eq 2.101)
+        ext = ext[:3] + add(ext[3:6], fr.rudder) + add(ext[6:9], cross(c.r_bdp, fr.rudder))
     return tuple(a + b + d + e for a, b, d, e in zip(fr.coriolis, fr.restoring, fr.damping, ext))
 
 

@@ -1,5 +1,5 @@
 """Hydrodynamic forces at the relative flow: U_r, alpha and beta (R_f^b eq 2.4), hull lift and
-drag (eq 2.48-2.53) and the dive-plane force (eq 2.101).
+drag (eq 2.48-2.53), the dive-plane force (eq 2.101) and the rudder (eq 2.101 in the sideslip plane).
 
 Every force is evaluated on the velocity relative to the water, nu_r1 = nu1 - v_c^b (DESIGN.md
 choice 6). Scalars are () per run, (B,) in a batch.
@@ -89,3 +89,19 @@ def dive_plane_force(c: Plant, f: Flow, delta):
     """Dive-plane force in {b} (eq 2.101): drag q delta^2, lift +q delta (delta>0: tail down)."""
     qd = dive_plane_pressure(c, f.U2)
     return flow_to_body(f, -qd * delta * delta, qd * delta), qd * delta * delta, qd * delta
+
+
+def flow_to_body_lateral(f: Flow, fx, fy):
+    """R_f^b (fx, fy, 0) with R_f^b of eq 2.4 (its y column is (-ca sb, cb, -sa sb))."""
+    return (f.ca * (f.cb * fx - f.sb * fy), f.sb * fx + f.cb * fy, f.sa * (f.cb * fx - f.sb * fy))
+
+
+def rudder_force(c: Plant, f: Flow, delta_r):
+    """Rudder force in {b} (eq 2.101 rotated into the sideslip plane): drag q delta_r^2 along the
+    flow, lift q delta_r along y_f (delta_r > 0: tail to starboard, nose to port).
+
+    The vertical fins are the dive-planes' twins (coefficient C_dp, arm r_bdp) with their own
+    area A_rudder: q_rudder = 1/2 rho A_rudder C_dp.
+    """
+    qd = c.q_rudder * f.U2
+    return flow_to_body_lateral(f, -qd * delta_r * delta_r, qd * delta_r)

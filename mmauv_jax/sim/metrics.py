@@ -11,7 +11,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mmauv_jax.config.options import Options
+from mmauv_jax.config.options import HeadingLaw, Options
 from mmauv_jax.config.params import Params
 from mmauv_jax.control.controller import ControlOutput, Gains
 from mmauv_jax.model.dynamics import Controls, Measurement, Plant
@@ -24,6 +24,8 @@ METRICS = (
     "mean_abs_e_theta_deg", "max_abs_e_theta_deg", "final_zdot", "max_abs_r_px",
     "mean_dp_drag", "mean_thrust", "mma_work", "dp_saturated_s", "mma_saturated_s",
     "diverged", "t_diverged",
+    # heading loop (control/heading.py; NaN without the law that defines them)
+    "final_psi_err_deg", "max_abs_cross_track", "mean_abs_cross_track", "max_abs_rudder_deg",
 )
 
 
@@ -45,11 +47,14 @@ class Acc(NamedTuple):
     n_sat_mma: jax.Array  # steps with the mass at an end stop
     last_out_dive: jax.Array  # s: last time outside the settling band in the dive (-1: never)
     last_out_rise: jax.Array  # s: the same in the rise
+    max_abs_ey: jax.Array  # m: cross-track error of los / ilos (unchanged without them)
+    sum_abs_ey: jax.Array  # m
+    max_abs_rudder: jax.Array  # rad (unchanged without rudder)
 
 
 def initial_acc(zero) -> Acc:
     """The accumulators before the first step; `zero` is batched like the run (batched_zero)."""
-    return Acc(*(zero,) * 13, zero - 1.0, zero - 1.0)
+    return Acc(*(zero,) * 13, zero - 1.0, zero - 1.0, zero, zero, zero)
 
 
 def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out: ControlOutput,
@@ -63,6 +68,15 @@ def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out:
     in_rise = t >= sp.t_rise
     outside = jnp.abs(x.z - out.z_ref) > sp.settle_band
     w = live.astype(e.dtype)
+    # static: without a heading law / rudder these accumulators pass through the loop unchanged
+    max_abs_ey, sum_abs_ey, max_abs_rudder = a.max_abs_ey, a.sum_abs_ey, a.max_abs_rudder
+    if out.heading is not None:
+        abs_ey = jnp.abs(out.heading.e_y)
+        max_abs_ey = jnp.where(live, jnp.maximum(a.max_abs_ey, abs_ey), a.max_abs_ey)
+        sum_abs_ey = a.sum_abs_ey + w * abs_ey
+    if u.delta_rudder is not None:
+        max_abs_rudder = jnp.where(live, jnp.maximum(a.max_abs_rudder, jnp.abs(u.delta_rudder)),
+                                   a.max_abs_rudder)
     return Acc(
         n=a.n + w,
         sum_abs_ez=a.sum_abs_ez + w * jnp.abs(e),
@@ -80,6 +94,7 @@ def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out:
         n_sat_mma=a.n_sat_mma + w * (jnp.abs(x.r_px) >= c.r_max * (1.0 - 1e-6)),
         last_out_dive=jnp.where(live & in_dive & outside, t, a.last_out_dive),
         last_out_rise=jnp.where(live & in_rise & outside, t, a.last_out_rise),
+        max_abs_ey=max_abs_ey, sum_abs_ey=sum_abs_ey, max_abs_rudder=max_abs_rudder,
     )
 
 
@@ -120,4 +135,20 @@ def finalise(a: Acc, diverged, t_diverged, last: Sample, params: Params, opts: O
         "mma_saturated_s": a.n_sat_mma * dt,
         "diverged": diverged,
         "t_diverged": t_diverged,
+        **heading_metrics(a, last, n, opts),
+    }
+
+
+def heading_metrics(a: Acc, last: Sample, n, opts: Options) -> dict:
+    """final_psi_err_deg (wrapped psi_d - psi at t_end), the cross-track and rudder figures; NaN
+    where the run has no heading law, path law or rudder (static)."""
+    nan = jnp.nan + 0.0 * a.n
+    has_law = opts.heading_law != HeadingLaw.NONE
+    on_path = opts.heading_law in (HeadingLaw.LOS, HeadingLaw.ILOS)
+    err = jnp.remainder(last.psi_d_deg - last.psi_deg + 180.0, 360.0) - 180.0
+    return {
+        "final_psi_err_deg": err if has_law else nan,
+        "max_abs_cross_track": a.max_abs_ey if on_path else nan,
+        "mean_abs_cross_track": a.sum_abs_ey / n if on_path else nan,
+        "max_abs_rudder_deg": a.max_abs_rudder * RAD2DEG if opts.rudder else nan,
     }

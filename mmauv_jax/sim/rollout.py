@@ -68,7 +68,7 @@ def initial_carry(params: Params, consts: Consts, opts: Options) -> Carry:
     dtype = opts.jnp_dtype
     z0 = jnp.asarray(params.scenario.z0, dtype)
     x = dyn.zero_state(consts.plant, z0, dtype)
-    cs = ctl.initial_controller_state(consts.gains, z0)
+    cs = ctl.initial_controller_state(consts.gains, z0, opts)
     # Every part but the step index is batched like z0 under vmap (batched_zero): the scan
     # batching rule then batches the step once; a carry that starts unbatched and becomes
     # batched makes it iterate to a fixpoint, re-batching the whole step (nested: 4 times).

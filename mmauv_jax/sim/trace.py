@@ -60,6 +60,9 @@ class Sample(NamedTuple):
     thrust_N: jax.Array  # N
     dp_drag_N: jax.Array  # N, dive-plane drag
     z_int: jax.Array  # depth integrator (control/depth.py)
+    delta_rudder_deg: jax.Array  # deg, rudder angle (> 0: tail to starboard; 0 without rudder)
+    psi_d_deg: jax.Array  # deg, heading demand of control.heading_law (0 without one)
+    e_y: jax.Array  # m, cross-track error of los / ilos (> 0: right of the line; 0 otherwise)
 
 
 TRACE_CHANNELS = Sample._fields
@@ -83,6 +86,10 @@ def sample(obs: Observation) -> Sample:
         u=nu1[0], v=nu1[1], w=nu1[2], p=nu2[0], q=nu2[1], r=nu2[2], U_r=jnp.sqrt(m.flow.U2),
         r_px=x.r_px, v_px=m.vel.v_bp[0], r_d=out.r_d, delta_dp_deg=u.delta * RAD2DEG,
         thrust_N=u.thrust, dp_drag_N=out.q_dp * u.delta**2, z_int=cs.z_int,
+        # Python zeros without rudder or heading law: constants, no work in the step
+        delta_rudder_deg=0.0 if u.delta_rudder is None else u.delta_rudder * RAD2DEG,
+        psi_d_deg=0.0 if out.heading is None else out.heading.psi_d * RAD2DEG,
+        e_y=0.0 if out.heading is None else out.heading.e_y,
     )
 
 
