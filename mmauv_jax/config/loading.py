@@ -374,12 +374,17 @@ def describe_fields(section: str | None = None) -> str:
         raise ConfigError(f"--section {section!r} is not a config table: allowed "
                           + ", ".join(schema.SECTIONS) + (f" (did you mean {close[0]!r}?)" if close else ""))
     rows = []
+    def shown(v) -> str:
+        if v is True or v is False:
+            return "true" if v else "false"
+        if isinstance(v, float) and math.isfinite(v):
+            return f"{v:g}"
+        if isinstance(v, tuple):  # vec3 and lists of points
+            return "[" + ", ".join(shown(c) for c in v) + "]"
+        return repr(v)
+
     for f in schema.FIELDS:
-        default = "derived" if f.default is None else (
-            f"{f.default:g}" if isinstance(f.default, float) and math.isfinite(f.default)
-            else "true" if f.default is True else "false" if f.default is False
-            else "[" + ", ".join(f"{v:g}" for v in f.default) + "]" if isinstance(f.default, tuple)
-            else repr(f.default))
+        default = "derived" if f.default is None else shown(f.default)
         rows.append((f.key, default, f.unit, f.range_text(), f.doc))
     for k, doc in schema.ALIASES.items():
         rows.append((k, "-", schema.ALIAS_UNITS.get(k, "-"), schema.alias_range_text(k), doc))

@@ -9,6 +9,7 @@ import pytest
 
 from mmauv_jax.cli.main import main
 from mmauv_jax.config.loading import ConfigError, load_config
+from mmauv_jax.sim.metrics import METRICS
 from mmauv_jax.sim.single import run_single
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -90,7 +91,7 @@ def test_simulate_prints_and_draws_a_divergence(capsys, tmp_path):
                  "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "DIVERGED at t = 65.99 s" in text
-    assert text.splitlines()[-1] == (f"simulate: wrote 81 trace rows and 22 metrics to {out}/ "
+    assert text.splitlines()[-1] == (f"simulate: wrote 81 trace rows and {len(METRICS)} metrics to {out}/ "
                                      "(trace.parquet, summary.json, simulate.png)")
     import matplotlib.image as mpimg
 
