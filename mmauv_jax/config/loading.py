@@ -87,6 +87,8 @@ def check_value(key: str, value: Any) -> Any:
         return tuple(float(v) for v in arr) if arr.ndim == 1 else arr
     arr = _as_float_array(key, value, f.range_text())
     _check_range(f, arr, value)
+    if f.integer and np.any(arr != np.round(arr)):
+        raise ConfigError(f"{key} = {_show(value)} is not a whole number: allowed {f.range_text()}")
     return float(arr) if arr.ndim == 0 else arr
 
 
@@ -139,6 +141,11 @@ def check_consistency(values: Mapping[str, Any]) -> None:
         raise ConfigError(f"failure.stuck_dp_deg = {_show(values['failure.stuck_dp_deg'])} is out of "
                           f"range: allowed [-delta_max, delta_max] = [-{float(np.min(dmax)):g}, "
                           f"{float(np.min(dmax)):g}] deg (vehicle.delta_max_deg)")
+    t_lo = np.asarray(values.get("vehicle.thrust_min", -np.inf), float)
+    t_hi = np.asarray(values.get("vehicle.thrust_max", np.inf), float)
+    if np.any(t_lo >= t_hi):
+        raise ConfigError(f"vehicle.thrust_min = {_show(values['vehicle.thrust_min'])} N must be < "
+                          f"vehicle.thrust_max = {_show(values['vehicle.thrust_max'])} N")
     check_step_counts(float(values["scenario.t_end"]), float(values["scenario.dt"]),
                       float(values["scenario.output_every_s"]))
 

@@ -218,11 +218,23 @@ class Options:
     damping_rows: DampingRows = DampingRows.ALL
     dtype: Dtype = Dtype.FLOAT64
     smooth: bool = False  # smooth variants of saturations and end stops (for gradients)
+    # Static switches of the actuator and sensor models (issue 18), not config keys: derived
+    # from the values (`model_switches`), on where any run of a variant has the model on, so
+    # that a sweep over e.g. vehicle.mma_force_max = [inf, 5, 10] compiles one program that
+    # limits with jnp.minimum(., inf) in its first run. All off: the thesis's program.
+    mma_force_limit: bool = False  # vehicle.mma_force_max finite
+    mma_speed_limit: bool = False  # vehicle.mma_speed_max finite
+    dp_servo: bool = False  # vehicle.dp_time_constant > 0 or dp_rate_max_deg finite
+    thrust_limit: bool = False  # vehicle.thrust_min or thrust_max finite
+    thrust_lag: bool = False  # vehicle.thrust_time_constant > 0
+    sensor_noise: bool = False  # any sensors.* sigma or bias nonzero
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():
             object.__setattr__(self, name, _check_field(key, getattr(self, name)))
         object.__setattr__(self, "smooth", _check_bool("Options.smooth", self.smooth))
+        for name in SWITCHES:
+            object.__setattr__(self, name, _check_bool(f"Options.{name}", getattr(self, name)))
         check_step_counts(self.t_end, self.dt, self.output_every_s)
 
     @property
@@ -255,9 +267,34 @@ class Options:
         raise unknown("scenario.dtype", self.dtype)
 
 
+# Options switch -> the (config key, "the model is on" test of a value array) pairs that set it
+_finite = np.isfinite
+_nonzero = lambda a: a != 0.0  # noqa: E731
+SWITCHES: dict[str, tuple[tuple[str, Any], ...]] = {
+    "mma_force_limit": (("vehicle.mma_force_max", _finite),),
+    "mma_speed_limit": (("vehicle.mma_speed_max", _finite),),
+    "dp_servo": (("vehicle.dp_time_constant", _nonzero), ("vehicle.dp_rate_max_deg", _finite)),
+    "thrust_limit": (("vehicle.thrust_min", _finite), ("vehicle.thrust_max", _finite)),
+    "thrust_lag": (("vehicle.thrust_time_constant", _nonzero),),
+    "sensor_noise": tuple((k, _nonzero) for k in (
+        "sensors.depth_sigma", "sensors.depth_bias", "sensors.pitch_sigma_deg",
+        "sensors.pitch_bias_deg", "sensors.q_sigma_deg", "sensors.u_sigma",
+        "sensors.depth_drift_sigma", "sensors.pitch_drift_sigma_deg")),
+}
+SWITCH_KEYS = tuple(k for pairs in SWITCHES.values() for k, _ in pairs)
+
+
+def model_switches(values: Mapping[str, Any]) -> dict[str, bool]:
+    """The switches of `Options` from config values (scalars, or arrays over the runs of a
+    variant): a switch is on when its model is on in any run. Keys missing from `values`: off."""
+    return {name: any(bool(np.any(test(np.asarray(values[k], float))))
+                      for k, test in pairs if values.get(k) is not None)
+            for name, pairs in SWITCHES.items()}
+
+
 def options_from_values(values: Mapping[str, Any]) -> Options:
     """Options from a flat dict of config values (key -> value, as `Config.values`)."""
-    return Options(**{name: values[key] for name, key in OPTION_KEYS.items()})
+    return Options(**{name: values[key] for name, key in OPTION_KEYS.items()}, **model_switches(values))
 
 
 def default_options(**changes) -> Options:

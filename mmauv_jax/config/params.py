@@ -1,7 +1,7 @@
 """Parameter pytrees (Tables 4.1-4.3).
 
 * `Params`: frozen dataclass pytree, one section per config table (`vehicle`, `environment`,
-  `control`, `manual`, `failure`, `scenario`). Every leaf is a jax array: a scalar (or a (3,)
+  `control`, `manual`, `failure`, `scenario`, `sensors`). Every leaf is a jax array: a scalar (or a (3,)
   vector for `vec3` fields) for one run, with a leading batch axis in a sweep.
 * The static choices (actuation mode, depth law, integrator, dt, horizon, decimation, dtype) are
   `options.Options`.
@@ -38,6 +38,7 @@ ControlParams = _make_section("control")
 ManualParams = _make_section("manual")
 FailureParams = _make_section("failure")
 ScenarioParams = _make_section("scenario")
+SensorsParams = _make_section("sensors")
 _SECTION_CLASSES = {
     "vehicle": VehicleParams,
     "environment": EnvironmentParams,
@@ -45,6 +46,7 @@ _SECTION_CLASSES = {
     "manual": ManualParams,
     "failure": FailureParams,
     "scenario": ScenarioParams,
+    "sensors": SensorsParams,
 }
 
 
@@ -59,6 +61,7 @@ class Params:
     manual: Any
     failure: Any
     scenario: Any
+    sensors: Any
 
 
 def resolve_derived(values: Mapping[str, Any]) -> dict[str, Any]:

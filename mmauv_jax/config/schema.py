@@ -53,6 +53,7 @@ class Field:
     lo_open: bool = False  # True: value must be > lo (not >=)
     choices: tuple = ()
     derived: bool = False  # default is computed from other fields when left unset
+    integer: bool = False  # a float leaf that must hold a whole number (sensors.seed)
 
     @property
     def section(self) -> str:
@@ -75,6 +76,7 @@ class Field:
         lo = "-inf" if self.lo == -INF else f"{self.lo:g}"
         hi = "inf" if self.hi == INF else f"{self.hi:g}"
         what = "a list of 3 numbers, each in " if self.kind == "vec3" else ""
+        what = "an integer in " if self.integer else what
         return f"{what}{left}{lo}, {hi}]"
 
 
@@ -124,6 +126,21 @@ FIELDS: tuple[Field, ...] = (
     F("vehicle.thrust_nominal", 15.0, "float", "N",
       "nominal thrust F_thrust (Table 4.2); used for A_z ~ F_thrust in the preload eq 4.34",
       0.0, 1e6, True),
+    # --- actuator limits (issue 18; inf / 0: off, the thesis's ideal actuators) ----------------
+    F("vehicle.mma_force_max", INF, "float", "N",
+      "moving-mass motor force limit |tau_p,x| (inf: none)", 0.0, INF, True),
+    F("vehicle.mma_speed_max", INF, "float", "m/s",
+      "rail speed limit |v_p,x| of the mass drive (inf: none)", 0.0, INF, True),
+    F("vehicle.mma_efficiency", 1.0, "float", "-",
+      "moving-mass drive efficiency: electrical power = |tau_p,x v_p,x| / efficiency", 0.0, 1.0, True),
+    F("vehicle.dp_time_constant", 0.0, "float", "s",
+      "dive-plane servo first-order time constant T_delta (0: none)", 0.0, 1e4),
+    F("vehicle.dp_rate_max_deg", INF, "float", "deg/s",
+      "dive-plane servo rate limit (inf: none)", 0.0, INF, True),
+    F("vehicle.thrust_min", -INF, "float", "N", "thruster force lower limit (-inf: none)", -INF, 1e6),
+    F("vehicle.thrust_max", INF, "float", "N", "thruster force upper limit (inf: none)", -1e6, INF),
+    F("vehicle.thrust_time_constant", 0.0, "float", "s",
+      "thruster first-order time constant (0: none)", 0.0, 1e4),
     # --- control (Table 4.3) ---------------------------------------------------------------
     F("control.actuation", "combined", "choice", choices=allowed_values(Actuation),
       doc="dp: dive-planes only; mma: moving mass only; combined; manual: fixed r_px, delta, thrust"),
@@ -205,6 +222,22 @@ FIELDS: tuple[Field, ...] = (
     F("scenario.damping_rows", "all", "choice", choices=allowed_values(DampingRows),
       doc="D = M(r) D* on all nine momentum rows (eq 2.41) or on the vehicle rows only"),
     F("scenario.dtype", "float64", "choice", choices=allowed_values(Dtype), doc="floating point precision"),
+    # --- sensors (issue 18): what the controllers read; the plant stays true (0: ideal) --------
+    F("sensors.depth_sigma", 0.0, "float", "m", "depth sensor white-noise sigma", 0.0, 100.0),
+    F("sensors.depth_bias", 0.0, "float", "m", "depth sensor constant bias", -100.0, 100.0),
+    F("sensors.pitch_sigma_deg", 0.0, "float", "deg", "pitch sensor white-noise sigma", 0.0, 45.0),
+    F("sensors.pitch_bias_deg", 0.0, "float", "deg", "pitch sensor constant bias", -45.0, 45.0),
+    F("sensors.q_sigma_deg", 0.0, "float", "deg/s", "pitch-rate sensor white-noise sigma", 0.0, 100.0),
+    F("sensors.u_sigma", 0.0, "float", "m/s", "surge-speed sensor white-noise sigma", 0.0, 10.0),
+    F("sensors.depth_drift_sigma", 0.0, "float", "m",
+      "stationary sigma of the depth sensor's first-order Gauss-Markov drift", 0.0, 100.0),
+    F("sensors.pitch_drift_sigma_deg", 0.0, "float", "deg",
+      "stationary sigma of the pitch sensor's first-order Gauss-Markov drift", 0.0, 45.0),
+    F("sensors.drift_time_constant", 100.0, "float", "s",
+      "correlation time of the Gauss-Markov drifts", 0.0, 1e7, True),
+    F("sensors.seed", 0, "float", "-",
+      "noise seed of the run (an integer; a sweep axis gives independent streams)", 0.0, 2.0**31 - 1,
+      integer=True),
 )
 del F
 

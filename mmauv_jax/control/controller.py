@@ -20,7 +20,7 @@ from mmauv_jax.config.options import (
     ThetaMaxForm,
     unknown,
 )
-from mmauv_jax.control import allocation, depth, diveplane, governor, mma, surge
+from mmauv_jax.control import actuators, allocation, depth, diveplane, governor, mma, sensors, surge
 from mmauv_jax.control.pitch_limit import theta_max_constants, theta_max_step
 from mmauv_jax.control.reference import reference_step
 from mmauv_jax.control.saturation import saturate
@@ -59,6 +59,7 @@ class Gains(NamedTuple):
     pitch_omega: jax.Array  # rad/s: 2 pi / scenario.pitch_period_s
     pitch_cmd: jax.Array  # rad: scenario.pitch_cmd_deg
     delta_manual: jax.Array  # rad: manual.delta_dp_deg
+    act: actuators.ActuatorLimits | None = None  # the actuator models' constants (None: all off)
 
 
 class ControllerState(NamedTuple):
@@ -70,6 +71,8 @@ class ControllerState(NamedTuple):
     v_d: jax.Array  # m/s: reference model velocity
     a_d: jax.Array  # m/s^2: reference model acceleration
     delta_prev: jax.Array  # rad: plane angle applied over the last step (for F_lift, F_drag)
+    act: actuators.ActuatorState | None = None  # servo and thruster states (None: models off)
+    sens: sensors.SensorState | None = None  # sensor drifts (None: ideal sensors)
 
 
 class ControlOutput(NamedTuple):
@@ -82,6 +85,7 @@ class ControlOutput(NamedTuple):
     theta_max: jax.Array  # rad: pitch limit, eq 3.34
     r_d: jax.Array  # m: mass position reference
     q_dp: jax.Array  # N/rad: dive-plane dynamic pressure times area and coefficient
+    z_meas: jax.Array | None = None  # m: measured depth (None: ideal sensors, z_meas = z)
 
 
 def gains(params, c: Plant, opts) -> Gains:
@@ -119,12 +123,19 @@ def gains(params, c: Plant, opts) -> Gains:
                  delta_stuck=delta_stuck, theta_cap=jnp.deg2rad(cp.theta_cap_deg),
                  max_pitch=jnp.deg2rad(sp.max_pitch_deg), pitch_amp=jnp.deg2rad(sp.pitch_amp_deg),
                  pitch_omega=2.0 * jnp.pi / sp.pitch_period_s, pitch_cmd=jnp.deg2rad(sp.pitch_cmd_deg),
-                 delta_manual=jnp.deg2rad(params.manual.delta_dp_deg))
+                 delta_manual=jnp.deg2rad(params.manual.delta_dp_deg),
+                 act=actuators.limits(vp, opts.dt) if actuators.any_on(opts) else None)
 
 
-def initial_controller_state(k: Gains, z0):
+def initial_controller_state(k: Gains, z0, opts=None):
+    """The controller states at t = 0; `opts` adds the actuator and sensor states it switches on."""
     zero = 0.0 * z0
-    return ControllerState(zero, k.z_int0 + zero, z0, zero, zero, zero)
+    cs = ControllerState(zero, k.z_int0 + zero, z0, zero, zero, zero)
+    if opts is not None and actuators.has_state(opts):
+        cs = cs._replace(act=actuators.initial_state(opts, zero))
+    if opts is not None and opts.sensor_noise:
+        cs = cs._replace(sens=sensors.initial_state(zero))
+    return cs
 
 
 def depth_reference(t, sp):
@@ -164,6 +175,13 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     z = x.z
     zdot = -m.att.sth * nu1[0] + m.att.cth * m.att.sphi * nu1[1] + m.att.cth * m.att.cphi * nu1[2]
     q_dp = dive_plane_pressure(c, m.flow.U2)
+    sens_next = None
+    if opts.sensor_noise:  # the laws read measured z, theta, q, u (control/sensors.py)
+        step_index = jnp.round(t / dt).astype(jnp.int32)
+        meas, sens_next = sensors.measure(params.sensors, cs.sens, step_index, dt, z, theta, nu2[1],
+                                          nu1[0], opts.jnp_dtype)
+        z, theta = meas.z, meas.theta
+        nu1, nu2 = (meas.u,) + tuple(nu1[1:]), (nu2[0], meas.q, nu2[2])
 
     # surge (eq 3.4); the failsafe governor lowers u_ref once the planes are stuck (eq 5.16)
     stuck = t >= fp.stuck_from_s
@@ -174,8 +192,11 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
         thrust, e_u = mp.thrust + 0.0 * t, 0.0 * t
     elif opts.actuation in (Actuation.DP, Actuation.MMA, Actuation.COMBINED):
         thrust, e_u = surge.surge_thrust(k.kp_u, k.ki_u, u_ref, nu1[0], cs.u_int)
+        if opts.thrust_limit:
+            e_u = surge.antiwindup_rate(e_u, thrust, k.act.thrust_min, k.act.thrust_max)
     else:
         raise unknown("control.actuation", opts.actuation)
+    thrust, thrust_next = actuators.thruster(thrust, cs.act, k.act, opts)
 
     # depth: reference, error, theta_max, law
     z_ref = depth_reference(t, sp)
@@ -259,7 +280,12 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     # moving mass force (eq 3.19)
     down = gravity_direction_body(m.att)
     tau_p = mma.mass_force(r_d, r_x, v_x, k.kp_mm, k.kd_mm, c.m_p, c.g, down)
+    if opts.mma_force_limit:
+        tau_p = actuators.limit_mass_force(tau_p, k.act, smooth)
+    delta, servo_next = actuators.servo(delta, cs.act, k.act, k.delta_max, opts)
     delta = jnp.where(stuck, k.delta_stuck, delta)
+    if opts.dp_servo:  # stuck planes override the servo: it stays where they stuck
+        servo_next = jnp.where(stuck, k.delta_stuck, servo_next)
 
     # controller states at t + dt
     z_int_next = cs.z_int
@@ -270,6 +296,9 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
         z_int_next = cs.z_int + dt * rate
     x_d, v_d, a_d = reference_step(cs.x_d, cs.v_d, cs.a_d, z_ref, cp.omega_ref, cp.zeta_ref,
                                    cp.v_ref_max, dt)
-    cs_next = ControllerState(cs.u_int + dt * e_u, z_int_next, x_d, v_d, a_d, delta)
+    cs_next = ControllerState(cs.u_int + dt * e_u, z_int_next, x_d, v_d, a_d, delta,
+                              act=actuators.next_state(servo_next, thrust_next, opts), sens=sens_next)
     out = ControlOutput(z_ref, cs.x_d, e_z, theta_d, th_max, r_d, q_dp)
+    if opts.sensor_noise:  # metrics and traces see the true error; the laws saw the measured one
+        out = out._replace(e_z=cs.x_d - x.z, z_meas=z)
     return Controls(tau_p, thrust, delta), cs_next, out

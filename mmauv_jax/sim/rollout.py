@@ -32,6 +32,7 @@ from mmauv_jax.config.options import Options
 from mmauv_jax.config.params import Params
 from mmauv_jax.control import controller as ctl
 from mmauv_jax.model import dynamics as dyn
+from mmauv_jax.model import rail_drive
 from mmauv_jax.model.state import PlantState
 from mmauv_jax.sim import metrics
 from mmauv_jax.sim.integrators import integrate
@@ -68,7 +69,7 @@ def initial_carry(params: Params, consts: Consts, opts: Options) -> Carry:
     dtype = opts.jnp_dtype
     z0 = jnp.asarray(params.scenario.z0, dtype)
     x = dyn.zero_state(consts.plant, z0, dtype)
-    cs = ctl.initial_controller_state(consts.gains, z0)
+    cs = ctl.initial_controller_state(consts.gains, z0, opts)
     # Every part but the step index is batched like z0 under vmap (batched_zero): the scan
     # batching rule then batches the step once; a carry that starts unbatched and becomes
     # batched makes it iterate to a fixpoint, re-batching the whole step (nested: 4 times).
@@ -105,6 +106,8 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     t, m, u, cs_next, out = _observe(carry, params, consts, opts, stage)
     x = carry.x
     x_new = integrate(c, x, u, m, opts, stage)
+    if opts.mma_speed_limit:  # the drive's rail speed limit (model/rail_drive.py)
+        x_new = rail_drive.speed_clamp(c, x_new, params.vehicle.mma_speed_max, stage)
 
     nu1, nu2 = m.vel.nu1, m.vel.nu2
     # elementwise and-chain (no stack/reduce: one fused expression per run)

@@ -75,7 +75,7 @@ import numpy as np
 
 from mmauv_jax.config import schema
 from mmauv_jax.config.loading import Config, ConfigError, check_consistency, check_value, suggest_key
-from mmauv_jax.config.options import Options, options_from_values
+from mmauv_jax.config.options import SWITCH_KEYS, Options, options_from_values
 from mmauv_jax.config.params import resolve_derived
 from mmauv_jax.sim.trace import TRACE_CHANNELS
 
@@ -572,7 +572,7 @@ def build_plan(cfg: Config, yes: bool = False) -> SweepPlan:
         values = dict(cfg.values)
         values.update(static)
         try:
-            opts = options_from_values(values)
+            opts = options_from_values(_with_axis_values(values, list_axes, draws))
         except ConfigError as exc:  # e.g. step counts of a static axis value
             label = Variant(vi, static, None, 0, 0).label
             raise ConfigError(f"sweep{f' (variant {label})' if static else ''}: {exc}") from None
@@ -590,6 +590,19 @@ def build_plan(cfg: Config, yes: bool = False) -> SweepPlan:
                 raise ConfigError(f"sweep{where}: {exc}") from None
     _check_figures(output, plan.numeric_columns)
     return plan
+
+
+def _with_axis_values(values: dict, list_axes, draws) -> dict:
+    """`values` with each continuous axis of an `Options` switch key (options.SWITCH_KEYS) joined
+    in, so that the switch is on when any run of the variant has its model on."""
+    out = dict(values)
+    for a in list_axes:
+        if a.base in SWITCH_KEYS and a.component is None:
+            out[a.base] = np.append(np.ravel(np.asarray(out[a.base], float)), np.asarray(a.values, float))
+    for key, drawn in draws.items():
+        if key in SWITCH_KEYS:
+            out[key] = np.append(np.ravel(np.asarray(out[key], float)), np.asarray(drawn, float))
+    return out
 
 
 _FIGURE_KEYS = {

@@ -1,0 +1,116 @@
+"""Real actuators (issue 18): moving-mass force limit, dive-plane servo, thruster limits and lag.
+
+Each model is a static switch of `Options` (mma_force_limit, dp_servo, thrust_limit,
+thrust_lag): off, its code is not traced and the thesis's program is compiled unchanged. The
+limits themselves are `vehicle.*` leaves, so a sweep varies them in one program (inf is a valid
+limit of jnp.clip). The rail speed limit acts on the plant state: `model/rail_drive.py`.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from mmauv_jax.control.saturation import saturate, smooth_saturation_range
+
+
+class ActuatorState(NamedTuple):
+    """States of the actuator models, each () per run; None where the model is off."""
+
+    delta: jax.Array | None = None  # rad: dive-plane servo angle, applied over the next step
+    thrust: jax.Array | None = None  # N: thruster output of the first-order lag
+
+
+class ActuatorLimits(NamedTuple):
+    """Per-run constants of the actuator models (`limits`), each () per run."""
+
+    force_max: jax.Array  # N: |tau_p,x| limit
+    servo_gain: jax.Array  # -: 1 - exp(-dt / T_delta) (1: no lag)
+    servo_step_max: jax.Array  # rad: rate limit times dt
+    thrust_min: jax.Array  # N
+    thrust_max: jax.Array  # N
+    thrust_gain: jax.Array  # -: 1 - exp(-dt / T_thrust) (1: no lag)
+
+
+def limits(vp, dt) -> ActuatorLimits:
+    """The constants of `vehicle.*` for step dt; T = 0 gives gain 1 (exp(-inf) = 0)."""
+    return ActuatorLimits(
+        force_max=vp.mma_force_max,
+        servo_gain=first_order_gain(vp.dp_time_constant, dt),
+        servo_step_max=jnp.deg2rad(vp.dp_rate_max_deg) * dt,
+        thrust_min=vp.thrust_min, thrust_max=vp.thrust_max,
+        thrust_gain=first_order_gain(vp.thrust_time_constant, dt))
+
+
+def first_order_gain(time_constant, dt):
+    """1 - exp(-dt/T): the exact zero-order-hold discretisation of T y' = u - y over dt."""
+    return 1.0 - jnp.exp(-dt / time_constant)
+
+
+def any_on(opts) -> bool:
+    """Whether any actuator model is switched on (then `Gains.act` holds `limits`)."""
+    return opts.mma_force_limit or opts.dp_servo or opts.thrust_limit or opts.thrust_lag
+
+
+def has_state(opts) -> bool:
+    """Whether the controller state carries an `ActuatorState` (servo or thruster lag on)."""
+    return opts.dp_servo or opts.thrust_lag
+
+
+def next_state(servo_next, thrust_next, opts) -> ActuatorState | None:
+    return ActuatorState(servo_next, thrust_next) if has_state(opts) else None
+
+
+def servo(delta_cmd, state: ActuatorState | None, lim: ActuatorLimits | None, delta_max, opts):
+    """(plane angle applied over [t_k, t_k + dt), servo angle at t_k+1): with the servo on the
+    applied angle is the servo's state and the command moves it (`servo_step`); off, the
+    command itself and None."""
+    if not opts.dp_servo:
+        return delta_cmd, None
+    return state.delta, servo_step(state.delta, delta_cmd, lim, delta_max)
+
+
+def thruster(thrust_cmd, state: ActuatorState | None, lim: ActuatorLimits | None, opts):
+    """(thrust applied over [t_k, t_k + dt), thruster state at t_k+1) from the command: limited
+    (`limit_thrust`), then lagged (`thrust_lag_step`) when those models are on."""
+    if opts.thrust_limit:
+        thrust_cmd = limit_thrust(thrust_cmd, lim, opts.smooth)
+    if not opts.thrust_lag:
+        return thrust_cmd, None
+    return state.thrust, thrust_lag_step(state.thrust, thrust_cmd, lim)
+
+
+def initial_state(opts, zero) -> ActuatorState:
+    """Servo at 0 rad, thruster at 0 N (batched like `zero`), None for models that are off."""
+    return ActuatorState(delta=zero if opts.dp_servo else None,
+                         thrust=zero if opts.thrust_lag else None)
+
+
+def limit_mass_force(tau_p: tuple, lim: ActuatorLimits, smooth: bool) -> tuple:
+    """tau_p with its rail component limited to |tau_p,x| <= force_max (the motor; the y/z
+    components are the rail's support, DESIGN.md)."""
+    return (saturate(tau_p[0], lim.force_max, smooth),) + tuple(tau_p[1:])
+
+
+def servo_step(delta, delta_cmd, lim: ActuatorLimits, delta_max):
+    """Next servo angle: first-order lag (exact over dt) with the step limited to the rate limit,
+    inside the deflection limit, rad."""
+    move = jnp.clip(lim.servo_gain * (delta_cmd - delta), -lim.servo_step_max, lim.servo_step_max)
+    return jnp.clip(delta + move, -delta_max, delta_max)
+
+
+def limit_thrust(thrust, lim: ActuatorLimits, smooth: bool):
+    """The thruster force limited to [thrust_min, thrust_max], N."""
+    if smooth:  # the hard clip where a limit is infinite; eq 4.41 between two finite ones
+        both = jnp.isfinite(lim.thrust_min) & jnp.isfinite(lim.thrust_max)
+        lo = jnp.where(both, lim.thrust_min, 0.0)
+        hi = jnp.where(both, lim.thrust_max, 1.0)
+        soft = smooth_saturation_range(thrust, lo, hi, order=3)
+        return jnp.where(both, soft, jnp.clip(thrust, lim.thrust_min, lim.thrust_max))
+    return jnp.clip(thrust, lim.thrust_min, lim.thrust_max)
+
+
+def thrust_lag_step(thrust_state, thrust_cmd, lim: ActuatorLimits):
+    """Next thruster output of the first-order lag, N (between the limits: a convex combination)."""
+    return thrust_state + lim.thrust_gain * (thrust_cmd - thrust_state)

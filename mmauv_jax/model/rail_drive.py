@@ -1,0 +1,35 @@
+"""Rail speed limit of the moving-mass drive (issue 18): |v_bp,x| <= v_p,max.
+
+A velocity clamp applied after each step, like the end stops (`dynamics.end_stop`): where the
+mass would move faster than v_max, an internal impulse on the mass (P_v and H unchanged) sets
+v_bp,x to +-v_max and leaves v_bp,y/z as they are (J_yz = -B_yz^-1 B_yz,x J_x,
+J_x = dv / (B_xx - B_x,yz B_yz^-1 B_yz,x), as the end stop). It models a speed-governed drive
+(lead screw, back-EMF-limited motor): the limit holds exactly on every step (DESIGN.md).
+"""
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from mmauv_jax.model import mass
+from mmauv_jax.model import state as st
+from mmauv_jax.model.state import PlantState
+from mmauv_jax.xla.stages import Stage, direct
+
+
+def speed_clamp(c, x: PlantState, v_max, stage: Stage = direct) -> PlantState:
+    """x with the mass's rail velocity clamped to [-v_max, v_max] by an internal impulse."""
+    vel = mass.velocities(c, st.momenta(x), x.r_px)
+    vx = vel.v_bp[0]
+    dv = jnp.clip(vx, -v_max, v_max) - vx
+
+    def impulse():
+        b = mass.rail_compliance(c, x.r_px)
+        inv_det = 1.0 / (b[1][1] * b[2][2] - b[1][2] * b[2][1])
+        sy = (b[2][2] * b[1][0] - b[1][2] * b[2][0]) * inv_det
+        sz = (-b[2][1] * b[1][0] + b[1][1] * b[2][0]) * inv_det
+        beff = b[0][0] - b[0][1] * sy - b[0][2] * sz
+        jx = dv / beff
+        return jx, sy * jx, sz * jx
+
+    jx, jy, jz = stage(impulse)
+    return x._replace(P_px=x.P_px + jx, P_py=x.P_py - jy, P_pz=x.P_pz - jz)
