@@ -363,12 +363,12 @@ class Model:
 
     def sample(self, t, x, m, cs, ex, u):
         nu1, nu2 = m.nu1, m.nu2
-        _, thrust, delta = u
+        tau_p, thrust, delta = u
         return (t, x[10], x[11], x[12], ex["z_ref"], ex["z_d"], ex["e_z"], ex["zdot"],
                 x[14] * RAD2DEG, ex["theta_d"] * RAD2DEG, ex["theta_max"] * RAD2DEG,
                 x[13] * RAD2DEG, x[15] * RAD2DEG, nu1[0], nu1[1], nu1[2], nu2[0], nu2[1], nu2[2],
                 math.sqrt(m.flow.U2), x[9], m.v_bp[0], ex["r_d"], delta * RAD2DEG, thrust,
-                ex["q_dp"] * delta**2, cs[1])
+                ex["q_dp"] * delta**2, cs[1], tau_p[0], x[12])  # ideal sensors: z_meas = z
 
     def step(self, k, x, cs):
         """One dt from step index k: returns (x, cs, m, u, extras) with the pre-step m/u/extras."""

@@ -73,8 +73,9 @@ class Field:
         if self.kind in ("bool", "static_bool"):
             return "true or false"
         left = "(" if self.lo_open else "["
-        lo = "-inf" if self.lo == -INF else f"{self.lo:g}"
-        hi = "inf" if self.hi == INF else f"{self.hi:g}"
+        num = (lambda v: f"{v:.0f}") if self.integer else (lambda v: f"{v:g}")
+        lo = "-inf" if self.lo == -INF else num(self.lo)
+        hi = "inf" if self.hi == INF else num(self.hi)
         what = "a list of 3 numbers, each in " if self.kind == "vec3" else ""
         what = "an integer in " if self.integer else what
         return f"{what}{left}{lo}, {hi}]"

@@ -18,7 +18,7 @@ from mmauv_jax.control.saturation import saturate, smooth_saturation_range
 class ActuatorState(NamedTuple):
     """States of the actuator models, each () per run; None where the model is off."""
 
-    delta: jax.Array | None = None  # rad: dive-plane servo angle, applied over the next step
+    delta: jax.Array | None = None  # rad: dive-plane servo angle at the end of the last step
     thrust: jax.Array | None = None  # N: thruster output of the first-order lag
 
 
@@ -63,12 +63,14 @@ def next_state(servo_next, thrust_next, opts) -> ActuatorState | None:
 
 
 def servo(delta_cmd, state: ActuatorState | None, lim: ActuatorLimits | None, delta_max, opts):
-    """(plane angle applied over [t_k, t_k + dt), servo angle at t_k+1): with the servo on the
-    applied angle is the servo's state and the command moves it (`servo_step`); off, the
-    command itself and None."""
+    """(plane angle applied over [t_k, t_k + dt), servo angle at t_k+1): with the servo on both
+    are the servo's angle at t_k+1 after the command of t_k (`servo_step`), so that T = 0 and an
+    infinite rate give the command itself (to rounding) and a sweep may include the ideal
+    servo; off, the command and None."""
     if not opts.dp_servo:
         return delta_cmd, None
-    return state.delta, servo_step(state.delta, delta_cmd, lim, delta_max)
+    nxt = servo_step(state.delta, delta_cmd, lim, delta_max)
+    return nxt, nxt
 
 
 def thruster(thrust_cmd, state: ActuatorState | None, lim: ActuatorLimits | None, opts):
@@ -78,7 +80,8 @@ def thruster(thrust_cmd, state: ActuatorState | None, lim: ActuatorLimits | None
         thrust_cmd = limit_thrust(thrust_cmd, lim, opts.smooth)
     if not opts.thrust_lag:
         return thrust_cmd, None
-    return state.thrust, thrust_lag_step(state.thrust, thrust_cmd, lim)
+    nxt = thrust_lag_step(state.thrust, thrust_cmd, lim)  # held over the step, as the servo's
+    return nxt, nxt
 
 
 def initial_state(opts, zero) -> ActuatorState:

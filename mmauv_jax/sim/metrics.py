@@ -24,6 +24,10 @@ METRICS = (
     "mean_abs_e_theta_deg", "max_abs_e_theta_deg", "final_zdot", "max_abs_r_px",
     "mean_dp_drag", "mean_thrust", "mma_work", "dp_saturated_s", "mma_saturated_s",
     "diverged", "t_diverged",
+    # actuator use (issue 18): the moving-mass motor along the rail, the plane rate, time at limits
+    "max_abs_tau_p", "mean_abs_tau_p", "max_abs_v_px", "max_mma_power_W", "mean_mma_power_W",
+    "mma_energy_J", "max_abs_delta_rate_deg_s", "mean_abs_delta_rate_deg_s",
+    "mma_force_limit_s", "mma_speed_limit_s", "dp_rate_limit_s", "thrust_limit_s",
 )
 
 
@@ -45,16 +49,34 @@ class Acc(NamedTuple):
     n_sat_mma: jax.Array  # steps with the mass at an end stop
     last_out_dive: jax.Array  # s: last time outside the settling band in the dive (-1: never)
     last_out_rise: jax.Array  # s: the same in the rise
+    max_abs_taup: jax.Array  # N: |tau_p,x|, the motor force along the rail
+    sum_abs_taup: jax.Array  # N
+    max_abs_vpx: jax.Array  # m/s: |v_bp,x|
+    max_power: jax.Array  # W: |tau_p,x v_bp,x| / vehicle.mma_efficiency (electrical)
+    energy: jax.Array  # J: sum of that power times dt
+    max_abs_ddelta: jax.Array  # rad/s: |delta_k - delta_k-1| / dt
+    sum_abs_ddelta: jax.Array  # rad/s
+    n_lim_force: jax.Array  # steps with |tau_p,x| at vehicle.mma_force_max
+    n_lim_speed: jax.Array  # steps with |v_bp,x| at vehicle.mma_speed_max
+    n_lim_rate: jax.Array  # steps with the plane rate at vehicle.dp_rate_max_deg
+    n_lim_thrust: jax.Array  # steps with the thrust at vehicle.thrust_min or thrust_max
 
 
 def initial_acc(zero) -> Acc:
     """The accumulators before the first step; `zero` is batched like the run (batched_zero)."""
-    return Acc(*(zero,) * 13, zero - 1.0, zero - 1.0)
+    return Acc(*(zero,) * 13, zero - 1.0, zero - 1.0, *(zero,) * 11)
+
+
+def _at_limit(value, limit):
+    """value >= limit to a relative 1e-6 (never for an infinite limit)."""
+    return value >= limit * (1.0 - 1e-6)
 
 
 def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out: ControlOutput,
-               c: Plant, k: Gains, sp, dt) -> Acc:
-    """The accumulators after the step at t_k (counted where `live`, else unchanged)."""
+               c: Plant, k: Gains, sp, dt, vp, delta_prev) -> Acc:
+    """The accumulators after the step at t_k (counted where `live`, else unchanged); `vp` (the
+    vehicle params: limits, efficiency) and `delta_prev` (plane angle of the step before, rad)
+    feed the actuator-use accumulators."""
     e = out.e_z
     theta = x.theta
     e_th = out.theta_d - theta
@@ -63,6 +85,11 @@ def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out:
     in_rise = t >= sp.t_rise
     outside = jnp.abs(x.z - out.z_ref) > sp.settle_band
     w = live.astype(e.dtype)
+    mx = lambda old, new: jnp.where(live, jnp.maximum(old, new), old)  # noqa: E731
+    tau_x, v_x = jnp.abs(u.tau_p[0]), jnp.abs(m.vel.v_bp[0])
+    power = tau_x * v_x / vp.mma_efficiency
+    ddelta = jnp.abs(u.delta - delta_prev) / dt
+    thrust_at = _at_limit(u.thrust, vp.thrust_max) | _at_limit(-u.thrust, -vp.thrust_min)
     return Acc(
         n=a.n + w,
         sum_abs_ez=a.sum_abs_ez + w * jnp.abs(e),
@@ -80,6 +107,17 @@ def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out:
         n_sat_mma=a.n_sat_mma + w * (jnp.abs(x.r_px) >= c.r_max * (1.0 - 1e-6)),
         last_out_dive=jnp.where(live & in_dive & outside, t, a.last_out_dive),
         last_out_rise=jnp.where(live & in_rise & outside, t, a.last_out_rise),
+        max_abs_taup=mx(a.max_abs_taup, tau_x),
+        sum_abs_taup=a.sum_abs_taup + w * tau_x,
+        max_abs_vpx=mx(a.max_abs_vpx, v_x),
+        max_power=mx(a.max_power, power),
+        energy=a.energy + w * dt * power,
+        max_abs_ddelta=mx(a.max_abs_ddelta, ddelta),
+        sum_abs_ddelta=a.sum_abs_ddelta + w * ddelta,
+        n_lim_force=a.n_lim_force + w * _at_limit(tau_x, vp.mma_force_max),
+        n_lim_speed=a.n_lim_speed + w * _at_limit(v_x, vp.mma_speed_max),
+        n_lim_rate=a.n_lim_rate + w * _at_limit(ddelta, jnp.deg2rad(vp.dp_rate_max_deg)),
+        n_lim_thrust=a.n_lim_thrust + w * thrust_at,
     )
 
 
@@ -120,4 +158,16 @@ def finalise(a: Acc, diverged, t_diverged, last: Sample, params: Params, opts: O
         "mma_saturated_s": a.n_sat_mma * dt,
         "diverged": diverged,
         "t_diverged": t_diverged,
+        "max_abs_tau_p": a.max_abs_taup,
+        "mean_abs_tau_p": a.sum_abs_taup / n,
+        "max_abs_v_px": a.max_abs_vpx,
+        "max_mma_power_W": a.max_power,
+        "mean_mma_power_W": a.energy / (n * dt),
+        "mma_energy_J": a.energy,
+        "max_abs_delta_rate_deg_s": a.max_abs_ddelta * RAD2DEG,
+        "mean_abs_delta_rate_deg_s": a.sum_abs_ddelta / n * RAD2DEG,
+        "mma_force_limit_s": a.n_lim_force * dt,
+        "mma_speed_limit_s": a.n_lim_speed * dt,
+        "dp_rate_limit_s": a.n_lim_rate * dt,
+        "thrust_limit_s": a.n_lim_thrust * dt,
     }

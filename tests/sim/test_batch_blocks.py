@@ -119,7 +119,7 @@ def test_a_leaf_marked_as_not_varying_must_not_vary(batch):
     with pytest.raises(ValueError, match=r"params\.vehicle\.m_p differs between runs but is "
                                          "marked as not varying"):
         next(BatchedSimulate(OPTS, 1, varying=flags).blocks(batch))
-    with pytest.raises(ValueError, match="varying: 3 flags for the 75 leaves of Params"):
+    with pytest.raises(ValueError, match="varying: 3 flags for the 93 leaves of Params"):
         varying_flags([True, False, True])
 
 

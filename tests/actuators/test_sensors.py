@@ -1,0 +1,103 @@
+"""Sensor models (issue 18): noise statistics within sampling error, Gauss-Markov
+autocorrelation, determinism per seed, independent batch lanes, the plant stays true, bad input."""
+import types
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mmauv_jax.cli.main import main
+from mmauv_jax.config import params as P
+from mmauv_jax.config.options import default_options, model_switches
+from mmauv_jax.control import sensors
+from mmauv_jax.sim.rollout import simulate, simulate_batch
+from mmauv_jax.sim.trace import trace_dict
+
+NOISE = {"sensors.depth_sigma": 0.2, "sensors.depth_bias": 0.3, "sensors.pitch_sigma_deg": 1.0,
+         "scenario.t_dive": 1.0}
+
+
+def _opts(values, t_end=20.0):
+    return default_options(t_end=t_end, output_every_s=0.01, **model_switches(values))
+
+
+def _params(values):
+    return P.replace(P.default_params(), **values)
+
+
+def test_depth_noise_mean_and_sigma_and_the_plant_stays_true():
+    opts = _opts(NOISE)
+    tr, m = jax.jit(lambda p: simulate(p, opts))(_params(NOISE))
+    err = np.asarray(tr["z_meas"] - tr["z"])[:-1]  # the last sample only observes
+    n = err.size
+    assert abs(err.mean() - 0.3) < 4 * 0.2 / np.sqrt(n)
+    assert abs(err.std() / 0.2 - 1) < 4 / np.sqrt(2 * n)
+    # e_z in the trace and the metrics is the true error z_d - z
+    np.testing.assert_array_equal(np.asarray(tr["e_z"]), np.asarray(tr["z_d"] - tr["z"]))
+
+
+def test_gauss_markov_drift_sigma_and_autocorrelation():
+    dt, tc, sig, n = 0.01, 0.1, 0.5, 200_000
+    sp = types.SimpleNamespace(seed=jnp.asarray(5.0), drift_time_constant=tc, depth_drift_sigma=sig,
+                               pitch_drift_sigma_deg=0.0, depth_bias=0.0, depth_sigma=0.0,
+                               pitch_bias_deg=0.0, pitch_sigma_deg=0.0, q_sigma_deg=0.0, u_sigma=0.0)
+
+    def body(s, k):
+        meas, nxt = sensors.measure(sp, s, k, dt, 0.0, 0.0, 0.0, 0.0, jnp.float64)
+        return nxt, meas.z
+
+    _, z = jax.jit(lambda: jax.lax.scan(body, sensors.initial_state(jnp.zeros(())), jnp.arange(n)))()
+    z = np.asarray(z)[1000:]  # past the start at 0 (10 correlation times)
+    lag = int(round(tc / dt))
+    rho = np.corrcoef(z[:-lag], z[lag:])[0, 1]
+    n_eff = z.size * dt / (2 * tc)  # independent samples of a process with correlation time tc
+    assert abs(z.std() / sig - 1) < 4 / np.sqrt(2 * n_eff)
+    assert abs(rho - np.exp(-1.0)) < 4 / np.sqrt(n_eff)
+    assert abs(z.mean()) < 4 * sig / np.sqrt(n_eff)
+
+
+def test_same_seed_same_bits_and_batch_lanes_are_independent():
+    vals = dict(NOISE, **{"sensors.depth_bias": 0.0})
+    opts = _opts(vals, t_end=10.0)
+    run = jax.jit(lambda p: simulate(p, opts))
+    a, _ = run(_params(dict(vals, **{"sensors.seed": 3})))
+    b, _ = run(_params(dict(vals, **{"sensors.seed": 3})))
+    c, _ = run(_params(dict(vals, **{"sensors.seed": 4})))
+    np.testing.assert_array_equal(np.asarray(a["z_meas"]), np.asarray(b["z_meas"]))
+    assert np.any(np.asarray(a["z_meas"]) != np.asarray(c["z_meas"]))
+    # a batch of seeds 3 and 4: each lane's noise is the lone run's, the lanes' noise uncorrelated
+    pb = jax.tree_util.tree_map(lambda x, y: jnp.stack([x, y]), _params(dict(vals, **{"sensors.seed": 3})),
+                                _params(dict(vals, **{"sensors.seed": 4})))
+    samples, _ = jax.jit(lambda p: simulate_batch(p, opts))(pb)
+    tb = {k: np.asarray(v) for k, v in trace_dict(np.asarray(samples)).items()}
+    noise = tb["z_meas"] - tb["z"]
+    for lane, lone in ((0, a), (1, c)):
+        np.testing.assert_allclose(noise[lane], np.asarray(lone["z_meas"] - lone["z"]), atol=1e-9)
+    n = noise.shape[1] - 1
+    assert abs(np.corrcoef(noise[0, :-1], noise[1, :-1])[0, 1]) < 4 / np.sqrt(n)
+
+
+def test_noise_off_is_the_ideal_program():
+    """No sensor value set: the switch is off and z_meas is the true depth."""
+    assert not model_switches(P.default_values())["sensor_noise"]
+    tr, _ = jax.jit(lambda p: simulate(p, default_options(t_end=2.0)))(P.default_params())
+    np.testing.assert_array_equal(np.asarray(tr["z_meas"]), np.asarray(tr["z"]))
+
+
+BAD = [
+    ("sensors.depth_sigma=-0.1", "sensors.depth_sigma = -0.1 is out of range: allowed [0, 100] m"),
+    ("sensors.pitch_sigma_deg=-1", "sensors.pitch_sigma_deg = -1 is out of range: allowed [0, 45] deg"),
+    ("sensors.q_sigma_deg=-1", "sensors.q_sigma_deg = -1 is out of range: allowed [0, 100] deg/s"),
+    ("sensors.u_sigma=-1", "sensors.u_sigma = -1 is out of range: allowed [0, 10] m/s"),
+    ("sensors.seed=1.5", "sensors.seed = 1.5 is not a whole number: allowed an integer in [0, 2147483647]"),
+    ("sensors.seed=-1", "sensors.seed = -1 is out of range: allowed an integer in [0, 2147483647]"),
+    ("sensors.drift_time_constant=0", "sensors.drift_time_constant = 0 is out of range: allowed (0, 1e+07] s"),
+]
+
+
+@pytest.mark.parametrize("override,needle", BAD)
+def test_bad_sensor_values_exit_2_before_compute(override, needle, tmp_path, capsys):
+    assert main(["simulate", "--set", override, "--out", str(tmp_path / "o")]) == 2
+    assert f"mmauv simulate: error: {needle}" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
