@@ -33,6 +33,7 @@ Numbers depend on the load of the machine: check `uptime` (printed first).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import os
 import resource
@@ -51,9 +52,20 @@ import serial_numpy  # noqa: E402
 from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
 
 import mmauv_jax as mm  # noqa: E402
+from mmauv_jax.config import params as P  # noqa: E402
+from mmauv_jax.config.options import SWITCHES  # noqa: E402
 from mmauv_jax.sim import rollout  # noqa: E402
 from mmauv_jax.sim.batch import batch_size, batched_simulate, varying_leaves  # noqa: E402
 from mmauv_jax.xla import hlo_ops, vmath  # noqa: E402
+
+# the "act_all" row: every actuator model and sensor on, with limits the baseline reaches
+ACTUATORS_ON = {"vehicle.mma_force_max": 2.0, "vehicle.mma_speed_max": 0.05,
+                "vehicle.dp_time_constant": 0.3, "vehicle.dp_rate_max_deg": 20.0,
+                "vehicle.thrust_min": -20.0, "vehicle.thrust_max": 20.0,
+                "vehicle.thrust_time_constant": 0.5, "sensors.depth_sigma": 0.1,
+                "sensors.depth_bias": 0.05, "sensors.pitch_sigma_deg": 0.5, "sensors.pitch_bias_deg": 0.2,
+                "sensors.q_sigma_deg": 0.2, "sensors.u_sigma": 0.02, "sensors.depth_drift_sigma": 0.05,
+                "sensors.pitch_drift_sigma_deg": 0.2}
 
 CPU_TIMES = []  # process CPU seconds of the last median_time call, per rep
 
@@ -273,6 +285,15 @@ def main(argv=None):
         ps = sweep_params(p, b)
         run, _, c_s = compile_batched(o, nd, ps, varying=varying_leaves(ps))
         row("sweep2", dt, nd, b, args.batch_t_end, c_s, median_time(run, reps, warmup=b <= 4096),
+            b * o.n_steps)
+        # every actuator limit and all sensor noise on (issue 18), one seed per run: the
+        # models' cost per step against the "batched" row of the same batch and devices
+        oa = dataclasses.replace(o, **{name: True for name in SWITCHES})
+        pa = batch_of(P.replace(p, **ACTUATORS_ON), b)
+        pa = dataclasses.replace(pa, sensors=dataclasses.replace(
+            pa.sensors, seed=np.arange(b, dtype=pa.sensors.seed.dtype)))
+        run, _, c_s = compile_batched(oa, nd, pa)
+        row("act_all", dt, nd, b, args.batch_t_end, c_s, median_time(run, reps, warmup=b <= 4096),
             b * o.n_steps)
 
     # accuracy (600 s baseline): float32 vs float64, Euler vs RK4
