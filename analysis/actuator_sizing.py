@@ -7,6 +7,7 @@ the limit being 0). Per actuation, u_ref and omega_ref: the minimum limit within
 of rms e_z over the limit (log axis), one line per omega_ref, one panel per actuation x u_ref.
 """
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -24,7 +25,7 @@ def analyse(ctx):
     speeds = sorted(s["control.u_ref"].unique())
     omegas = sorted(s["control.omega_ref"].unique())
     fig, axes = plt.subplots(len(acts), len(speeds), figsize=(4.2 * len(speeds), 3.4 * len(acts)),
-                             squeeze=False, layout="constrained", sharey=True)
+                             squeeze=False, layout="constrained")
     rows, sent, reached = [], [], []
     for i, act in enumerate(acts):
         for j, u in enumerate(speeds):
@@ -43,6 +44,9 @@ def analyse(ctx):
                 rms = np.where(lim["diverged"], np.nan, lim["rms_e_z"])
                 ax.semilogx(lim[key], rms, "o-", label=f"omega_ref = {w:g}")
                 ax.axhline(1.1 * ideal["rms_e_z"], ls=":", color=ax.lines[-1].get_color(), lw=1)
+            ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+            ax.set_xticks(sorted(lim[key].unique()))
             ax.set_title(f"{act}, u_ref = {u:g} m/s", fontsize=10)
             ax.set_xlabel(f"{key} [{unit}]")
             if j == 0:

@@ -73,10 +73,11 @@ def _at_limit(value, limit):
 
 
 def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out: ControlOutput,
-               c: Plant, k: Gains, sp, dt, vp, delta_prev) -> Acc:
+               c: Plant, k: Gains, sp, dt, vp, delta_prev, opts: Options) -> Acc:
     """The accumulators after the step at t_k (counted where `live`, else unchanged); `vp` (the
     vehicle params: limits, efficiency) and `delta_prev` (plane angle of the step before, rad)
-    feed the actuator-use accumulators."""
+    feed the actuator-use accumulators; a time-at-limit counter runs only where `opts` switches
+    its model on (off, the limit is infinite and the counter stays 0: no work per step)."""
     e = out.e_z
     theta = x.theta
     e_th = out.theta_d - theta
@@ -88,8 +89,11 @@ def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out:
     mx = lambda old, new: jnp.where(live, jnp.maximum(old, new), old)  # noqa: E731
     tau_x, v_x = jnp.abs(u.tau_p[0]), jnp.abs(m.vel.v_bp[0])
     power = tau_x * v_x / vp.mma_efficiency
-    ddelta = jnp.abs(u.delta - delta_prev) / dt
-    thrust_at = _at_limit(u.thrust, vp.thrust_max) | _at_limit(-u.thrust, -vp.thrust_min)
+    ddelta = jnp.abs(u.delta - delta_prev) * (1.0 / dt)
+
+    def count(on, n, at):
+        return n + w * at() if on else n
+
     return Acc(
         n=a.n + w,
         sum_abs_ez=a.sum_abs_ez + w * jnp.abs(e),
@@ -114,10 +118,12 @@ def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out:
         energy=a.energy + w * dt * power,
         max_abs_ddelta=mx(a.max_abs_ddelta, ddelta),
         sum_abs_ddelta=a.sum_abs_ddelta + w * ddelta,
-        n_lim_force=a.n_lim_force + w * _at_limit(tau_x, vp.mma_force_max),
-        n_lim_speed=a.n_lim_speed + w * _at_limit(v_x, vp.mma_speed_max),
-        n_lim_rate=a.n_lim_rate + w * _at_limit(ddelta, jnp.deg2rad(vp.dp_rate_max_deg)),
-        n_lim_thrust=a.n_lim_thrust + w * thrust_at,
+        n_lim_force=count(opts.mma_force_limit, a.n_lim_force, lambda: _at_limit(tau_x, vp.mma_force_max)),
+        n_lim_speed=count(opts.mma_speed_limit, a.n_lim_speed, lambda: _at_limit(v_x, vp.mma_speed_max)),
+        n_lim_rate=count(opts.dp_servo, a.n_lim_rate,
+                         lambda: _at_limit(ddelta, jnp.deg2rad(vp.dp_rate_max_deg))),
+        n_lim_thrust=count(opts.thrust_limit, a.n_lim_thrust, lambda: _at_limit(u.thrust, vp.thrust_max)
+                           | _at_limit(-u.thrust, -vp.thrust_min)),
     )
 
 

@@ -128,7 +128,7 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
 
     # online metrics at t_k (counted while the run is alive)
     acc = metrics.accumulate(carry.acc, live, t, x, m, u, out, c, k, sp, dt, params.vehicle,
-                             carry.cs.delta_prev)
+                             carry.cs.delta_prev, opts)
     keep = lambda new, old: jnp.where(diverged, old, new)  # noqa: E731
     x_next = jax.tree_util.tree_map(keep, x_new, x)
     cs_next = jax.tree_util.tree_map(keep, cs_next, carry.cs)

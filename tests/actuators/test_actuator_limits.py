@@ -109,3 +109,16 @@ def test_bad_limits_exit_2_before_compute(override, needle, tmp_path, capsys):
     assert main(["simulate", *sets, "--out", str(tmp_path / "o")]) == 2
     assert f"mmauv simulate: error: {needle}" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_sweep_axis_with_a_finite_limit_switches_the_model_on():
+    """[inf, 1, 2] as a sweep axis: one variant with the force limit compiled in; its inf run is
+    unlimited. Without a finite value anywhere the switch stays off."""
+    from mmauv_jax.config.loading import config_from_dict
+    from mmauv_jax.sweep.grid import build_plan
+
+    base = {"scenario": {"t_end": 2.0}}
+    on = build_plan(config_from_dict(dict(base, sweep={"axes": {"vehicle.mma_force_max": [np.inf, 1.0, 2.0]}})))
+    off = build_plan(config_from_dict(dict(base, sweep={"axes": {"control.u_ref": [0.5, 1.0]}})))
+    assert [v.options.mma_force_limit for v in on.variants] == [True]
+    assert not any(v.options.mma_force_limit or v.options.sensor_noise for v in off.variants)
