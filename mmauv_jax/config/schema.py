@@ -236,7 +236,7 @@ FIELDS: tuple[Field, ...] = (
       "stationary sigma of the pitch sensor's first-order Gauss-Markov drift", 0.0, 45.0),
     F("sensors.drift_time_constant", 100.0, "float", "s",
       "correlation time of the Gauss-Markov drifts", 0.0, 1e7, True),
-    F("sensors.seed", 0, "float", "-",
+    F("sensors.seed", 0.0, "float", "-",
       "noise seed of the run (an integer; a sweep axis gives independent streams)", 0.0, 2.0**31 - 1,
       integer=True),
 )
