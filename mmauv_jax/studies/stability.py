@@ -35,7 +35,9 @@ from mmauv_jax.sim import rollout
 PLANT_NAMES = ("P_p,x", "P_p,y", "P_p,z", "P_v,x", "P_v,y", "P_v,z", "H_x", "H_y", "H_z",
                "r_bp,x", "x_n", "y_n", "z", "phi", "theta", "psi")
 _PLANT_LABEL = dict(zip(PlantState._fields, PLANT_NAMES))
-CTRL_NAMES = ControllerState._fields
+# the thesis controller's scalar states; the actuator and sensor model states (`act`, `sens`,
+# None with ideal actuators and sensors) are not part of the linearised map
+CTRL_NAMES = tuple(n for n in ControllerState._fields if n not in ("act", "sens"))
 _KEEP = tuple(f for f in PlantState._fields if f not in ("x_n", "y_n", "psi"))
 
 
