@@ -32,6 +32,7 @@ from mmauv_jax.config.options import Options
 from mmauv_jax.config.params import Params
 from mmauv_jax.control import controller as ctl
 from mmauv_jax.model import dynamics as dyn
+from mmauv_jax.model import rail_drive
 from mmauv_jax.model.state import PlantState
 from mmauv_jax.sim import metrics
 from mmauv_jax.sim.integrators import integrate
@@ -105,6 +106,8 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     t, m, u, cs_next, out = _observe(carry, params, consts, opts, stage)
     x = carry.x
     x_new = integrate(c, x, u, m, opts, stage)
+    if opts.mma_speed_limit:  # the drive's rail speed limit (model/rail_drive.py)
+        x_new = rail_drive.speed_clamp(c, x_new, params.vehicle.mma_speed_max, stage)
 
     nu1, nu2 = m.vel.nu1, m.vel.nu2
     # elementwise and-chain (no stack/reduce: one fused expression per run)
@@ -124,7 +127,8 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     live = ~diverged & counted
 
     # online metrics at t_k (counted while the run is alive)
-    acc = metrics.accumulate(carry.acc, live, t, x, m, u, out, c, k, sp, dt)
+    acc = metrics.accumulate(carry.acc, live, t, x, m, u, out, c, k, sp, dt, params.vehicle,
+                             carry.cs.delta_prev, opts)
     keep = lambda new, old: jnp.where(diverged, old, new)  # noqa: E731
     x_next = jax.tree_util.tree_map(keep, x_new, x)
     cs_next = jax.tree_util.tree_map(keep, cs_next, carry.cs)

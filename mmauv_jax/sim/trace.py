@@ -63,6 +63,8 @@ class Sample(NamedTuple):
     delta_rudder_deg: jax.Array  # deg, rudder angle (> 0: tail to starboard; 0 without rudder)
     psi_d_deg: jax.Array  # deg, heading demand of control.heading_law (0 without one)
     e_y: jax.Array  # m, cross-track error of los / ilos (> 0: right of the line; 0 otherwise)
+    tau_p_N: jax.Array  # N, moving-mass motor force along the rail, tau_p,x
+    z_meas: jax.Array  # m, depth the controllers read (control/sensors.py; = z with ideal sensors)
 
 
 TRACE_CHANNELS = Sample._fields
@@ -90,6 +92,7 @@ def sample(obs: Observation) -> Sample:
         delta_rudder_deg=0.0 if u.delta_rudder is None else u.delta_rudder * RAD2DEG,
         psi_d_deg=0.0 if out.heading is None else out.heading.psi_d * RAD2DEG,
         e_y=0.0 if out.heading is None else out.heading.e_y,
+        tau_p_N=u.tau_p[0], z_meas=x.z if out.z_meas is None else out.z_meas,
     )
 
 
