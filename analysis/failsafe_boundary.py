@@ -7,6 +7,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from mmauv_jax.studies.checks import row
 from mmauv_jax.studies.failsafe import failsafe_inputs, speed_limit, stuck_angle_limit
 
 
@@ -50,4 +51,6 @@ def analyse(ctx):
     ratio = [b / a for _, b, a in rows if np.isfinite(b) and a < angs.max()]
     return dict(figures=[(path, "rms |e_z| over u_ref x stuck angle; simulated boundary (white) and eq 5.11 (magenta)")],
                 tables=[("Boundary", ["u_ref [m/s]", "simulated largest ok angle [deg]", "eq 5.11 [deg]"], rows)],
+                checks=[row("eq5_11_failsafe_boundary", "median simulated / eq 5.11 boundary",
+                            float(np.median(ratio)) if ratio else float("nan"), 1.0, "~", 0.2, 0.5)],
                 sentences=[f"Where the analytic limit is inside the grid, simulated / analytic boundary = {np.round(ratio, 2).tolist() if ratio else 'n/a'}; eq 5.16 with C_u = 1.1, delta_f = 10 deg gives u_ref < {eq516_10:.3f} m/s for this vehicle (thesis 0.9554)."])

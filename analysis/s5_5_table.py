@@ -1,5 +1,6 @@
 """s5.5 analytic numbers: mmauv_jax.studies.failsafe.thesis_values on the configuration."""
 from mmauv_jax import load_config
+from mmauv_jax.studies.checks import row
 from mmauv_jax.studies.failsafe import thesis_values
 
 
@@ -12,5 +13,7 @@ def analyse(ctx):
     nrep = [r["equation"] for r in rows if not r["reproduced"]]
     return dict(tables=[("Printed vs computed (this vehicle: r_bdp,x = -l/2; and with |r_bdp,x| = r_max = 1 m)",
                          ["eq", "quantity", "printed", "computed", "computed (unit arm)", "reproduced", "note"], tab)],
-                sentences=[f"Reproduced within 1 %: eq {', '.join(rep) or 'none'}; not reproduced: eq {', '.join(nrep) or 'none'}.",
-                           "All values are computed by mmauv_jax.studies.failsafe (eq 5.6, 5.11, 5.16), none typed in."])
+                sentences=[f"Reproduced within 1 %: eq {', '.join(rep) or 'none'}; not reproduced: eq {', '.join(nrep) or 'none'}."],
+                checks=[row("s5_5_printed_values", f"eq {r['equation']} {r['quantity']} (unit arm)",
+                            float(r["computed_unit_arm"]), float(r["printed"]), "~",
+                            0.01 * abs(float(r["printed"])), 0.05 * abs(float(r["printed"]))) for r in rows])

@@ -6,6 +6,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from mmauv_jax.control.saturation import smooth_saturation
+from mmauv_jax.studies.checks import row
 
 
 def analyse(ctx):
@@ -35,6 +36,13 @@ def analyse(ctx):
     fig.savefig(p, dpi=110)
     plt.close(fig)
     gap = rows[-1][1]
+    # continuity of the derivative: its largest jump between neighbouring samples, per order
+    jump = max(float(np.max(np.abs(np.diff(np.gradient(np.asarray(smooth_saturation(x, 1.0, o)), x)))))
+               for o in orders)
     return dict(figures=[(p, "Saturation function (top) and derivative (bottom) for orders 1-10 (Fig 4.14)")],
                 tables=[("Values at x = x_lim and 2 x_lim", ["order", "sat(1)", "sat'(1)", "sat(2)"], rows)],
-                sentences=[f"sat(x_lim) rises from {rows[0][1]:.3f} (order 1) to {gap:.3f} (order 10), so higher orders approach the hard clip while the derivative stays continuous, as in Fig 4.14 (agrees with s4.5)."])
+                sentences=[f"sat(x_lim) goes from {rows[0][1]:.3f} (order 1) to {gap:.3f} (order 10; the hard "
+                           f"clip is 1); the derivative's largest jump between samples 0.01 apart is {jump:.3f}."],
+                checks=[row("fig4_14_saturation", "sat(x_lim) at order 10", gap, 1.0, "~", 0.05, 0.2),
+                        row("fig4_14_saturation", "largest step of sat' over dx = 0.01 (continuous: small)",
+                            jump, 0.0, "~", 0.1, 0.5)])

@@ -5,6 +5,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from mmauv_jax.studies.checks import row
 from mmauv_jax.studies.stability import stability_map
 
 
@@ -78,7 +79,11 @@ def analyse(ctx):
                     f"{lat.min():.3g} and {lat.max():.3g} 1/s; "
                     + ("it is divergent at every speed, but a symmetric run never excites it."
                        if lat.min() > 0 else "it is not divergent at every speed."))
-    return dict(figures=[(path, "max real part of the closed-loop exponents (top) and simulated t_diverged (bottom) over u_ref")],
+    note = ("Thesis: stable at 5 m/s (Figs 5.18/5.19), diverging at 10 m/s (Fig 5.2): the boundary is in "
+            "(5, 10], 7.5 +- 2.5 m/s; an unstable speed beyond the grid counts as inf.")
+    checks = [row("s5_2_stability_boundary", f"{a}: first linearly unstable u_ref",
+                  u if np.isfinite(u) else np.inf, 7.5, "~", 2.5, 5.0, "m/s", note) for a, u in u_bound.items()]
+    return dict(checks=checks, figures=[(path, "max real part of the closed-loop exponents (top) and simulated t_diverged (bottom) over u_ref")],
                 tables=[("Boundary", ["actuation", "last stable u_ref [m/s]", "first unstable u_ref [m/s]", "mode", "frequency [rad/s]",
                                       "first diverged sim u_ref [m/s]", "diverged sims", "sims", "min lateral max Re [1/s]"], rows)],
                 sentences=sent)

@@ -11,7 +11,16 @@ A study is a TOML in the sweeps folder with a `[study]` table::
     base = "other.toml"           # optional: take the sweep from another config of the folder
     quick = ["scenario.t_end=120", "sweep.axes.control.u_ref=[0.5, 1.0]"]   # --quick overrides
     table = { metrics = ["rms_e_z", "max_abs_e_z"], group = ["control.actuation"] }
-    check = "s['rms_e_z'].max() < 1"   # python expression over the summary s: agrees / disagrees
+    [[study.checks]]                   # data, never executed: see mmauv_jax.studies.checks
+    claim = "fig5_14_tolerance"        # a key of checks.CLAIMS (quote, section, figure)
+    metric = "max_abs_e_z"
+    ok = { op = "<", value = 11.0 }
+    agg = "abs_extent_of"
+    of = "failure.stuck_dp_deg"
+    op = "~"
+    value = 20.0
+    tol = 2.0
+    partly = 6.0
     analysis = "failsafe_boundary"     # optional: analysis/<name>.py, function analyse(ctx)
     run = true                         # false: analysis only, no sweep
     [[study.figures]]                  # report-level figures: time-series panels of runs
@@ -36,6 +45,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from mmauv_jax.config.loading import ConfigError, load_config
+from mmauv_jax.studies.checks import evaluate, validate_checks
 from mmauv_jax.sweep.figures import CHANNEL_UNITS, METRIC_UNITS
 
 
@@ -79,6 +89,12 @@ def validate(path: Path, quick: bool = False):
     for k in ("title", "thesis_figures", "varies", "claim", "section"):
         if k not in st:
             raise ConfigError(f"{path.name}: [study] needs {k} = ...")
+    if "check" in st:
+        raise ConfigError(f"{path.name}: [study] check (an expression) is not accepted: a config never "
+                          "executes code; use [[study.checks]] tables (mmauv_jax.studies.checks)")
+    validate_checks(st.get("checks", []), path.name)
+    if st.get("checks") and cfg is None:
+        raise ConfigError(f"{path.name}: [[study.checks]] need a sweep (run = false has no summary)")
     return None if cfg is None else build_plan(cfg)
 
 
@@ -194,7 +210,7 @@ def run_study(name: str, path: Path, out: Path, quick: bool, analysis_dir: Path,
     t0 = time.perf_counter()
     st, cfg = load_study(path, quick)
     sdir = out / name
-    res = dict(name=name, study=st, figures=[], tables=[], sentences=[], error=None)
+    res = dict(name=name, study=st, figures=[], tables=[], sentences=[], checks=[], error=None)
     result = None
     try:
         if cfg is not None:
@@ -224,9 +240,7 @@ def run_study(name: str, path: Path, out: Path, quick: bool, analysis_dir: Path,
             if nd:
                 msg += f" (earliest t_diverged = {s['t_diverged'].min():.0f} s; diverged samples are blank/grey or marked x in the figures)"
             res["sentences"].append(msg + ".")
-            if st.get("check"):
-                ok = bool(eval(st["check"], {"np": np}, {"s": s}))
-                res["sentences"].append(("Agrees" if ok else "Disagrees") + f" with the thesis (§{st['section']}): {st['claim']} [check: `{st['check']}` is {ok}].")
+            res["checks"] += [evaluate(s, c) for c in st.get("checks", [])]
         if st.get("analysis"):
             sdir.mkdir(parents=True, exist_ok=True)
             mod = load_analysis(analysis_dir, st["analysis"])
@@ -235,6 +249,7 @@ def run_study(name: str, path: Path, out: Path, quick: bool, analysis_dir: Path,
             res["figures"] += a.get("figures", [])
             res["tables"] += a.get("tables", [])
             res["sentences"] += a.get("sentences", [])
+            res["checks"] += a.get("checks", [])
     except Exception as exc:  # a failing study is reported, not fatal
         res["error"] = f"{type(exc).__name__}: {exc}"
         traceback.print_exc()
@@ -255,6 +270,12 @@ def section_md(res: dict, out: Path) -> str:
         lines += [f"![{cap}]({rel.as_posix()})", "", f"*{cap}*", ""]
     for title, h, rows in res["tables"]:
         lines += [f"**{title}**", "", md_table(h, rows), ""]
+    if res["checks"]:
+        lines += ["**Checks against the thesis**", "", md_table(
+            ["claim", "§", "thesis (as printed)", "measured", "thesis value", "ours", "verdict"],
+            [[c["claim"], c["section"], f"\"{c['quote']}\"", c["measure"], c["thesis"], c["ours"],
+              c["verdict"]] for c in res["checks"]]), ""]
+        lines += [f"*{c['claim']}: {c['note']}*" for c in res["checks"] if c.get("note")] + [""]
     lines += ["**What it shows:** " + " ".join(res["sentences"]) + (" " + st["note"] if st.get("note") else ""), ""]
     return "\n".join(lines)
 
@@ -273,6 +294,16 @@ def write_report(out: Path, results: list, pending: Sequence[str], wall: float, 
             md_table(["study", "thesis figures", "time [s]", "status"],
                      [[r["name"], r["study"].get("thesis_figures", ""), r["seconds"],
                        "failed" if r["error"] else "ok"] for r in results]), ""]
+    claims = [(r["name"], c) for r in results for c in r["checks"]]
+    if claims:  # the report opens with every claim checked, its thesis value, ours and the verdict
+        counts = {v: sum(c["verdict"] == v for _, c in claims) for v in ("Agrees", "Partly", "Disagrees")}
+        head[4:4] = ["## Claims of the thesis, checked", "",
+                     f"{len(claims)} checks: " + ", ".join(f"{n} {v}" for v, n in counts.items()) + ".", "",
+                     md_table(["claim (thesis §, Fig)", "measured", "thesis value", "ours", "verdict", "study"],
+                              [[f"{c['claim']} (§{c['section']}, Fig {c['figure']})", c["measure"], c["thesis"],
+                                c["ours"], c["verdict"], n] for n, c in claims]),
+                     "", "Each study's section below quotes the claim as printed; the thesis values marked as "
+                     "thresholds in a check's note are ours where the thesis prints no number.", ""]
     text = "\n".join(head) + "\n" + "\n".join(section_md(r, out) for r in results)
     tmp = out / "report.md.tmp"
     tmp.write_text(text)

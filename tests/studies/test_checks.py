@@ -1,0 +1,101 @@
+"""Study checks as data (mmauv_jax.studies.checks): validation before any compute (exit 2 naming
+the bad key) and verdicts computed both ways on synthetic summaries."""
+import math
+
+import pandas as pd
+import pytest
+
+from mmauv_jax.cli.main import main
+from mmauv_jax.config.errors import ConfigError
+from mmauv_jax.studies import checks
+
+STUDY = """[study]
+title = "t"
+thesis_figures = "5.2"
+varies = "u_ref"
+section = "5.2"
+claim = "c"
+quick = ["scenario.t_end=1"]
+[[study.checks]]
+claim = "{claim}"
+metric = "{metric}"
+op = "~"
+value = 75.0
+[sweep.axes]
+"control.u_ref" = [1.0]
+"""
+
+
+@pytest.mark.parametrize("claim, metric, bad", [("no_such_claim", "t_diverged", "no_such_claim"),
+                                                ("fig5_2_divergence_time", "no_such_metric", "no_such_metric")])
+def test_bad_claim_or_metric_exits_2_naming_it(tmp_path, capsys, claim, metric, bad):
+    (tmp_path / "s.toml").write_text(STUDY.format(claim=claim, metric=metric))
+    rc = main(["report", "--quick", "--out", str(tmp_path / "out"), "--sweeps", str(tmp_path),
+               "--analysis", str(tmp_path)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert bad in err and "s.toml" in err
+    assert not (tmp_path / "out" / "s").exists()  # nothing ran
+
+
+def test_an_expression_check_is_refused(tmp_path, capsys):
+    (tmp_path / "s.toml").write_text(STUDY.format(claim="fig5_2_divergence_time", metric="t_diverged")
+                                     .replace('[[study.checks]]', 'check = "True"\n[[study.checks]]'))
+    rc = main(["report", "--quick", "--out", str(tmp_path / "out"), "--sweeps", str(tmp_path)])
+    assert rc == 2 and "never executes code" in capsys.readouterr().err
+
+
+SUMMARY = pd.DataFrame({"control.actuation": ["dp", "dp", "dp", "combined", "combined", "combined"],
+                        "control.u_ref": [1.0, 2.0, 3.0, 1.0, 2.0, 3.0],
+                        "rms_e_z": [0.5, 0.7, 9.0, 0.2, 0.4, 8.0],
+                        "diverged": [False, False, True, False, True, True],
+                        "t_diverged": [math.nan, math.nan, 80.0, math.nan, 30.0, 20.0]})
+
+
+def _eval(**chk):
+    checks.validate_check(chk, "test")
+    return checks.evaluate(SUMMARY, chk)
+
+
+def test_verdict_agrees_partly_disagrees():
+    base = dict(claim="fig5_2_divergence_time", metric="t_diverged", where={"control.actuation": "dp"},
+                agg="max", op="~", tol=10.0, partly=30.0)
+    assert _eval(**base, value=75.0)["verdict"] == "Agrees"  # |80 - 75| <= 10
+    assert _eval(**base, value=55.0)["verdict"] == "Partly"  # 25 <= 30
+    assert _eval(**base, value=20.0)["verdict"] == "Disagrees"
+    r = _eval(**base, value=75.0)
+    assert r["ours"] == "80" and r["thesis"].startswith("~ 75")
+
+
+def test_verdict_comparison_with_other_runs_both_ways():
+    chk = dict(claim="fig5_5_combined_smaller", metric="rms_e_z", op="<",
+               where={"control.actuation": "combined", "control.u_ref": [1.0, 2.0]},
+               than={"control.actuation": "dp", "control.u_ref": [1.0, 2.0]})
+    assert _eval(**chk)["verdict"] == "Agrees"  # 0.3 < 0.6
+    chk["op"] = ">"
+    assert _eval(**chk)["verdict"] == "Disagrees"
+
+
+def test_boundary_aggregate_first_diverging_speed():
+    chk = dict(claim="fig5_3_unstable_larger_u", metric="diverged", ok={"op": ">", "value": 0.5},
+               agg="min_of", of="control.u_ref", op="~", value=6.5, tol=1.5, partly=3.0)
+    assert checks.aggregate(checks.select(SUMMARY, {"control.actuation": "dp"}), chk) == 3.0
+    assert checks.aggregate(checks.select(SUMMARY, {"control.actuation": "combined"}), chk) == 2.0
+    assert _eval(**dict(chk, value=5.5), where={"control.actuation": "dp"})["verdict"] == "Partly"  # 2.5 <= 3
+    assert checks.verdict(math.inf, 6.5, "~", 1.5, 3.0) == "Disagrees"
+    assert checks.verdict(math.inf, 5.0, ">") == "Agrees"
+
+
+def test_extent_aggregate():
+    s = pd.DataFrame({"a": [-20.0, -10.0, 0.0, 10.0, 20.0], "m": [9.0, 1.0, 0.0, 1.0, 1.5]})
+    chk = dict(metric="m", ok={"op": "<", "value": 2.0}, agg="abs_extent_of", of="a")
+    assert checks.aggregate(s, chk) == 10.0  # -20 fails: every |a| <= 10 holds
+
+
+@pytest.mark.parametrize("bad, word", [(dict(agg="median_of_things"), "agg"), (dict(op="=="), "op"),
+                                       (dict(where={"no.such_key": 1}), "no.such_key"),
+                                       (dict(than={}), "exactly one"), (dict(agg="min_of"), "of")])
+def test_validation_names_the_problem(bad, word):
+    chk = dict(claim="fig5_2_divergence_time", metric="t_diverged", value=75.0, **bad)
+    with pytest.raises(ConfigError, match=word):
+        checks.validate_check(chk, "x.toml [[study.checks]] 1")
