@@ -42,6 +42,15 @@ class Claim(NamedTuple):
 CLAIMS: dict[str, Claim] = {
     "fig3_1_drop_at_largest_pitch": Claim(
         "3.5", "3.1", "at the greatest pitch angles, the descending/ascending rate drops slightly"),
+    "fig4_3_tuned_p": Claim(
+        "4.2.1", "4.2, 4.3", "provides oscillations in z. These can be mitigated by tuning the K_p,z "
+        "gain, for example to K_p,z = 0.1"),
+    "fig4_5_saturation": Claim(
+        "4.2.2", "4.5", "Simulating with K_p,z = 3 ... the vehicle reaches the saturation limit of "
+        "both the MMA and the dive-planes during decent"),
+    "fig4_13_course": Claim(
+        "4.2.7", "4.13", "a similar integrator can be determined for the depth control system "
+        "(eq 4.38) ... Integrator based on Course autopilot LOS guidance"),
     "fig4_8_los_offset": Claim(
         "4.3", "4.8", "the LOS law leaves a stationary depth offset (no integral action)"),
     "fig4_11_preload": Claim(

@@ -93,6 +93,11 @@ def validate(path: Path, quick: bool = False):
         raise ConfigError(f"{path.name}: [study] check (an expression) is not accepted: a config never "
                           "executes code; use [[study.checks]] tables (mmauv_jax.studies.checks)")
     validate_checks(st.get("checks", []), path.name)
+    deps = st.get("departures", [])
+    if not (isinstance(deps, list) and all(isinstance(d, dict) and set(d) == {"setting", "printed", "ours", "why"}
+                                           for d in deps)):
+        raise ConfigError(f"{path.name}: [study] departures must be a list of "
+                          "{ setting, printed, ours, why } tables")
     if st.get("checks") and cfg is None:
         raise ConfigError(f"{path.name}: [[study.checks]] need a sweep (run = false has no summary)")
     return None if cfg is None else build_plan(cfg)
@@ -177,10 +182,9 @@ PANEL_INFO = {
 def time_series_figure(result, spec: dict, path: Path) -> Path:
     from mmauv_jax.output.plotting import time_series_panels
 
-    s = result.summary
-    rows = s
-    for k, v in (spec.get("where") or {}).items():
-        rows = rows[np.isclose(rows[k].astype(float), float(v))] if not isinstance(v, str) else rows[rows[k] == v]
+    from mmauv_jax.studies.checks import select
+
+    rows = select(result.summary, spec.get("where") or {})  # a value or a list of values per key
     rows = rows.head(int(spec.get("max_runs", 8)))
     traces = {}
     for _, r in rows.iterrows():
@@ -297,13 +301,17 @@ def write_report(out: Path, results: list, pending: Sequence[str], wall: float, 
     claims = [(r["name"], c) for r in results for c in r["checks"]]
     if claims:  # the report opens with every claim checked, its thesis value, ours and the verdict
         counts = {v: sum(c["verdict"] == v for _, c in claims) for v in ("Agrees", "Partly", "Disagrees")}
+        deps = [[d["setting"], d["printed"], d["ours"], d["why"], r["name"]]
+                 for r in results for d in r["study"].get("departures", [])]
         head[4:4] = ["## Claims of the thesis, checked", "",
                      f"{len(claims)} checks: " + ", ".join(f"{n} {v}" for v, n in counts.items()) + ".", "",
                      md_table(["claim (thesis §, Fig)", "measured", "thesis value", "ours", "verdict", "study"],
                               [[f"{c['claim']} (§{c['section']}, Fig {c['figure']})", c["measure"], c["thesis"],
                                 c["ours"], c["verdict"], n] for n, c in claims]),
                      "", "Each study's section below quotes the claim as printed; the thesis values marked as "
-                     "thresholds in a check's note are ours where the thesis prints no number.", ""]
+                     "thresholds in a check's note are ours where the thesis prints no number.", ""] + ([
+                     "## Departures from printed values", "",
+                     md_table(["setting", "thesis prints", "ours", "why", "study"], deps), ""] if deps else [])
     text = "\n".join(head) + "\n" + "\n".join(section_md(r, out) for r in results)
     tmp = out / "report.md.tmp"
     tmp.write_text(text)
