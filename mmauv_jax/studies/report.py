@@ -181,7 +181,6 @@ PANEL_INFO = {
 
 def time_series_figure(result, spec: dict, path: Path) -> Path:
     from mmauv_jax.output.plotting import time_series_panels
-
     from mmauv_jax.studies.checks import select
 
     rows = select(result.summary, spec.get("where") or {})  # a value or a list of values per key
