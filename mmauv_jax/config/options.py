@@ -125,6 +125,7 @@ OPTION_KEYS: dict[str, str] = {
     "output_every_s": "scenario.output_every_s",
     "damping_rows": "scenario.damping_rows",
     "dtype": "scenario.dtype",
+    "munk_moment": "vehicle.munk_moment",
 }
 
 
@@ -218,6 +219,7 @@ class Options:
     damping_rows: DampingRows = DampingRows.ALL
     dtype: Dtype = Dtype.FLOAT64
     smooth: bool = False  # smooth variants of saturations and end stops (for gradients)
+    munk_moment: bool = True
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():

@@ -124,6 +124,9 @@ FIELDS: tuple[Field, ...] = (
     F("vehicle.thrust_nominal", 15.0, "float", "N",
       "nominal thrust F_thrust (Table 4.2); used for A_z ~ F_thrust in the preload eq 4.34",
       0.0, 1e6, True),
+    F("vehicle.munk_moment", True, "static_bool",
+      doc="keep the added-mass Munk moments -nu1 x (A11 nu1) of eq 2.42 (false: zeroed, as Fossen's "
+          "PythonVehicleSimulator REMUS 100 does without quadratic damping)"),
     # --- control (Table 4.3) ---------------------------------------------------------------
     F("control.actuation", "combined", "choice", choices=allowed_values(Actuation),
       doc="dp: dive-planes only; mma: moving mass only; combined; manual: fixed r_px, delta, thrust"),

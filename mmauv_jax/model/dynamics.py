@@ -89,6 +89,7 @@ class Plant(NamedTuple):
     q_dp: jax.Array  # () per run, kg/m: 1/2 rho A_dp C_dp, plane force per U_r^2 and rad, eq 2.101
     cl_pre: jax.Array  # () per run, 1/rad: Cl_max / alpha_stall, lift slope before stall, eq 2.53
     cl_post: jax.Array  # () per run, 1/rad: Cl_max / (alpha_max - alpha_stall), after stall
+    munk_moment: bool = True  # Python flag like damping_vehicle_rows_only (vehicle.munk_moment)
 
 
 def base_damping(vp, ep, inertia):
@@ -111,7 +112,7 @@ def _split(a):
 
 
 def plant_constants(params, damping_vehicle_rows_only: bool = False,
-                    stage: Stage = direct) -> Plant:
+                    stage: Stage = direct, munk_moment: bool = True) -> Plant:
     """Derived plant constants of one run (eq 2.25-2.27, 2.34, 2.93; call inside jit, outside the
     scan); `stage` is passed to `mass.vehicle_block_inverse`."""
     vp, ep = params.vehicle, params.environment
@@ -140,6 +141,7 @@ def plant_constants(params, damping_vehicle_rows_only: bool = False,
         alpha_stall=alpha_stall, alpha_max=alpha_max,
         A_dp=vp.A_dp, C_dp=vp.C_dp,
         damping_vehicle_rows_only=damping_vehicle_rows_only,
+        munk_moment=munk_moment,
         inv_m_p=1.0 / vp.m_p,
         q_drag=0.5 * ep.rho_w * vp.A_cd * vp.Cd,
         q_lift=0.5 * ep.rho_w * vp.A_cl,
@@ -212,6 +214,10 @@ def forces(c: Plant, x: PlantState, m: Measurement, u: Controls) -> Forces:
     # Coriolis and centripetal terms, eq 2.42
     cor = scale(-1.0, cross(nu2, pp)) + scale(-1.0, cross(nu2, pv)) + scale(
         -1.0, add(cross(nu1, pv), cross(nu2, h)))
+    if not c.munk_moment:
+        # without the Munk moments -nu1 x (A11 nu1) (Fossen 2021 eq 6.46's added-mass part; his
+        # PythonVehicleSimulator zeroes them in its REMUS 100 when quadratic damping is missing)
+        cor = cor[:6] + add(cor[6:], cross(nu1, tuple(a * n for a, n in zip(c.added1, nu1))))
     # restoring forces in component form (DESIGN choice 7), eq 2.38-2.40
     # f_p, f_g, f_b are multiples of the down axis: their moments about CO are one cross product
     # with the per-run weighted arm c.r_weight = m_v g r_bg - buoy r_bb, plus the mass's own

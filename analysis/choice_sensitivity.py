@@ -1,0 +1,126 @@
+"""Choice sensitivity: which documented open choice moves the longitudinal stability boundary.
+
+The study's sweep changes one parameter choice at a time (zipped rows) at each u_ref, with and
+without the Munk moments; here the static choices (damping rows, MMA gain mass, theta_max form,
+RK4) are simulated at a few speeds, and the closed loop is linearised (studies/stability.py)
+with and without the Munk moments. Everything in the tables is computed from these runs.
+"""
+import dataclasses
+import shutil
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mmauv_jax.studies.checks import row  # noqa: E402
+from mmauv_jax.studies.stability import stability_map  # noqa: E402
+
+PARAM_DEFAULTS = {"vehicle.zeta_pitch": 0.6, "vehicle.Cl_max": 1.0, "control.theta_cap_deg": 45.0,
+                  "control.v_ref_max": 0.5, "control.K_pz": 1.0}
+STATIC = [("scenario.damping_rows = vehicle", "scenario.damping_rows", "vehicle"),
+          ("control.mma_gain_mass = m_v", "control.mma_gain_mass", "m_v"),
+          ("control.theta_max_form = literal", "control.theta_max_form", "literal"),
+          ("scenario.integrator = rk4", "scenario.integrator", "rk4")]
+
+
+def _label(r):
+    """The row's choice: the one setting that differs from the Table 4 configuration."""
+    if not np.isclose(r["control.K_pz"], 1.0):  # only the scaled-gain rows change K_pz (= 1 at 1 m/s)
+        return "control.K_pz = min(1, 1/u_ref^2)"
+    for k, d in PARAM_DEFAULTS.items():
+        if not np.isclose(r[k], d):
+            return f"{k} = {r[k]:g}"
+    return "Table 4 (default)"
+
+
+def _first_diverged(d):
+    div = d[d["diverged"].astype(bool)]["control.u_ref"]
+    return float(div.min()) if len(div) else np.inf
+
+
+def _t_at(d, u):
+    x = d[np.isclose(d["control.u_ref"], u)]["t_diverged"]
+    return float(x.iloc[0]) if len(x) else np.nan
+
+
+def analyse(ctx):
+    from mmauv_jax.sweep.run import load_sweep, run_sweep
+
+    s = ctx.result.summary.copy()
+    s["choice"] = [_label(r) for _, r in s.iterrows()]
+    rows = []
+    for (choice, munk, act), d in s.groupby(["choice", "vehicle.munk_moment", "control.actuation"], sort=False):
+        rows.append([choice, "on" if munk else "off", act, _first_diverged(d), _t_at(d, 5.0), _t_at(d, 10.0)])
+    # the static choices (one compile each): combined, with the Munk moments, a few speeds
+    speeds = [5.0] if ctx.quick else [1.25, 2.0, 3.0, 5.0, 10.0]
+    for label, key, val in STATIC[:1] if ctx.quick else STATIC:
+        values = dict(ctx.cfg.values)
+        values.update({key: val, "vehicle.munk_moment": True})
+        tables = dict(ctx.cfg.tables)
+        tables["sweep"] = {"mode": "grid", "axes": {"control.actuation": ["combined"], "control.u_ref": speeds}}
+        cfg = dataclasses.replace(ctx.cfg, values=values, tables=tables)
+        d_out = ctx.out_dir / f"static_{key.split('.')[1]}"
+        shutil.rmtree(d_out, ignore_errors=True)
+        run_sweep(cfg, d_out, progress=False, yes=True)
+        d = load_sweep(d_out, traces=False).summary
+        rows.append([label, "on", "combined", _first_diverged(d), _t_at(d, 5.0), _t_at(d, 10.0)])
+    # linearised boundary with and without the Munk moments (combined)
+    us_lin = [1.0] if ctx.quick else [1.0, 1.125, 1.25, 1.5, 2.0, 3.0, 5.0, 7.5, 10.0]
+    lin = {}
+    for munk in (False,) if ctx.quick else (True, False):
+        values = dict(ctx.cfg.values, **{"vehicle.munk_moment": munk})
+        cfg = dataclasses.replace(ctx.cfg, values=values)
+        st = stability_map(cfg, us_lin, ("combined",), settle_s=30.0 if ctx.quick else 150.0)
+        st.to_csv(ctx.out_dir / f"stability_munk_{'on' if munk else 'off'}.csv", index=False)
+        lin[munk] = st
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5), layout="constrained")
+    labels = [f"{r[0]} (Munk {r[1]}, {r[2]})" for r in rows]
+    first = np.array([r[3] for r in rows], float)
+    top = max(s["control.u_ref"].max(), 10.0) * 1.15
+    y = np.arange(len(rows))
+    a1.barh(y, np.where(np.isfinite(first), first, top), color=["C2" if not np.isfinite(f) else "C0" for f in first])
+    a1.axvline(5.0, color="k", ls="--", lw=1, label="thesis: 5 m/s holds (Figs 5.18/5.19)")
+    a1.set_yticks(y, labels, fontsize=7)
+    a1.set_xlabel("first u_ref whose hold diverges in 300 s [m/s] (green: none up to 10 m/s)")
+    a1.legend(fontsize=8)
+    a1.grid(alpha=0.3, axis="x")
+    for munk, c in ((True, "C3"), (False, "C2")):
+        if munk not in lin:
+            continue
+        st = lin[munk]
+        a2.plot(st["u_ref"], st["max_real"], "-o", color=c, ms=3, label=f"Munk moments {'on' if munk else 'off'}")
+    a2.axhline(0, color="k", lw=0.8)
+    a2.set_yscale("symlog", linthresh=0.01)
+    a2.set_xlabel("control.u_ref [m/s]")
+    a2.set_ylabel("longitudinal max Re(sigma) [1/s] (symlog)")
+    a2.set_title("Linearised closed loop at the trim, combined", fontsize=10)
+    a2.legend(fontsize=8)
+    a2.grid(alpha=0.3)
+    path = ctx.out_dir / "choices.png"
+    fig.suptitle("Choice sensitivity of the longitudinal stability boundary")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    lin_rows, checks, sent = [], [], []
+    for munk, st in lin.items():
+        unst = st[(st["max_real"] > 0) | ~st["trim_found"].astype(bool)]
+        u_lin = float(unst["u_ref"].min()) if len(unst) else np.inf
+        lin_rows.append(["on" if munk else "off", u_lin, float(st["max_real"].max())])
+        checks.append(row("s5_2_stability_boundary", f"combined, Munk moments {'on' if munk else 'off'}: first "
+                          "linearly unstable u_ref", u_lin, 7.5, "~", 2.5, 5.0, "m/s"))
+    best = [r for r in rows if r[3] > 5.0]
+    sent.append("Simulated holds: " + "; ".join(f"{r[0]} (Munk {r[1]}, {r[2]}): first diverging u_ref "
+                                                 f"{r[3]:g} m/s" for r in rows if r[2] == "combined") + ".")
+    sent.append("Choices whose 5 m/s hold survives 300 s: " + (", ".join(f"{r[0]} (Munk {r[1]}, {r[2]})" for r in best)
+                                                            or "none") + ".")
+    sent.append("Linearised (combined): first unstable u_ref " + ", ".join(
+        f"{r[1]:g} m/s with the Munk moments {r[0]}" for r in lin_rows) + ".")
+    return dict(figures=[(path, "first diverging u_ref per choice (left) and the linearised largest exponent "
+                                "with and without the Munk moments (right)")],
+                tables=[("Stability boundary per choice (simulated hold, 300 s)",
+                         ["choice", "Munk moments", "actuation", "first diverging u_ref [m/s]",
+                          "t_diverged at 5 m/s [s]", "t_diverged at 10 m/s [s]"], rows),
+                        ("Linearised boundary (combined)", ["Munk moments", "first unstable u_ref [m/s]",
+                                                            "largest max Re [1/s]"], lin_rows)],
+                sentences=sent, checks=checks)
