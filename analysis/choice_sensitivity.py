@@ -51,10 +51,20 @@ def analyse(ctx):
     s = ctx.result.summary.copy()
     s["choice"] = [_label(r) for _, r in s.iterrows()]
     rows = []
-    for (choice, munk, act), d in s.groupby(["choice", "vehicle.munk_moment", "control.actuation"], sort=False):
-        rows.append([choice, "on" if munk else "off", act, _first_diverged(d), _t_at(d, 5.0), _t_at(d, 10.0)])
+
+    def add(choice, munk, by_act):
+        dp, co = by_act.get("dp"), by_act.get("combined")
+        f = lambda d, fn, *a: fn(d, *a) if d is not None else np.nan  # noqa: E731
+        holds5 = all(f(d, _t_at, 5.0) != f(d, _t_at, 5.0) for d in (dp, co) if d is not None)  # NaN: held
+        div10 = all(np.isfinite(f(d, _t_at, 10.0)) for d in (dp, co) if d is not None)
+        rows.append([choice, "on" if munk else "off", f(dp, _first_diverged), f(co, _first_diverged),
+                     f(dp, _t_at, 5.0), f(co, _t_at, 5.0), f(dp, _t_at, 10.0), f(co, _t_at, 10.0),
+                     holds5 and div10])
+
+    for (choice, munk), d in s.groupby(["choice", "vehicle.munk_moment"], sort=False):
+        add(choice, munk, {a: g for a, g in d.groupby("control.actuation")})
     # the static choices (one compile each): combined, with the Munk moments, a few speeds
-    speeds = [5.0] if ctx.quick else [1.25, 2.0, 3.0, 5.0, 10.0]
+    speeds = [5.0] if ctx.quick else [2.0, 3.0, 5.0, 10.0]
     for label, key, val in STATIC[:1] if ctx.quick else STATIC:
         values = dict(ctx.cfg.values)
         values.update({key: val, "vehicle.munk_moment": True})
@@ -64,20 +74,19 @@ def analyse(ctx):
         d_out = ctx.out_dir / f"static_{key.split('.')[1]}"
         shutil.rmtree(d_out, ignore_errors=True)
         run_sweep(cfg, d_out, progress=False, yes=True)
-        d = load_sweep(d_out, traces=False).summary
-        rows.append([label, "on", "combined", _first_diverged(d), _t_at(d, 5.0), _t_at(d, 10.0)])
+        add(label, True, {"combined": load_sweep(d_out, traces=False).summary})
     # linearised boundary with and without the Munk moments (combined)
     us_lin = [1.0] if ctx.quick else [1.0, 1.125, 1.25, 1.5, 2.0, 3.0, 5.0, 7.5, 10.0]
     lin = {}
-    for munk in (False,) if ctx.quick else (True, False):
+    for munk in (False,):  # with the Munk moments (the default): study i6_stability
         values = dict(ctx.cfg.values, **{"vehicle.munk_moment": munk})
         cfg = dataclasses.replace(ctx.cfg, values=values)
         st = stability_map(cfg, us_lin, ("combined",), settle_s=30.0 if ctx.quick else 150.0)
         st.to_csv(ctx.out_dir / f"stability_munk_{'on' if munk else 'off'}.csv", index=False)
         lin[munk] = st
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5), layout="constrained")
-    labels = [f"{r[0]} (Munk {r[1]}, {r[2]})" for r in rows]
-    first = np.array([r[3] for r in rows], float)
+    labels = [f"{r[0]} (Munk {r[1]})" for r in rows]
+    first = np.array([np.nanmin([r[2], r[3]]) for r in rows], float)
     top = max(s["control.u_ref"].max(), 10.0) * 1.15
     y = np.arange(len(rows))
     a1.barh(y, np.where(np.isfinite(first), first, top), color=["C2" if not np.isfinite(f) else "C0" for f in first])
@@ -95,7 +104,8 @@ def analyse(ctx):
     a2.set_yscale("symlog", linthresh=0.01)
     a2.set_xlabel("control.u_ref [m/s]")
     a2.set_ylabel("longitudinal max Re(sigma) [1/s] (symlog)")
-    a2.set_title("Linearised closed loop at the trim, combined", fontsize=10)
+    a2.set_title("Linearised closed loop at the trim, combined, without the Munk moments\n"
+                 "(with them: study i6_stability)", fontsize=10)
     a2.legend(fontsize=8)
     a2.grid(alpha=0.3)
     path = ctx.out_dir / "choices.png"
@@ -109,18 +119,19 @@ def analyse(ctx):
         lin_rows.append(["on" if munk else "off", u_lin, float(st["max_real"].max())])
         checks.append(row("s5_2_stability_boundary", f"combined, Munk moments {'on' if munk else 'off'}: first "
                           "linearly unstable u_ref", u_lin, 7.5, "~", 2.5, 5.0, "m/s"))
-    best = [r for r in rows if r[3] > 5.0]
-    sent.append("Simulated holds: " + "; ".join(f"{r[0]} (Munk {r[1]}, {r[2]}): first diverging u_ref "
-                                                 f"{r[3]:g} m/s" for r in rows if r[2] == "combined") + ".")
-    sent.append("Choices whose 5 m/s hold survives 300 s: " + (", ".join(f"{r[0]} (Munk {r[1]}, {r[2]})" for r in best)
-                                                            or "none") + ".")
+    repro = [r[0] + f" (Munk {r[1]})" for r in rows if r[8]]
+    hold5 = [r[0] + f" (Munk {r[1]})" for r in rows if not (r[4] == r[4] or r[5] == r[5])]
+    sent.append("Choices whose 5 m/s holds survive 300 s (dp and combined): " + (", ".join(hold5) or "none") + ".")
+    sent.append("Choices that reproduce the thesis (5 m/s holds AND the 10 m/s hold diverges, Figs 5.18/5.19 and "
+                "5.2): " + (", ".join(repro) or "none") + ".")
     sent.append("Linearised (combined): first unstable u_ref " + ", ".join(
         f"{r[1]:g} m/s with the Munk moments {r[0]}" for r in lin_rows) + ".")
     return dict(figures=[(path, "first diverging u_ref per choice (left) and the linearised largest exponent "
                                 "with and without the Munk moments (right)")],
-                tables=[("Stability boundary per choice (simulated hold, 300 s)",
-                         ["choice", "Munk moments", "actuation", "first diverging u_ref [m/s]",
-                          "t_diverged at 5 m/s [s]", "t_diverged at 10 m/s [s]"], rows),
+                tables=[("Stability boundary per choice (simulated hold, 300 s; t_diverged '–': held)",
+                         ["choice", "Munk moments", "first diverging u_ref, dp [m/s]", "combined [m/s]",
+                          "t_diverged at 5 m/s, dp [s]", "combined [s]", "t_diverged at 10 m/s, dp [s]",
+                          "combined [s]", "reproduces the thesis"], rows),
                         ("Linearised boundary (combined)", ["Munk moments", "first unstable u_ref [m/s]",
                                                             "largest max Re [1/s]"], lin_rows)],
                 sentences=sent, checks=checks)

@@ -368,7 +368,8 @@ class Model:
                 x[14] * RAD2DEG, ex["theta_d"] * RAD2DEG, ex["theta_max"] * RAD2DEG,
                 x[13] * RAD2DEG, x[15] * RAD2DEG, nu1[0], nu1[1], nu1[2], nu2[0], nu2[1], nu2[2],
                 math.sqrt(m.flow.U2), x[9], m.v_bp[0], ex["r_d"], delta * RAD2DEG, thrust,
-                ex["q_dp"] * delta**2, cs[1])
+                ex["q_dp"] * delta**2, cs[1],
+                math.atan2(-self.m_p * x[9], self.m_v * self.v.r_bg[2]) * RAD2DEG)  # eq 3.24 phase
 
     def step(self, k, x, cs):
         """One dt from step index k: returns (x, cs, m, u, extras) with the pre-step m/u/extras."""

@@ -82,6 +82,7 @@ class ControlOutput(NamedTuple):
     theta_max: jax.Array  # rad: pitch limit, eq 3.34
     r_d: jax.Array  # m: mass position reference
     q_dp: jax.Array  # N/rad: dive-plane dynamic pressure times area and coefficient
+    phi_theta: jax.Array  # rad: phase of eq 3.24 at the mass position (Fig 5.17)
 
 
 def gains(params, c: Plant, opts) -> Gains:
@@ -271,5 +272,6 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     x_d, v_d, a_d = reference_step(cs.x_d, cs.v_d, cs.a_d, z_ref, cp.omega_ref, cp.zeta_ref,
                                    cp.v_ref_max, dt)
     cs_next = ControllerState(cs.u_int + dt * e_u, z_int_next, x_d, v_d, a_d, delta)
-    out = ControlOutput(z_ref, cs.x_d, e_z, theta_d, th_max, r_d, q_dp)
+    phi_theta = diveplane.phase(r_x, c.m_v, c.m_p, c.r_bg[2])
+    out = ControlOutput(z_ref, cs.x_d, e_z, theta_d, th_max, r_d, q_dp, phi_theta)
     return Controls(tau_p, thrust, delta), cs_next, out

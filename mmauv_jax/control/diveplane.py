@@ -20,6 +20,11 @@ def restoring_moment_needed(theta, r_x, m_v, m_p, r_bg_z, g):
     return g * (m_p * r_x * c + m_v * r_bg_z * s)
 
 
+def phase(r_x, m_v, m_p, r_bg_z):
+    """phi_theta(r) of eq 3.22-3.24, rad: the pitch the restoring moment alone holds (theta = phi_theta)."""
+    return vm.atan2(-m_p * r_x, m_v * r_bg_z)
+
+
 def plane_authority(q_dp, r_dp_x):
     """Pitch moment per rad of deflection, -r_bdp,x 1/2 rho U^2 A_dp C_dp, guarded near U_r = 0."""
     k = -r_dp_x * q_dp

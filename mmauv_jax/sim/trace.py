@@ -60,6 +60,7 @@ class Sample(NamedTuple):
     thrust_N: jax.Array  # N
     dp_drag_N: jax.Array  # N, dive-plane drag
     z_int: jax.Array  # depth integrator (control/depth.py)
+    phi_theta_deg: jax.Array  # deg, phase phi_theta of eq 3.24 (Fig 5.17)
 
 
 TRACE_CHANNELS = Sample._fields
@@ -83,6 +84,7 @@ def sample(obs: Observation) -> Sample:
         u=nu1[0], v=nu1[1], w=nu1[2], p=nu2[0], q=nu2[1], r=nu2[2], U_r=jnp.sqrt(m.flow.U2),
         r_px=x.r_px, v_px=m.vel.v_bp[0], r_d=out.r_d, delta_dp_deg=u.delta * RAD2DEG,
         thrust_N=u.thrust, dp_drag_N=out.q_dp * u.delta**2, z_int=cs.z_int,
+        phi_theta_deg=out.phi_theta * RAD2DEG,
     )
 
 

@@ -176,6 +176,8 @@ PANEL_INFO = {
     "w": ("Heave velocity", [("w", "w", "-")], "w [m/s]"),
     "q": ("Pitch rate", [("q", "q", "-")], "q [rad/s]"),
     "zdot": ("Descent rate", [("zdot", "zdot", "-")], "dz/dt [m/s]"),
+    "phi_theta_deg": ("Pitch demand and phase (Fig 5.17)", [("theta_d_deg", "theta_d", "-"),
+                                                           ("phi_theta_deg", "phi_theta", "--")], "angle [deg]"),
 }
 
 
