@@ -104,7 +104,7 @@ def analyse(ctx):
     a2.set_yscale("symlog", linthresh=0.01)
     a2.set_xlabel("control.u_ref [m/s]")
     a2.set_ylabel("longitudinal max Re(sigma) [1/s] (symlog)")
-    a2.set_title("Linearised closed loop at the trim, combined, without the Munk moments\n"
+    a2.set_title("Linearised at the trim, combined, Munk moments off\n"
                  "(with them: study i6_stability)", fontsize=10)
     a2.legend(fontsize=8)
     a2.grid(alpha=0.3)
