@@ -370,7 +370,8 @@ class Model:
                 math.sqrt(m.flow.U2), x[9], m.v_bp[0], ex["r_d"], delta * RAD2DEG, thrust,
                 ex["q_dp"] * delta**2, cs[1],
                 0.0, 0.0, 0.0,  # delta_rudder_deg, psi_d_deg, e_y: the port has no rudder
-                tau_p[0], x[12])  # ideal sensors: z_meas = z
+                tau_p[0], x[12],  # ideal sensors: z_meas = z
+                math.atan2(-self.m_p * x[9], self.m_v * self.v.r_bg[2]) * RAD2DEG)  # eq 3.24 phase
 
     def step(self, k, x, cs):
         """One dt from step index k: returns (x, cs, m, u, extras) with the pre-step m/u/extras."""

@@ -136,6 +136,7 @@ OPTION_KEYS: dict[str, str] = {
     "rudder": "vehicle.rudder",
     "heading_law": "control.heading_law",
     "waypoints": "scenario.waypoints",
+    "munk_moment": "vehicle.munk_moment",
 }
 
 
@@ -277,6 +278,7 @@ class Options:
     thrust_limit: bool = False  # vehicle.thrust_min or thrust_max finite
     thrust_lag: bool = False  # vehicle.thrust_time_constant > 0
     sensor_noise: bool = False  # any sensors.* sigma or bias nonzero
+    munk_moment: bool = True
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():

@@ -150,6 +150,9 @@ FIELDS: tuple[Field, ...] = (
     F("vehicle.thrust_max", INF, "float", "N", "thruster force upper limit (inf: none)", -1e6, INF),
     F("vehicle.thrust_time_constant", 0.0, "float", "s",
       "thruster first-order time constant (0: none)", 0.0, 1e4),
+    F("vehicle.munk_moment", True, "static_bool",
+      doc="keep the added-mass Munk moments -nu1 x (A11 nu1) of eq 2.42 (false: zeroed, as Fossen's "
+          "PythonVehicleSimulator REMUS 100 does without quadratic damping)"),
     # --- control (Table 4.3) ---------------------------------------------------------------
     F("control.actuation", "combined", "choice", choices=allowed_values(Actuation),
       doc="dp: dive-planes only; mma: moving mass only; combined; manual: fixed r_px, delta, thrust"),

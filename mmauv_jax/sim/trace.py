@@ -65,6 +65,7 @@ class Sample(NamedTuple):
     e_y: jax.Array  # m, cross-track error of los / ilos (> 0: right of the line; 0 otherwise)
     tau_p_N: jax.Array  # N, moving-mass motor force along the rail, tau_p,x
     z_meas: jax.Array  # m, depth the controllers read (control/sensors.py; = z with ideal sensors)
+    phi_theta_deg: jax.Array  # deg, phase phi_theta of eq 3.24 (Fig 5.17)
 
 
 TRACE_CHANNELS = Sample._fields
@@ -93,6 +94,7 @@ def sample(obs: Observation) -> Sample:
         psi_d_deg=0.0 if out.heading is None else out.heading.psi_d * RAD2DEG,
         e_y=0.0 if out.heading is None else out.heading.e_y,
         tau_p_N=u.tau_p[0], z_meas=x.z if out.z_meas is None else out.z_meas,
+        phi_theta_deg=out.phi_theta * RAD2DEG,
     )
 
 
