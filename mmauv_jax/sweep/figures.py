@@ -37,13 +37,19 @@ METRIC_UNITS = {
     "final_theta_deg": "deg", "mean_abs_e_theta_deg": "deg", "max_abs_e_theta_deg": "deg",
     "final_zdot": "m/s", "max_abs_r_px": "m", "mean_dp_drag": "N", "mean_thrust": "N",
     "mma_work": "J", "dp_saturated_s": "s", "mma_saturated_s": "s", "t_diverged": "s",
+    "final_psi_err_deg": "deg", "max_abs_cross_track": "m", "mean_abs_cross_track": "m",
+    "max_abs_rudder_deg": "deg", "max_abs_tau_p": "N", "mean_abs_tau_p": "N", "max_abs_v_px": "m/s",
+    "max_mma_power_W": "W", "mean_mma_power_W": "W", "mma_energy_J": "J",
+    "max_abs_delta_rate_deg_s": "deg/s", "mean_abs_delta_rate_deg_s": "deg/s",
+    "mma_force_limit_s": "s", "mma_speed_limit_s": "s", "dp_rate_limit_s": "s", "thrust_limit_s": "s",
 }
 CHANNEL_UNITS = {
     "x_n": "m", "y_n": "m", "z": "m", "z_ref": "m", "z_d": "m", "e_z": "m", "zdot": "m/s",
     "theta_deg": "deg", "theta_d_deg": "deg", "theta_max_deg": "deg", "phi_deg": "deg",
     "psi_deg": "deg", "u": "m/s", "v": "m/s", "w": "m/s", "p": "rad/s", "q": "rad/s", "r": "rad/s",
     "U_r": "m/s", "r_px": "m", "v_px": "m/s", "r_d": "m", "delta_dp_deg": "deg", "thrust_N": "N",
-    "dp_drag_N": "N", "z_int": "m s",
+    "dp_drag_N": "N", "z_int": "m s", "delta_rudder_deg": "deg", "psi_d_deg": "deg", "e_y": "m",
+    "tau_p_N": "N", "z_meas": "m", "phi_theta_deg": "deg",
 }
 
 
