@@ -140,14 +140,18 @@ def assert_same_files(a, b):
 
 def test_one_compile_per_variant_across_padded_chunks(tmp_path, reference):
     cfg = cfg_of({"control.actuation": ["dp", "mma"], "control.u_ref": U24[:20]})
-    rep = run_sweep(cfg, tmp_path / "o", chunk=8, devices=1, progress=False)
-    assert rep.n_variants == 2 and rep.n_chunks == 6 and rep.complete
     # the sweep passes only control.u_ref (and z0, always) as varying: its compiled programs
+    # (cached per options; another test may have called them with other block shapes first)
     names = [jax.tree_util.keystr(k) for k, _ in
              jax.tree_util.tree_flatten_with_path(mm.default_params())[0]]
     varying = varying_flags([n == ".control.u_ref" for n in names])
-    for v in ("dp", "mma"):
-        fn = batched_simulate(cfg.with_values({"control.actuation": v}).options(), 1, varying=varying)
+    fns = {v: batched_simulate(cfg.with_values({"control.actuation": v}).options(), 1, varying=varying)
+           for v in ("dp", "mma")}
+    for fn in fns.values():
+        fn.jitted.clear_cache()
+    rep = run_sweep(cfg, tmp_path / "o", chunk=8, devices=1, progress=False)
+    assert rep.n_variants == 2 and rep.n_chunks == 6 and rep.complete
+    for v, fn in fns.items():
         assert fn.jitted._cache_size() == 1, v  # 3 chunks (last one padded), one compile
     s, t = load_sweep(tmp_path / "o")
     assert list(s["run_id"]) == list(range(40))  # padded rows dropped
