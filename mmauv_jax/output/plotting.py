@@ -25,6 +25,16 @@ SIMULATE_PANELS = (
 )
 
 
+
+def save_png(fig, path: str | Path) -> Path:
+    """Lay out `fig`, write it as PNG at `path` (folders made), close it; returns the path."""
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
 def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, title: str = "",
                        panels: Sequence = SIMULATE_PANELS, invert_depth: bool = True,
                        t_diverged: float | None = None) -> Path:
@@ -62,12 +72,7 @@ def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, tit
         title = (title + "\n" if title else "") + f"DIVERGED at t = {t_diverged:.2f} s (shaded after)"
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
 
 
 def heatmap(x, y, c, path: str | Path, xlabel: str, ylabel: str, clabel: str, title: str = "",
@@ -89,9 +94,4 @@ def heatmap(x, y, c, path: str | Path, xlabel: str, ylabel: str, clabel: str, ti
     ax.set_ylabel(ylabel)
     if title:
         ax.set_title(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
