@@ -88,7 +88,6 @@ class ControlOutput(NamedTuple):
     theta_max: jax.Array  # rad: pitch limit, eq 3.34
     r_d: jax.Array  # m: mass position reference
     q_dp: jax.Array  # N/rad: dive-plane dynamic pressure times area and coefficient
-    phi_theta: jax.Array  # rad: phase of eq 3.24 at the mass position (Fig 5.17)
     heading: heading.HeadingOutput | None = None  # with a control.heading_law only (static)
     z_meas: jax.Array | None = None  # m: measured depth (None: ideal sensors, z_meas = z)
 
@@ -316,8 +315,7 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
             smooth)
     cs_next = ControllerState(cs.u_int + dt * e_u, z_int_next, x_d, v_d, a_d, delta, hs_next,
                               act=actuators.next_state(servo_next, thrust_next, opts), sens=sens_next)
-    phi_theta = diveplane.phase(r_x, c.m_v, c.m_p, c.r_bg[2])
-    out = ControlOutput(z_ref, cs.x_d, e_z, theta_d, th_max, r_d, q_dp, phi_theta, h_out)
+    out = ControlOutput(z_ref, cs.x_d, e_z, theta_d, th_max, r_d, q_dp, h_out)
     if opts.sensor_noise:  # metrics and traces see the true error; the laws saw the measured one
         out = out._replace(e_z=cs.x_d - x.z, z_meas=z)
     return Controls(tau_p, thrust, delta, delta_r), cs_next, out

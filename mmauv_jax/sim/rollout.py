@@ -157,7 +157,7 @@ def _time_loop(params: Params, consts: Consts, carry: Carry, opts: Options, stac
         no_sample = Sample(*(dyn.batched_zero(like, opts.jnp_dtype),) * n_ch)
 
     def channels(obs):
-        values = [jnp.broadcast_to(v, jnp.shape(like)).astype(opts.jnp_dtype) for v in sample(obs)]
+        values = [jnp.broadcast_to(v, jnp.shape(like)).astype(opts.jnp_dtype) for v in sample(obs, consts.plant)]
         return jnp.stack(values) if stacked else Sample(*values)
 
     def block(cr, j):

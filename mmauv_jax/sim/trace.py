@@ -12,8 +12,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from mmauv_jax.control import diveplane
 from mmauv_jax.control.controller import ControllerState, ControlOutput
-from mmauv_jax.model.dynamics import Controls, Measurement
+from mmauv_jax.model.dynamics import Controls, Measurement, Plant
 from mmauv_jax.model.state import PlantState
 
 RAD2DEG = 180.0 / jnp.pi
@@ -77,8 +78,8 @@ def _zdot(m: Measurement):
     return -a.sth * nu1[0] + a.cth * a.sphi * nu1[1] + a.cth * a.cphi * nu1[2]
 
 
-def sample(obs: Observation) -> Sample:
-    """The trace channels of one observation."""
+def sample(obs: Observation, c: Plant) -> Sample:
+    """The trace channels of one observation; `c` (the plant constants) for phi_theta."""
     t, x, m, cs, out, u = obs
     zdot = _zdot(m)
     nu1, nu2 = m.vel.nu1, m.vel.nu2
@@ -94,7 +95,8 @@ def sample(obs: Observation) -> Sample:
         psi_d_deg=0.0 if out.heading is None else out.heading.psi_d * RAD2DEG,
         e_y=0.0 if out.heading is None else out.heading.e_y,
         tau_p_N=u.tau_p[0], z_meas=x.z if out.z_meas is None else out.z_meas,
-        phi_theta_deg=out.phi_theta * RAD2DEG,
+        # here, not in the controller: an atan2 per sample instead of per step
+        phi_theta_deg=diveplane.phase(x.r_px, c.m_v, c.m_p, c.r_bg[2]) * RAD2DEG,
     )
 
 
