@@ -22,7 +22,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from mmauv_jax.config import schema
-from mmauv_jax.config.errors import ConfigError  # importable from here as before
+from mmauv_jax.config.errors import ConfigError, show_bad, show_value  # ConfigError: importable here too
 from mmauv_jax.config.options import (
     Options,
     check_choice,
@@ -71,8 +71,9 @@ def check_value(key: str, value: Any) -> Any:
         allowed = schema.alias_range_text(key)
         arr = _as_float_array(key, value, f"a number in {allowed}")
         above_lo = arr > lo if lo_open else arr >= lo
-        if np.any(~above_lo) or np.any(arr > hi):
-            raise ConfigError(f"{key} = {_show(value)} is out of range: allowed {allowed}")
+        bad = ~above_lo | (arr > hi)
+        if np.any(bad):
+            raise ConfigError(f"{key} = {show_bad(value, bad)} is out of range: allowed {allowed}")
         return arr if arr.ndim else float(arr)
     f = schema.FIELD_BY_KEY.get(key)
     if f is None:
@@ -131,9 +132,7 @@ def check_scalar_value(key: str, value: Any) -> Any:
 
 
 def _show(v) -> str:
-    if isinstance(v, np.ndarray):
-        return np.array2string(v, threshold=6)
-    return repr(v)
+    return show_value(v)
 
 
 def _as_float_array(key, value, allowed) -> np.ndarray:
@@ -149,11 +148,14 @@ def _as_float_array(key, value, allowed) -> np.ndarray:
 
 
 def _check_range(f: schema.Field, arr: np.ndarray, value) -> None:
-    if np.any(np.isnan(arr)):
-        raise ConfigError(f"{f.key} = {_show(value)} is not a number: allowed {f.range_text()}")
-    low_bad = arr <= f.lo if f.lo_open else arr < f.lo
-    if np.any(low_bad) or np.any(arr > f.hi):
-        raise ConfigError(f"{f.key} = {_show(value)} is out of range: allowed {f.range_text()}"
+    # one flag per value: a vector is bad as a whole; a batch (sweep) names its first bad value
+    per_value = (lambda m: m.any(-1)) if f.kind == "vec3" else (lambda m: m)
+    nan = per_value(np.isnan(arr))
+    if np.any(nan):
+        raise ConfigError(f"{f.key} = {show_bad(value, nan)} is not a number: allowed {f.range_text()}")
+    bad = per_value((arr <= f.lo if f.lo_open else arr < f.lo) | (arr > f.hi))
+    if np.any(bad):
+        raise ConfigError(f"{f.key} = {show_bad(value, bad)} is out of range: allowed {f.range_text()}"
                           + (f" {f.unit}" if f.unit != "-" else ""))
 
 
@@ -167,31 +169,46 @@ def check_consistency(values: Mapping[str, Any]) -> None:
                 src = DERIVED_FROM.get(f.key, "")
                 raise ConfigError(f"{exc}: it is derived ({f.doc}) from {src} = "
                                   f"{_show(values.get(src))}; set {f.key}, or {src} in its range") from None
+    # over a sweep's runs each check names the first bad run's values and how many runs fail
+    def at(key, bad):
+        v = values.get(key)
+        arr = np.asarray(v, float)
+        per_run = bad.ndim and arr.ndim > (1 if key == "vehicle.r_bg" else 0)
+        return show_value(arr[int(np.argmax(bad))] if per_run else v)
+
+    def runs(bad):
+        return f" ({int(bad.sum())} of {bad.size} runs)" if bad.size > 1 else ""
+
     length = np.asarray(values["vehicle.length"], float)
     r_max = np.asarray(values["vehicle.r_max"], float)
-    if np.any(r_max > 0.5 * length + 1e-12):
+    bad = np.asarray(r_max > 0.5 * length + 1e-12)
+    if np.any(bad):
         raise ConfigError(
-            f"vehicle.r_max = {_show(values['vehicle.r_max'])} m is longer than the hull allows: "
-            f"allowed [0, l/2] = [0, {float(np.min(0.5 * length)):g}] m (vehicle.length / 2)")
+            f"vehicle.r_max = {at('vehicle.r_max', bad)} m is longer than the hull allows: allowed "
+            f"[0, l/2] = [0, {float(np.min(0.5 * length)):g}] m (vehicle.length / 2){runs(bad)}")
     r_bg = np.asarray(values["vehicle.r_bg"], float)
-    if np.any(r_bg[..., 2] <= 0):
+    bad = np.asarray(r_bg[..., 2] <= 0)
+    if np.any(bad):
         raise ConfigError("vehicle.r_bg z-component must be > 0 (centre of gravity below CO): "
-                          f"got {_show(values['vehicle.r_bg'])}")
+                          f"got {at('vehicle.r_bg', bad)}{runs(bad)}")
     st, am = np.asarray(values["vehicle.alpha_stall_deg"]), np.asarray(values["vehicle.alpha_max_deg"])
-    if np.any(am <= st):
-        raise ConfigError(f"vehicle.alpha_max_deg = {_show(values['vehicle.alpha_max_deg'])} must "
-                          f"be > vehicle.alpha_stall_deg = {_show(values['vehicle.alpha_stall_deg'])}")
+    bad = np.asarray(am <= st)
+    if np.any(bad):
+        raise ConfigError(f"vehicle.alpha_max_deg = {at('vehicle.alpha_max_deg', bad)} must be > "
+                          f"vehicle.alpha_stall_deg = {at('vehicle.alpha_stall_deg', bad)}{runs(bad)}")
     dmax = np.asarray(values["vehicle.delta_max_deg"], float)
     stuck = np.asarray(values["failure.stuck_dp_deg"], float)
-    if np.any(np.abs(stuck) > dmax):
-        raise ConfigError(f"failure.stuck_dp_deg = {_show(values['failure.stuck_dp_deg'])} is out of "
+    bad = np.asarray(np.abs(stuck) > dmax)
+    if np.any(bad):
+        raise ConfigError(f"failure.stuck_dp_deg = {at('failure.stuck_dp_deg', bad)} is out of "
                           f"range: allowed [-delta_max, delta_max] = [-{float(np.min(dmax)):g}, "
-                          f"{float(np.min(dmax)):g}] deg (vehicle.delta_max_deg)")
+                          f"{float(np.min(dmax)):g}] deg (vehicle.delta_max_deg){runs(bad)}")
     t_lo = np.asarray(values.get("vehicle.thrust_min", -np.inf), float)
     t_hi = np.asarray(values.get("vehicle.thrust_max", np.inf), float)
-    if np.any(t_lo >= t_hi):
-        raise ConfigError(f"vehicle.thrust_min = {_show(values['vehicle.thrust_min'])} N must be < "
-                          f"vehicle.thrust_max = {_show(values['vehicle.thrust_max'])} N")
+    bad = np.asarray(t_lo >= t_hi)
+    if np.any(bad):
+        raise ConfigError(f"vehicle.thrust_min = {at('vehicle.thrust_min', bad)} N must be < "
+                          f"vehicle.thrust_max = {at('vehicle.thrust_max', bad)} N{runs(bad)}")
     check_step_counts(float(values["scenario.t_end"]), float(values["scenario.dt"]),
                       float(values["scenario.output_every_s"]))
 

@@ -17,7 +17,7 @@ from typing import Any, Mapping
 import jax.numpy as jnp
 import numpy as np
 
-from mmauv_jax.config.errors import ConfigError
+from mmauv_jax.config.errors import ConfigError, show_value
 
 
 class Actuation(enum.StrEnum):
@@ -208,7 +208,7 @@ def check_points(key: str, value: Any) -> tuple:
 
 
 def _show(value: Any) -> str:
-    return repr(value.item() if isinstance(value, np.generic) else value)
+    return show_value(value)
 
 
 def _check_bool(key: str, value: Any) -> bool:

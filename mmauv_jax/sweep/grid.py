@@ -65,6 +65,7 @@ setting. Derived defaults
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import itertools
 import math
 import re
@@ -75,6 +76,7 @@ from typing import Any
 import numpy as np
 
 from mmauv_jax.config import schema
+from mmauv_jax.config.errors import naming_source, show_value
 from mmauv_jax.config.loading import Config, ConfigError, check_consistency, check_value, suggest_key
 from mmauv_jax.config.options import SWITCH_KEYS, Options, options_from_values
 from mmauv_jax.config.params import resolve_derived
@@ -459,6 +461,12 @@ def _positive_int(table: Mapping, name: str, where: str) -> int | None:
 
 
 def parse_output(cfg: Config) -> OutputSpec:
+    """Validate the config's `[output]` table (a ConfigError names the file and the key)."""
+    with naming_source(cfg.source):
+        return _parse_output(cfg)
+
+
+def _parse_output(cfg: Config) -> OutputSpec:
     table = dict(cfg.tables.get("output", {}))
     unknown = set(table) - set(OUTPUT_KEYS)
     if unknown:
@@ -497,9 +505,17 @@ def parse_output(cfg: Config) -> OutputSpec:
 
 
 def build_plan(cfg: Config, yes: bool = False) -> SweepPlan:
-    """Parse and validate the sweep of `cfg` and build every run's values. No jax compute."""
+    """Parse and validate the sweep of `cfg` and build every run's values. No jax compute.
+
+    A ConfigError names the config file(s) (`cfg.source`) and the key."""
+    with naming_source(cfg.source):
+        return _build_plan(cfg, yes)
+
+
+def _build_plan(cfg: Config, yes: bool) -> SweepPlan:
     if "sweep" not in cfg.tables:
-        raise ConfigError("the config has no [sweep] table (see `mmauv_jax.sweep.grid` for the syntax)")
+        raise ConfigError("the config has no [sweep] table (docs/guide.md, section 1, `[sweep]` "
+                          "and `[sweep.axes]`, gives the syntax)")
     table = dict(cfg.tables["sweep"])
     unknown = set(table) - set(SWEEP_KEYS)
     if unknown:
@@ -510,7 +526,9 @@ def build_plan(cfg: Config, yes: bool = False) -> SweepPlan:
                           f"{', '.join(SWEEP_KEYS)}{hint}")
     mode = table.get("mode", "grid")
     if mode not in MODES:
-        raise ConfigError(f"[sweep] mode = {mode!r}: allowed " + ", ".join(repr(m) for m in MODES))
+        close = difflib.get_close_matches(str(mode), MODES, n=1)
+        raise ConfigError(f"[sweep] mode = {show_value(mode)}: allowed " + ", ".join(repr(m) for m in MODES)
+                          + (f" (did you mean {close[0]!r}?)" if close else ""))
     samples = _positive_int(table, "samples", "[sweep]")
     seed = table.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -637,7 +655,9 @@ def _check_figures(output: OutputSpec, numeric: Sequence[str]) -> None:
         ms = fig.get("metrics", []) + ([fig["metric"]] if "metric" in fig else [])
         bad = [m for m in ms if m not in METRICS]
         if bad or not isinstance(fig.get("metrics", []), list):
-            raise ConfigError(f"{where}: unknown metric(s) {bad}: allowed " + ", ".join(METRICS))
+            close = [c for m in bad for c in difflib.get_close_matches(str(m), METRICS, n=1)]
+            hint = f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
+            raise ConfigError(f"{where}: unknown metric(s) {bad}{hint}: allowed " + ", ".join(METRICS))
         if kind == "time_heatmap":
             ch = fig.get("channel", "e_z")
             if not output.traces or ch not in output.channels:

@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from mmauv_jax.config import schema
+from mmauv_jax.config.errors import naming_source
 from mmauv_jax.config.loading import Config, ConfigError, check_consistency, check_value
 from mmauv_jax.config.params import resolve_derived
 
@@ -283,10 +284,17 @@ def _parse_scenarios(where: str, table, cfg: Config, gain_keys) -> tuple[dict, .
 
 
 def parse_tune(cfg: Config, method: str | None = None) -> TuneSpec:
-    """Validate `cfg.tables["tune"]` against the config; raises ConfigError naming the key."""
+    """Validate `cfg.tables["tune"]` against the config; raises ConfigError naming the config
+    file(s) (`cfg.source`) and the key."""
+    with naming_source(cfg.source):
+        return _parse_tune(cfg, method)
+
+
+def _parse_tune(cfg: Config, method: str | None) -> TuneSpec:
     raw = cfg.tables.get("tune")
     if raw is None:
-        raise ConfigError("the config has no [tune] table (see `mmauv_jax.tune.spec` or docs for the format)")
+        raise ConfigError("the config has no [tune] table (docs/guide.md, section 1, `[tune]`, gives "
+                          "the format)")
     if not isinstance(raw, Mapping):
         raise ConfigError("[tune] must be a table")
     for k in raw:

@@ -40,6 +40,34 @@ def test_an_error_in_a_file_names_the_file_and_line(tmp_path):
                               "'combined', 'manual' (did you mean 'mma'?)")
 
 
+
+@pytest.mark.parametrize("body, message", [
+    ('[sweep]\nmode = "gird"\n[sweep.axes]\n"control.u_ref" = [1.0]\n',
+     "[sweep] mode = 'gird': allowed 'grid', 'zip', 'random' (did you mean 'grid'?)"),
+    ('[sweep.axes]\n"control.u_ref" = [1.0]\n[output]\ntraces = "yes"\n',
+     "[output] traces = 'yes' must be true or false"),
+    ('[sweep.axes]\n"control.u_ref" = [1.0]\n[output]\nfigures = [{ kind = "lines", x = "control.u_ref", '
+     'metrics = ["max_e_z"] }]\n', "[output] figures[0] (kind = 'lines'): unknown metric(s) ['max_e_z'] (did you mean 'max_abs_e_z'?): "
+     "allowed max_abs_e_z, "),
+    # plain values, the first bad one and how many, never a NumPy repr
+    ('[sweep.axes]\n"vehicle.m_p" = [1.0, -2.0]\n',
+     "sweep axis 'vehicle.m_p': vehicle.m_p = -2.0 (1 of 2 values) is out of range: allowed [1e-06, 10000] kg"),
+    ('[sweep.axes]\n"vehicle.r_bg[2]" = [0.1, -1.0]\n',
+     "sweep: vehicle.r_bg z-component must be > 0 (centre of gravity below CO): got [0.0, 0.0, -1.0] "
+     "(1 of 2 runs)"),
+    ('[sweep.axes]\n"control.u_ref" = [1.0, 2.0]\n"vehicle.alpha_max_deg" = [5.0, 50.0]\n',
+     "sweep: vehicle.alpha_max_deg = 5.0 must be > vehicle.alpha_stall_deg = 25.0 (2 of 4 runs)"),
+    ("[tune]\niterations = 0\n", "tune.iterations = 0 must be a positive integer"),
+])
+def test_an_error_in_a_sweep_output_or_tune_table_names_the_file(body, message, tmp_path, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text(body)
+    command = "tune" if "[tune]" in body else "sweep"
+    assert main([command, str(p), "--check", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mmauv {command}: error: {p}: {message}") and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
 def test_set_on_a_swept_key_is_an_error_that_says_what_to_do(capsys, tmp_path):
     rc = main(["sweep", str(ROOT / "sweeps" / "baseline_speed.toml"), "--set", "control.u_ref=1",
                "--out", str(tmp_path / "o")])

@@ -166,8 +166,8 @@ BAD = [
      "[sweep] mode = \"zip\" needs axes of equal length: control.u_ref has 2, vehicle.m_p has 1"),
     ({"control.u_ref": [1.0]}, {"mode": "spiral"}, "[sweep] mode = 'spiral': allowed 'grid', 'zip', 'random'"),
     # r_max = 1.0 set in [vehicle] > l/2 = 0.5
-    ({"vehicle.length": [2.0, 1.0]}, {}, "vehicle.r_max = [1. 1.] m is longer than the hull allows: "
-     "allowed [0, l/2] = [0, 0.5] m (vehicle.length / 2)"),
+    ({"vehicle.length": [2.0, 1.0]}, {}, "vehicle.r_max = 1.0 m is longer than the hull allows: "
+     "allowed [0, l/2] = [0, 0.5] m (vehicle.length / 2) (1 of 2 runs)"),  # plain values, the bad run's
     ({}, {}, "[sweep.axes] is missing or empty: name at least one axis"),
 ]
 

@@ -139,7 +139,7 @@ def test_cli_bad_tune_input_exits_2_before_compute(case, tmp_path, capsys):
     p = tmp_path / "bad.toml"
     p.write_text(dumps_toml(_bad(mutate)))
     assert cli.main(["tune", str(p), "--out", str(tmp_path / "out")]) == 2
-    assert f"mmauv tune: error: {needle}" in capsys.readouterr().err
+    assert f"mmauv tune: error: {p}: {needle}" in capsys.readouterr().err  # names the file
     assert not (tmp_path / "out").exists()
 
 
