@@ -29,7 +29,9 @@ def cmd_sweep(args) -> int:
         print(f"sweep: config OK: {plan.n_runs} runs in {len(plan.variants)} variant(s) "
               f"({', '.join(v.label for v in plan.variants)}); nothing written (--check)")
         return 0
-    request_cpu_devices()  # one device per core (xla/host_devices.py) before jax starts
+    # one device per core (xla/host_devices.py) before jax starts; the backend starts in
+    # run_sweep, after it has joined jax.distributed for a multi-host sweep
+    request_cpu_devices(start=False)
     print(f"sweep: {plan.n_runs} runs in {len(plan.variants)} variant(s) "
           f"({', '.join(v.label for v in plan.variants)}), mode {plan.mode}", file=sys.stderr)
     rep = run_sweep(cfg, args.out, chunk=args.chunk, resume=args.resume, devices=args.devices,
@@ -46,9 +48,15 @@ def cmd_sweep(args) -> int:
     else:
         print("nothing to run: every chunk was already done")
     if not rep.complete:
-        print(f"process {rep.process_index} of {rep.process_count} wrote its chunks to "
-              f"{out / 'chunks'}; process 0 assembles the final files when it sees every chunk, "
-              f"otherwise gather the chunk files and run `mmauv merge {out}`")
+        if rep.process_index == 0:  # after the barrier: the others wrote elsewhere
+            print(f"process 0 of {rep.process_count} wrote its chunks to {out / 'chunks'}, but the "
+                  "other processes' chunk files are not there (no shared file system?): copy every "
+                  f"host's {out / 'chunks'}/*.parquet into it, then run `mmauv merge {out}`")
+        else:
+            print(f"process {rep.process_index} of {rep.process_count} wrote its chunks to "
+                  f"{out / 'chunks'}; process 0 assembles the final files on a shared file system, "
+                  f"otherwise copy them into process 0's {out / 'chunks'} and run `mmauv merge {out}` "
+                  "there")
         return 0
     print(f"diverged: {rep.diverged} of {rep.n_runs} runs" + _lost_depth_text(out))
     written = ["summary.parquet"] + (["traces.parquet"] if plan.output.traces else []) + ["config.toml"]

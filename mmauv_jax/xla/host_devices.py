@@ -25,8 +25,11 @@ def wanted_cpu_devices(n: int | None = None) -> int:
     return int(want) if want.isdigit() and int(want) >= 1 else (os.cpu_count() or 1)
 
 
-def request_cpu_devices(n: int | None = None) -> int:
-    """Ask jax for `wanted_cpu_devices(n)` CPU devices; returns how many CPU devices there are."""
+def request_cpu_devices(n: int | None = None, start: bool = True) -> int | None:
+    """Ask jax for `wanted_cpu_devices(n)` CPU devices; returns how many CPU devices there are.
+
+    `start=False` leaves jax's backend unstarted (returns None): a multi-host sweep joins
+    `jax.distributed` first, which must come before the backend starts."""
     import jax
 
     want = wanted_cpu_devices(n)
@@ -35,4 +38,4 @@ def request_cpu_devices(n: int | None = None) -> int:
             jax.config.update("jax_num_cpu_devices", want)
         except RuntimeError:  # the backend has started: keep its devices
             pass
-    return len(jax.devices("cpu"))
+    return len(jax.devices("cpu")) if start else None

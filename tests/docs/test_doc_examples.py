@@ -5,16 +5,22 @@ runs/baseline_speed made by a short main job), the guide's blocks run in order: 
 that start with `# file: NAME` are written to NAME, ```bash lines `mmauv ...` go through the CLI
 with `--set scenario.t_end=20` (tune: its own 20 s config, with --method random), ```python
 blocks are executed. The
-README's python block then runs in the same folder. ```text blocks are not run (a multi-host
-launch needs several processes).
+README's python block then runs in the same folder. ```text blocks are not run. The ```sh
+blocks of the multi-host run are run by their own test: two processes on this machine joined by
+jax.distributed stand for the two hosts, each with its own folder, then the merge.
 """
 from __future__ import annotations
 
 import os
 import re
 import shlex
+import shutil
+import socket
+import subprocess
+import sys
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from mmauv_jax.cli.main import main
@@ -96,3 +102,53 @@ def test_the_readme_figure_is_committed_and_small():
     png = ROOT / "docs" / "main_job.png"
     assert png.is_file() and png.stat().st_size < 200_000
     assert "(docs/main_job.png)" in (ROOT / "README.md").read_text()
+
+
+def test_the_guide_multi_host_run_runs_as_written(repo_like, monkeypatch, capsys):
+    """The guide's two multi-host blocks: `i` and the coordinator address filled in, each "host"
+    its own folder (no shared file system), host 1's chunks copied to host 0, then the merge. The
+    grid is the fixture's short main job, whose single-process result the merge must equal."""
+    monkeypatch.chdir(repo_like)
+    guide = (ROOT / "docs" / "guide.md").read_text()
+    section = guide.split("### A multi-host run", 1)[1].split("\n## ", 1)[0]
+    launch, merge = [b for lang, b in BLOCK.findall(section) if lang == "sh"]
+    words = shlex.split(launch.replace("\\\n", " "))
+    at = words.index("mmauv")
+    env_words, argv = words[:at], words[at + 1:]
+    out = argv[argv.index("--out") + 1]
+    assert merge.split() == ["mmauv", "merge", out]
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    short = [*SHORT, "--set", "sweep.axes.control.u_ref=[0.8, 1.0, 1.2, 1.4]"]  # the fixture's grid
+    procs = []
+    for i in (0, 1):
+        env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=os.pathsep.join(
+            [str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+        for w in env_words:
+            k, v = w.split("=", 1)
+            env[k] = v.replace("host0:1234", f"127.0.0.1:{port}") if k != "JAX_PROCESS_ID" else str(i)
+        host_out = f"host{i}{out}"  # this host's own disk
+        cmd = [sys.executable, "-m", "mmauv_jax.cli",
+               *[host_out if a == out else a for a in argv], *short]
+        procs.append(subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                      text=True))
+    try:
+        texts = [p.communicate(timeout=240)[0] for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    assert [p.returncode for p in procs] == [0, 0], texts
+    assert "other processes' chunk files are not there" in texts[0], texts[0]
+    assert not Path(f"host0{out}/summary.parquet").exists()
+    theirs = sorted(Path(f"host1{out}/chunks").glob("*.parquet"))
+    assert theirs, texts[1]
+    for f in theirs:
+        shutil.copy(f, Path(f"host0{out}/chunks") / f.name)
+    assert main(shlex.split(merge.replace(out, f"host0{out}"))[1:]) == 0
+    merged = pd.read_parquet(f"host0{out}/summary.parquet")
+    alone = pd.read_parquet("runs/baseline_speed/summary.parquet")
+    assert len(merged) == 8 and list(merged.columns) == list(alone.columns)
+    pd.testing.assert_frame_equal(merged, alone, rtol=1e-9)
+    assert "merged the chunks" in capsys.readouterr().out
