@@ -45,7 +45,8 @@ def cmd_simulate(args) -> int:
         flags.append(f"DIVERGED at t = {metrics['t_diverged']:.2f} s (a state left the "
                      "scenario.max_speed / max_pitch_deg / max_rate bounds; the trace is frozen after)")
     if metrics.get("lost_depth"):
-        flags.append(f"LOST DEPTH: max |e_z| = {metrics['max_abs_e_z']:.1f} m > "
+        flags.append(f"LOST DEPTH at t = {metrics['t_lost_depth']:.2f} s: max |e_z| = "
+                     f"{metrics['max_abs_e_z']:.1f} m > "
                      f"scenario.max_depth_error = {cfg.resolved()['scenario.max_depth_error']:g} m")
     plotting.time_series_panels({"run": trace}, out / "simulate.png", title=title,
                                 t_diverged=metrics["t_diverged"] if metrics["diverged"] else None)

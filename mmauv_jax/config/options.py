@@ -271,7 +271,8 @@ class Options:
     # Static switches of the actuator and sensor models (issue 18), not config keys: derived
     # from the values (`model_switches`), on where any run of a variant has the model on, so
     # that a sweep over e.g. vehicle.mma_force_max = [inf, 5, 10] compiles one program that
-    # limits with jnp.minimum(., inf) in its first run. All off: the thesis's program.
+    # limits with jnp.minimum(., inf) in its first run. All off: the thesis's program (but
+    # depth_loss_time, on with the default depth-loss bound: one accumulator, sim/metrics.py).
     mma_force_limit: bool = False  # vehicle.mma_force_max finite
     mma_speed_limit: bool = False  # vehicle.mma_speed_max finite
     dp_servo: bool = False  # vehicle.dp_time_constant > 0 or dp_rate_max_deg finite
@@ -279,6 +280,7 @@ class Options:
     thrust_lag: bool = False  # vehicle.thrust_time_constant > 0
     sensor_noise: bool = False  # any sensors.* sigma or bias nonzero
     munk_moment: bool = True
+    depth_loss_time: bool = False  # scenario.max_depth_error finite: t_lost_depth (sim/metrics.py)
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():
@@ -334,6 +336,8 @@ SWITCHES: dict[str, tuple[tuple[str, Any], ...]] = {
         "sensors.depth_sigma", "sensors.depth_bias", "sensors.pitch_sigma_deg",
         "sensors.pitch_bias_deg", "sensors.q_sigma_deg", "sensors.u_sigma",
         "sensors.depth_drift_sigma", "sensors.pitch_drift_sigma_deg")),
+    # not a model: the first time |e_z| > scenario.max_depth_error, one more accumulator per step
+    "depth_loss_time": (("scenario.max_depth_error", _finite),),
 }
 SWITCH_KEYS = tuple(k for pairs in SWITCHES.values() for k, _ in pairs)
 

@@ -3,7 +3,10 @@
 A step counts while the run is alive and before t_end (`rollout.step`); e_z = z_d - z with z_d
 the reference-model output. `METRICS` names the outputs of `finalise` (the columns of
 summary.parquet), each () per run. `lost_depth`: max |e_z| over the counted steps beyond
-`scenario.max_depth_error` (a run that is alive but far off its depth, beside `diverged`).
+`scenario.max_depth_error` (a run that is alive but far off its depth, beside `diverged`);
+`t_lost_depth`: the first counted step's time with |e_z| beyond it (NaN when never, so finite
+exactly where lost_depth; NaN too with an infinite bound, whose switch `depth_loss_time` is off
+and leaves the accumulator out of the loop).
 """
 from __future__ import annotations
 
@@ -31,6 +34,7 @@ METRICS = (
     "max_abs_tau_p", "mean_abs_tau_p", "max_abs_v_px", "max_mma_power_W", "mean_mma_power_W",
     "mma_energy_J", "max_abs_delta_rate_deg_s", "mean_abs_delta_rate_deg_s",
     "mma_force_limit_s", "mma_speed_limit_s", "dp_rate_limit_s", "thrust_limit_s",
+    "t_lost_depth",
 )
 
 
@@ -66,11 +70,20 @@ class Acc(NamedTuple):
     n_lim_speed: jax.Array  # steps with |v_bp,x| at vehicle.mma_speed_max
     n_lim_rate: jax.Array  # steps with the plane rate at vehicle.dp_rate_max_deg
     n_lim_thrust: jax.Array  # steps with the thrust at vehicle.thrust_min or thrust_max
+    t_lost: jax.Array | None = None  # s: first time |e_z| > max_depth_error (-1: not yet; None: off)
 
 
-def initial_acc(zero) -> Acc:
+def initial_acc(zero, opts: Options | None = None) -> Acc:
     """The accumulators before the first step; `zero` is batched like the run (batched_zero)."""
-    return Acc(*(zero,) * 13, zero - 1.0, zero - 1.0, zero, zero, zero, *(zero,) * 11)
+    t_lost = zero - 1.0 if opts is not None and opts.depth_loss_time else None
+    return Acc(*(zero,) * 13, zero - 1.0, zero - 1.0, zero, zero, zero, *(zero,) * 11, t_lost)
+
+
+def _first_loss(a: Acc, live, t, e, sp):
+    """t_lost after the step at t: t where it is the first counted step with |e_z| beyond the bound."""
+    if a.t_lost is None:  # static: switched off, nothing in the loop
+        return None
+    return jnp.where(live & (a.t_lost < 0) & (jnp.abs(e) > sp.max_depth_error), t, a.t_lost)
 
 
 def _at_limit(value, limit):
@@ -140,6 +153,7 @@ def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out:
                          lambda: _at_limit(ddelta, jnp.deg2rad(vp.dp_rate_max_deg))),
         n_lim_thrust=count(opts.thrust_limit, a.n_lim_thrust, lambda: _at_limit(u.thrust, vp.thrust_max)
                            | _at_limit(-u.thrust, -vp.thrust_min)),
+        t_lost=_first_loss(a, live, t, e, sp),
     )
 
 
@@ -195,6 +209,8 @@ def finalise(a: Acc, diverged, t_diverged, last: Sample, params: Params, opts: O
         "dp_rate_limit_s": a.n_lim_rate * dt,
         "thrust_limit_s": a.n_lim_thrust * dt,
         **heading_metrics(a, last, n, opts),
+        "t_lost_depth": (jnp.nan + 0.0 * a.n if a.t_lost is None
+                         else jnp.where(a.t_lost >= 0, a.t_lost, jnp.nan)),
     }
 
 

@@ -152,3 +152,11 @@ def test_the_guide_multi_host_run_runs_as_written(repo_like, monkeypatch, capsys
     assert len(merged) == 8 and list(merged.columns) == list(alone.columns)
     pd.testing.assert_frame_equal(merged, alone, rtol=1e-9)
     assert "merged the chunks" in capsys.readouterr().out
+
+
+def test_the_guide_glossary_defines_every_metric():
+    import mmauv_jax as mm
+
+    glossary = (ROOT / "docs" / "guide.md").read_text().split("## 3 Metrics", 1)[1].split("\n## ", 1)[0]
+    rows = re.findall(r"^\| `(\w+)` \|", glossary, re.M)
+    assert rows == list(mm.METRICS)  # each once, in column order
