@@ -11,8 +11,16 @@ import sys
 
 from mmauv_jax.config.loading import ConfigError
 
+EPILOG = """start here:
+  mmauv sweep sweeps/baseline_speed.toml --out runs/baseline_speed   (the main job, README.md)
+  mmauv simulate --set control.u_ref=2 --out runs/one                 (one run of the baseline)
+  mmauv keys                                                          (every config key)
+  mmauv COMMAND --help                                                (a command's options)
+Config format, worked examples and every metric: docs/guide.md in the repository."""
 
-def _add_config_args(p: argparse.ArgumentParser, config_required: bool = False) -> None:
+
+def _add_config_args(p: argparse.ArgumentParser, config_required: bool = False,
+                     plan: str = "") -> None:
     merged = "; several files are merged in order, a later file's values replacing earlier ones"
     if config_required:
         p.add_argument("config", nargs="+", help="TOML config file(s)" + merged)
@@ -22,7 +30,7 @@ def _add_config_args(p: argparse.ArgumentParser, config_required: bool = False) 
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. --set control.u_ref=2 (repeatable)")
     p.add_argument("--check", action="store_true",
-                   help="validate the config (and the sweep or tuning plan) and exit: no compute")
+                   help=f"validate the config{plan} and exit: no compute, nothing written")
 
 
 def _lazy(module: str, func: str):
@@ -35,39 +43,60 @@ def _lazy(module: str, func: str):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="mmauv", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="mmauv", description=__doc__.splitlines()[0], epilog=EPILOG,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("simulate", help="one run: trace.parquet, summary.json, simulate.png")
+    p = sub.add_parser("simulate", help="one run: trace.parquet, summary.json, simulate.png",
+                       description="One run (default: the Table 4 baseline manoeuvre, 600 s): writes "
+                                   "trace.parquet, summary.json and simulate.png to --out. Example: "
+                                   "mmauv simulate --set control.u_ref=2 --set scenario.t_end=120")
     _add_config_args(p)
     p.add_argument("--out", default="out/simulate", help="output folder (default out/simulate)")
     p.set_defaults(func=_lazy("cli.simulate", "cmd_simulate"))
 
-    p = sub.add_parser("sweep", help="a parameter sweep from the config's [sweep] table")
-    _add_config_args(p, config_required=True)
+    p = sub.add_parser("sweep", help="a parameter sweep from the config's [sweep] table",
+                       description="Every run of the config's [sweep.axes] in compiled batches: "
+                                   "summary.parquet (one row per run), traces.parquet, config.toml "
+                                   "and the figures of [output] in --out. Example: mmauv sweep "
+                                   "sweeps/baseline_speed.toml --out runs/baseline_speed")
+    _add_config_args(p, config_required=True, plan=" and the sweep plan (runs, variants)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--chunk", type=int, default=None, help="runs per compiled chunk")
+    p.add_argument("--chunk", type=int, default=None, metavar="N",
+                   help="runs per compiled chunk (default: [sweep] chunk, else 1024)")
     p.add_argument("--resume", action="store_true", help="finish an interrupted sweep in --out")
-    p.add_argument("--devices", type=int, default=None, help="shard runs over K local devices")
+    p.add_argument("--devices", type=int, default=None, metavar="K",
+                   help="shard runs over K local devices (default: all, one per CPU core)")
     p.add_argument("--yes", action="store_true", help="allow sweeps over 10 million runs")
-    p.add_argument("--no-figure", action="store_true", help="skip the sweep figure")
+    p.add_argument("--no-figure", action="store_true", help="skip the sweep figures")
     p.set_defaults(func=_lazy("cli.sweep", "cmd_sweep"))
 
-    p = sub.add_parser("merge", help="combine the chunk files of a multi-host sweep")
-    p.add_argument("out", help="sweep output folder")
+    p = sub.add_parser("merge", help="combine the chunk files of a multi-host sweep",
+                       description="Assemble summary.parquet, traces.parquet and the figures of a "
+                                   "sweep from its chunk files (a multi-host sweep without a shared "
+                                   "file system: docs/guide.md, 'A multi-host run').")
+    p.add_argument("out", help="the sweep's --out folder, with every host's chunk files in out/chunks")
     p.set_defaults(func=_lazy("cli.sweep", "cmd_merge"))
 
-    p = sub.add_parser("tune", help="tune controller gains with jax.grad (or random search)")
-    _add_config_args(p, config_required=True)
+    p = sub.add_parser("tune", help="tune controller gains with jax.grad (or random search)",
+                       description="Tune the gains of the config's [tune] table: history.parquet, "
+                                   "tuned.toml (only the tuned gains: add it after any config), "
+                                   "summary.json and tune.png in --out. Example: mmauv tune "
+                                   "tests/data/tune_tiny.toml --out runs/tune")
+    _add_config_args(p, config_required=True, plan=" and the [tune] table")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--method", choices=("grad", "random"), default="grad",
                    help="grad: Adam on the gradient through the full horizon (default); random: "
                         "random search over the same gain bounds at the same budget (a baseline)")
     p.set_defaults(func=_lazy("cli.tune", "cmd_tune"))
 
-    p = sub.add_parser("report", help="run the study configs and write figures and report.md")
+    p = sub.add_parser("report", help="run the study configs and write figures and report.md",
+                       description="Run the thesis studies (every sweeps/*.toml with a [study] "
+                                   "table) and write their figures, tables and report.md, which "
+                                   "compares each claim of the thesis with our value.")
     p.add_argument("--out", default="report", help="output folder (default ./report)")
-    p.add_argument("--only", nargs="+", default=None, metavar="NAME", help="studies to run")
+    p.add_argument("--only", nargs="+", default=None, metavar="NAME",
+                   help="studies to run: config names in --sweeps without .toml, e.g. i6_stability")
     p.add_argument("--quick", action="store_true", help="reduced grids and horizons (for tests)")
     p.add_argument("--reuse", action="store_true",
                    help="keep each study's finished sweep in --out (summary.parquet) and redo only "

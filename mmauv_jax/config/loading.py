@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import textwrap
 import tomllib
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -33,6 +34,7 @@ from mmauv_jax.config.options import (
 from mmauv_jax.config.params import Params, default_values, params_from_values, resolve_derived
 
 EXTRA_TABLES = ("sweep", "tune", "study", "output")
+ALLOWED_WIDTH = 50  # `mmauv keys`: the widest "allowed" column before it wraps
 # the key each derived default is computed from (params.resolve_derived), for messages
 DERIVED_FROM = {"vehicle.r_max": "vehicle.length", "vehicle.r_bdp": "vehicle.length",
                 "control.lookahead": "control.K_pz"}
@@ -58,6 +60,10 @@ def suggest_key(key: str) -> str:
 
     names = list(schema.FIELD_BY_KEY) + list(schema.ALIASES)
     close = difflib.get_close_matches(key, names, n=1)
+    if not close:  # the table left out or misspelt ('u_ref'): match the name after the dot
+        leaf = key.rsplit(".", 1)[-1]
+        by_leaf = {n.split(".", 1)[1]: n for n in reversed(names)}
+        close = [by_leaf[m] for m in difflib.get_close_matches(leaf, list(by_leaf), n=1)]
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
@@ -416,9 +422,12 @@ def describe_fields(section: str | None = None) -> str:
         rows = [r for r in rows if r[0].split(".", 1)[0] == section]
     head = ("key", "default", "unit", "allowed", "meaning")
     widths = [max(len(r[i]) for r in rows + [head]) for i in range(4)]
+    widths[3] = min(widths[3], ALLOWED_WIDTH)  # a long list of choices wraps in its column
     lines = []
     for r in [head] + rows:
-        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:4], widths)) + "  " + r[4])
+        allowed = textwrap.wrap(r[3], ALLOWED_WIDTH, break_on_hyphens=False) or [""]
+        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:3] + (allowed[0],), widths)) + "  " + r[4])
+        lines += [" " * (sum(widths[:3]) + 6) + more for more in allowed[1:]]
         if r is head:
             lines.append("  ".join("-" * w for w in widths) + "  " + "-" * 7)
     return "\n".join(line.rstrip() for line in lines)

@@ -280,7 +280,7 @@ class Options:
     thrust_lag: bool = False  # vehicle.thrust_time_constant > 0
     sensor_noise: bool = False  # any sensors.* sigma or bias nonzero
     munk_moment: bool = True
-    depth_loss_time: bool = False  # scenario.max_depth_error finite: t_lost_depth (sim/metrics.py)
+    depth_loss_time: bool = True  # scenario.max_depth_error finite (default 50 m): t_lost_depth
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():

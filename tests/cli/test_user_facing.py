@@ -95,6 +95,29 @@ def test_keys_has_a_header_aligned_columns_and_a_section_filter(capsys):
     assert "(did you mean 'vehicle'?)" in capsys.readouterr().err
 
 
+def test_keys_wraps_a_long_list_of_choices_in_its_column(capsys):
+    assert main(["keys", "--section", "control"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    col, meaning = lines[0].index("allowed"), lines[0].index("meaning")
+    i = next(i for i, ln in enumerate(lines) if ln.startswith("control.depth_law "))
+    assert lines[i][meaning:].startswith("depth law") and lines[i][meaning - 2:meaning] == "  "
+    assert lines[i + 1][:col].strip() == "" and lines[i + 1][col:].rstrip().endswith("'pi_sat'")
+
+
+@pytest.mark.parametrize("key, full", [("u_ref", "control.u_ref"), ("contrl.K_pz", "control.K_pz")])
+def test_a_key_without_or_with_a_misspelt_table_suggests_the_full_key(key, full, capsys):
+    assert main(["simulate", "--check", "--set", f"{key}=1"]) == 2
+    assert capsys.readouterr().err == f"mmauv simulate: error: unknown key {key!r} (did you mean {full!r}?)\n"
+
+
+def test_help_says_where_to_start(capsys):
+    with pytest.raises(SystemExit) as done:
+        main(["--help"])
+    out = capsys.readouterr().out
+    assert done.value.code == 0 and "docs/guide.md" in out
+    assert "mmauv sweep sweeps/baseline_speed.toml --out runs/baseline_speed" in out
+
+
 def test_report_outside_the_repository_says_where_it_looked(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["report", "--quick"]) == 2
