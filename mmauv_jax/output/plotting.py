@@ -37,11 +37,12 @@ def save_png(fig, path: str | Path) -> Path:
 
 def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, title: str = "",
                        panels: Sequence = SIMULATE_PANELS, invert_depth: bool = True,
-                       t_diverged: float | None = None) -> Path:
+                       t_diverged: float | None = None, t_lost_depth: float | None = None) -> Path:
     """One panel per quantity, one line style per channel, one colour per labelled trace.
 
     `t_diverged` (s): the run diverged then; the time after it is shaded on every panel (the
-    trace is frozen there, not a real state) and the title says so.
+    trace is frozen there, not a real state) and the title says so. `t_lost_depth` (s): the run
+    lost its depth then (|e_z| > scenario.max_depth_error): a dashed line and the title say so.
     """
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, 2.3 * len(panels) + 0.6), sharex=True)
     axes = np.atleast_1d(axes)
@@ -61,6 +62,9 @@ def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, tit
                        label=(f"diverged (t >= {t_diverged:.2f} s): frozen, not a state"
                               if ax is axes[0] else None))
             ax.axvline(t_diverged, color="red", lw=1)
+        if t_lost_depth is not None and np.isfinite(t_lost_depth):
+            ax.axvline(t_lost_depth, color="darkorange", lw=1.2, ls="--",
+                       label=f"lost depth (t = {t_lost_depth:.1f} s)" if ax is axes[0] else None)
         ax.set_title(ptitle, fontsize=10)
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
@@ -70,6 +74,9 @@ def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, tit
     axes[-1].set_xlabel("time t [s]")
     if t_diverged is not None and np.isfinite(t_diverged):
         title = (title + "\n" if title else "") + f"DIVERGED at t = {t_diverged:.2f} s (shaded after)"
+    if t_lost_depth is not None and np.isfinite(t_lost_depth):
+        title = (title + "\n" if title else "") + (f"LOST DEPTH at t = {t_lost_depth:.1f} s (|e_z| beyond "
+                                                   "scenario.max_depth_error; dashed line)")
     if title:
         fig.suptitle(title, fontsize=10)
     return save_png(fig, path)

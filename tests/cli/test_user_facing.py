@@ -136,7 +136,7 @@ def test_lost_depth_is_max_abs_e_z_beyond_the_bound():
     assert lost["max_abs_e_z"] == m["max_abs_e_z"]  # the bound only flags, it changes nothing
 
 
-def test_t_lost_depth_is_the_first_step_beyond_the_bound():
+def test_t_lost_depth_is_the_first_step_beyond_the_bound(capsys, tmp_path):
     """Against the full-rate trace (a sample every step): the first t with |e_z| > the bound; NaN
     when the run never loses its depth, and with an infinite bound (the accumulator is off)."""
     base = ["scenario.t_end=80", "control.u_ref=1", "scenario.output_every_s=0.01"]
@@ -145,6 +145,9 @@ def test_t_lost_depth_is_the_first_step_beyond_the_bound():
     first = trace["t"][(trace["e_z"].abs() > bound) & (trace["t"] < 80)].iloc[0]
     _, lost = run_single(load_config(None, base + [f"scenario.max_depth_error={bound}"]))
     assert lost["lost_depth"] and lost["t_lost_depth"] == first and 50 < first < 80
+    sets = [w for kv in base + [f"scenario.max_depth_error={bound}"] for w in ("--set", kv)]
+    assert main(["simulate", *sets, "--out", str(tmp_path)]) == 0  # the same program: no compile
+    assert f"LOST DEPTH at t = {first:.2f} s" in capsys.readouterr().out
     assert np.isnan(m["t_lost_depth"]) and not m["lost_depth"]
     _, off = run_single(load_config(None, base + ["scenario.max_depth_error=inf"]))
     assert np.isnan(off["t_lost_depth"]) and off["max_abs_e_z"] == m["max_abs_e_z"]
