@@ -294,7 +294,7 @@ def load_config(path: str | Path | Iterable[str | Path] | None = None, overrides
         try:
             body = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+            raise ConfigError(f"{p}: not valid TOML: {exc}{_toml_hint(text, str(exc))}") from None
         for section, table in body.items():
             if isinstance(table, dict) and section in schema.SECTIONS:
                 for key in _flatten(table, section + "."):
@@ -304,6 +304,20 @@ def load_config(path: str | Path | Iterable[str | Path] | None = None, overrides
         raw = _merge(raw, body)
     source = None if not paths else " + ".join(str(p) for p in paths)
     return config_from_dict(raw, overrides, allowed_tables, source=source, origin=origin)
+
+
+def _toml_hint(text: str, message: str) -> str:
+    """A hint for the usual TOML slip: a text value without quotes (`actuation = mma`)."""
+    import re
+
+    at = re.search(r"at line (\d+)", message)
+    lines = text.splitlines()
+    if not at or not 0 < int(at.group(1)) <= len(lines):
+        return ""
+    m = re.match(r"\s*([\w.\"-]+)\s*=\s*([A-Za-z_][\w.-]*)\s*(#.*)?$", lines[int(at.group(1)) - 1])
+    if not m or m.group(2) in ("true", "false", "inf", "nan"):
+        return ""
+    return f" (a text value needs quotes: {m.group(1)} = \"{m.group(2)}\")"
 
 
 def _merge(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
@@ -356,8 +370,12 @@ def config_from_dict(raw: Mapping[str, Any], overrides: Iterable[str] = (),
             tables[section] = dict(body)
             continue
         if section not in schema.SECTIONS:
+            import difflib
+
             known = ", ".join(f"[{s}]" for s in schema.SECTIONS + allowed_tables)
-            raise ConfigError(f"{where('[' + section + ']')}unknown table [{section}]: allowed {known}")
+            close = difflib.get_close_matches(section, schema.SECTIONS + allowed_tables, n=1)
+            hint = f" (did you mean [{close[0]}]?)" if close else ""
+            raise ConfigError(f"{where('[' + section + ']')}unknown table [{section}]{hint}: allowed {known}")
         if not isinstance(body, dict):
             raise ConfigError(f"{where(section)}[{section}] must be a table, got {body!r}")
         for key, v in _flatten(body, section + ".").items():

@@ -95,6 +95,18 @@ def test_keys_has_a_header_aligned_columns_and_a_section_filter(capsys):
     assert "(did you mean 'vehicle'?)" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("body, message", [
+    ("[control]\nu_ref = 1.0\nactuation = mma\n",
+     'not valid TOML: Invalid value (at line 3, column 13) (a text value needs quotes: actuation = "mma")'),
+    ("[contol]\nu_ref = 1.0\n", "unknown table [contol] (did you mean [control]?): allowed [environment]"),
+])
+def test_a_toml_slip_in_a_file_gets_a_hint(body, message, tmp_path, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text(body)
+    assert main(["simulate", str(p), "--check"]) == 2
+    assert capsys.readouterr().err.startswith(f"mmauv simulate: error: {p}: {message}")
+
+
 def test_keys_wraps_a_long_list_of_choices_in_its_column(capsys):
     assert main(["keys", "--section", "control"]) == 0
     lines = capsys.readouterr().out.splitlines()
