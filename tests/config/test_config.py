@@ -114,7 +114,7 @@ def test_cli_refuses_bad_values_with_exit_2_before_compute(overrides, needle, tm
 
 
 BAD_FILES = [
-    ("[vehicles]\nm_v = 1\n", "unknown table [vehicles]: allowed [environment], [vehicle], [control]"),
+    ("[vehicles]\nm_v = 1\n", "unknown table [vehicles] (did you mean [vehicle]?): allowed [environment], [vehicle], [control]"),
     ("[vehicle]\nm_v = \n", "{path}: not valid TOML: Invalid value (at line 2, column 7)"),
     ("[vehicle]\nmv = 1\n", "unknown key 'vehicle.mv' (did you mean 'vehicle.m_v'?)"),
     ("[vehicle]\nr_max = 3.0\n", "vehicle.r_max = 3.0 m is longer than the hull allows: allowed [0, l/2]"),
