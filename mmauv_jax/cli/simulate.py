@@ -1,6 +1,7 @@
 """`mmauv simulate`: one run, written as trace.parquet, summary.json and simulate.png."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 
@@ -26,6 +27,11 @@ def cmd_simulate(args) -> int:
 
     cfg = load_config(args.config, args.overrides)
     o = cfg.options()
+    unused = [f"[{t}]" for t in ("sweep", "tune") if t in cfg.tables]
+    if unused:  # a study config is fine here, but say that only its base run is simulated
+        print(f"simulate: note: {' and '.join(unused)} not used: this is one run of the config's "
+              f"base values (mmauv {'sweep' if '[sweep]' in unused else 'tune'} runs the table)",
+              file=sys.stderr)
     if getattr(args, "check", False):
         cfg.params()
         print(f"simulate: config OK ({o.t_end:g} s, {o.n_steps} steps, {o.actuation} actuation); "

@@ -107,6 +107,12 @@ def test_a_toml_slip_in_a_file_gets_a_hint(body, message, tmp_path, capsys):
     assert capsys.readouterr().err.startswith(f"mmauv simulate: error: {p}: {message}")
 
 
+def test_simulate_of_a_sweep_config_says_the_sweep_is_not_run(capsys):
+    assert main(["simulate", str(ROOT / "sweeps" / "baseline_speed.toml"), "--check"]) == 0
+    assert "simulate: note: [sweep] not used: this is one run of the config's base values" in \
+        capsys.readouterr().err
+
+
 def test_keys_wraps_a_long_list_of_choices_in_its_column(capsys):
     assert main(["keys", "--section", "control"]) == 0
     lines = capsys.readouterr().out.splitlines()
