@@ -48,6 +48,7 @@ def write_figure(result, traces, path, title: str = "", keys=None) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     sc, base, tuned = traces
     h = result.history
@@ -65,6 +66,7 @@ def write_figure(result, traces, path, title: str = "", keys=None) -> Path:
     ax.axhline(ev["baseline"]["objective"], color="k", ls=":", label="config gains (exact)")
     ax.axhline(ev["tuned"]["objective"], color="C3", ls="--", label="tuned gains (exact)")
     ax.set_xlabel("iteration" if result.method == "grad" else "candidate")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # whole iterations only
     ax.set_ylabel("training objective")
     ax.set_title(f"Objective over iterations ({result.method}), mean over "
                  f"{len(result.evaluation['train']['baseline']['per_scenario'])} training scenarios",
@@ -138,7 +140,7 @@ def _before_after(ax_g, ax_t, result, keys) -> None:
     ax_t.bar(x + 0.2, t, 0.4, label="tuned gains", color="C3")
     for i in range(len(terms)):
         ax_t.text(i, max(b[i], t[i]), f"{b[i]:.3g}\n-> {t[i]:.3g}", ha="center", va="bottom", fontsize=7)
-    ax_t.set_xticks(x, terms)
+    ax_t.set_xticks(x, terms, rotation=20, ha="right")  # long term names do not collide
     if np.all(np.concatenate([b, t]) > 0) and np.max(np.concatenate([b, t])) > 30 * np.min(np.concatenate([b, t])):
         ax_t.set_yscale("log")  # the terms span decades: log so each is readable
         ax_t.set_ylabel("term (log scale; units in summary.json)")
