@@ -1,6 +1,7 @@
 """`mmauv simulate`: one run, written as trace.parquet, summary.json and simulate.png."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 
@@ -26,6 +27,11 @@ def cmd_simulate(args) -> int:
 
     cfg = load_config(args.config, args.overrides)
     o = cfg.options()
+    unused = [f"[{t}]" for t in ("sweep", "tune") if t in cfg.tables]
+    if unused:  # a study config is fine here, but say that only its base run is simulated
+        print(f"simulate: note: {' and '.join(unused)} not used: this is one run of the config's "
+              f"base values (mmauv {'sweep' if '[sweep]' in unused else 'tune'} runs the table)",
+              file=sys.stderr)
     if getattr(args, "check", False):
         cfg.params()
         print(f"simulate: config OK ({o.t_end:g} s, {o.n_steps} steps, {o.actuation} actuation); "
@@ -45,10 +51,12 @@ def cmd_simulate(args) -> int:
         flags.append(f"DIVERGED at t = {metrics['t_diverged']:.2f} s (a state left the "
                      "scenario.max_speed / max_pitch_deg / max_rate bounds; the trace is frozen after)")
     if metrics.get("lost_depth"):
-        flags.append(f"LOST DEPTH: max |e_z| = {metrics['max_abs_e_z']:.1f} m > "
+        flags.append(f"LOST DEPTH at t = {metrics['t_lost_depth']:.2f} s: max |e_z| = "
+                     f"{metrics['max_abs_e_z']:.1f} m > "
                      f"scenario.max_depth_error = {cfg.resolved()['scenario.max_depth_error']:g} m")
     plotting.time_series_panels({"run": trace}, out / "simulate.png", title=title,
-                                t_diverged=metrics["t_diverged"] if metrics["diverged"] else None)
+                                t_diverged=metrics["t_diverged"] if metrics["diverged"] else None,
+                                t_lost_depth=metrics.get("t_lost_depth"))
     print(f"simulated {o.t_end:g} s ({o.n_steps} steps, {o.integrator}) in {wall:.2f} s: "
           + ("; ".join(flags) if flags else "ok"))
     print(f"max |e_z| = {metrics['max_abs_e_z']:.3f} m, rms e_z = {metrics['rms_e_z']:.3f} m, "

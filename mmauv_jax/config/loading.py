@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import textwrap
 import tomllib
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -22,7 +23,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from mmauv_jax.config import schema
-from mmauv_jax.config.errors import ConfigError  # importable from here as before
+from mmauv_jax.config.errors import ConfigError, show_bad, show_value  # ConfigError: importable here too
 from mmauv_jax.config.options import (
     Options,
     check_choice,
@@ -33,6 +34,7 @@ from mmauv_jax.config.options import (
 from mmauv_jax.config.params import Params, default_values, params_from_values, resolve_derived
 
 EXTRA_TABLES = ("sweep", "tune", "study", "output")
+ALLOWED_WIDTH = 50  # `mmauv keys`: the widest "allowed" column before it wraps
 # the key each derived default is computed from (params.resolve_derived), for messages
 DERIVED_FROM = {"vehicle.r_max": "vehicle.length", "vehicle.r_bdp": "vehicle.length",
                 "control.lookahead": "control.K_pz"}
@@ -58,6 +60,10 @@ def suggest_key(key: str) -> str:
 
     names = list(schema.FIELD_BY_KEY) + list(schema.ALIASES)
     close = difflib.get_close_matches(key, names, n=1)
+    if not close:  # the table left out or misspelt ('u_ref'): match the name after the dot
+        leaf = key.rsplit(".", 1)[-1]
+        by_leaf = {n.split(".", 1)[1]: n for n in reversed(names)}
+        close = [by_leaf[m] for m in difflib.get_close_matches(leaf, list(by_leaf), n=1)]
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
@@ -71,8 +77,9 @@ def check_value(key: str, value: Any) -> Any:
         allowed = schema.alias_range_text(key)
         arr = _as_float_array(key, value, f"a number in {allowed}")
         above_lo = arr > lo if lo_open else arr >= lo
-        if np.any(~above_lo) or np.any(arr > hi):
-            raise ConfigError(f"{key} = {_show(value)} is out of range: allowed {allowed}")
+        bad = ~above_lo | (arr > hi)
+        if np.any(bad):
+            raise ConfigError(f"{key} = {show_bad(value, bad)} is out of range: allowed {allowed}")
         return arr if arr.ndim else float(arr)
     f = schema.FIELD_BY_KEY.get(key)
     if f is None:
@@ -131,9 +138,7 @@ def check_scalar_value(key: str, value: Any) -> Any:
 
 
 def _show(v) -> str:
-    if isinstance(v, np.ndarray):
-        return np.array2string(v, threshold=6)
-    return repr(v)
+    return show_value(v)
 
 
 def _as_float_array(key, value, allowed) -> np.ndarray:
@@ -149,11 +154,14 @@ def _as_float_array(key, value, allowed) -> np.ndarray:
 
 
 def _check_range(f: schema.Field, arr: np.ndarray, value) -> None:
-    if np.any(np.isnan(arr)):
-        raise ConfigError(f"{f.key} = {_show(value)} is not a number: allowed {f.range_text()}")
-    low_bad = arr <= f.lo if f.lo_open else arr < f.lo
-    if np.any(low_bad) or np.any(arr > f.hi):
-        raise ConfigError(f"{f.key} = {_show(value)} is out of range: allowed {f.range_text()}"
+    # one flag per value: a vector is bad as a whole; a batch (sweep) names its first bad value
+    per_value = (lambda m: m.any(-1)) if f.kind == "vec3" else (lambda m: m)
+    nan = per_value(np.isnan(arr))
+    if np.any(nan):
+        raise ConfigError(f"{f.key} = {show_bad(value, nan)} is not a number: allowed {f.range_text()}")
+    bad = per_value((arr <= f.lo if f.lo_open else arr < f.lo) | (arr > f.hi))
+    if np.any(bad):
+        raise ConfigError(f"{f.key} = {show_bad(value, bad)} is out of range: allowed {f.range_text()}"
                           + (f" {f.unit}" if f.unit != "-" else ""))
 
 
@@ -167,31 +175,46 @@ def check_consistency(values: Mapping[str, Any]) -> None:
                 src = DERIVED_FROM.get(f.key, "")
                 raise ConfigError(f"{exc}: it is derived ({f.doc}) from {src} = "
                                   f"{_show(values.get(src))}; set {f.key}, or {src} in its range") from None
+    # over a sweep's runs each check names the first bad run's values and how many runs fail
+    def at(key, bad):
+        v = values.get(key)
+        arr = np.asarray(v, float)
+        per_run = bad.ndim and arr.ndim > (1 if key == "vehicle.r_bg" else 0)
+        return show_value(arr[int(np.argmax(bad))] if per_run else v)
+
+    def runs(bad):
+        return f" ({int(bad.sum())} of {bad.size} runs)" if bad.size > 1 else ""
+
     length = np.asarray(values["vehicle.length"], float)
     r_max = np.asarray(values["vehicle.r_max"], float)
-    if np.any(r_max > 0.5 * length + 1e-12):
+    bad = np.asarray(r_max > 0.5 * length + 1e-12)
+    if np.any(bad):
         raise ConfigError(
-            f"vehicle.r_max = {_show(values['vehicle.r_max'])} m is longer than the hull allows: "
-            f"allowed [0, l/2] = [0, {float(np.min(0.5 * length)):g}] m (vehicle.length / 2)")
+            f"vehicle.r_max = {at('vehicle.r_max', bad)} m is longer than the hull allows: allowed "
+            f"[0, l/2] = [0, {float(np.min(0.5 * length)):g}] m (vehicle.length / 2){runs(bad)}")
     r_bg = np.asarray(values["vehicle.r_bg"], float)
-    if np.any(r_bg[..., 2] <= 0):
+    bad = np.asarray(r_bg[..., 2] <= 0)
+    if np.any(bad):
         raise ConfigError("vehicle.r_bg z-component must be > 0 (centre of gravity below CO): "
-                          f"got {_show(values['vehicle.r_bg'])}")
+                          f"got {at('vehicle.r_bg', bad)}{runs(bad)}")
     st, am = np.asarray(values["vehicle.alpha_stall_deg"]), np.asarray(values["vehicle.alpha_max_deg"])
-    if np.any(am <= st):
-        raise ConfigError(f"vehicle.alpha_max_deg = {_show(values['vehicle.alpha_max_deg'])} must "
-                          f"be > vehicle.alpha_stall_deg = {_show(values['vehicle.alpha_stall_deg'])}")
+    bad = np.asarray(am <= st)
+    if np.any(bad):
+        raise ConfigError(f"vehicle.alpha_max_deg = {at('vehicle.alpha_max_deg', bad)} must be > "
+                          f"vehicle.alpha_stall_deg = {at('vehicle.alpha_stall_deg', bad)}{runs(bad)}")
     dmax = np.asarray(values["vehicle.delta_max_deg"], float)
     stuck = np.asarray(values["failure.stuck_dp_deg"], float)
-    if np.any(np.abs(stuck) > dmax):
-        raise ConfigError(f"failure.stuck_dp_deg = {_show(values['failure.stuck_dp_deg'])} is out of "
+    bad = np.asarray(np.abs(stuck) > dmax)
+    if np.any(bad):
+        raise ConfigError(f"failure.stuck_dp_deg = {at('failure.stuck_dp_deg', bad)} is out of "
                           f"range: allowed [-delta_max, delta_max] = [-{float(np.min(dmax)):g}, "
-                          f"{float(np.min(dmax)):g}] deg (vehicle.delta_max_deg)")
+                          f"{float(np.min(dmax)):g}] deg (vehicle.delta_max_deg){runs(bad)}")
     t_lo = np.asarray(values.get("vehicle.thrust_min", -np.inf), float)
     t_hi = np.asarray(values.get("vehicle.thrust_max", np.inf), float)
-    if np.any(t_lo >= t_hi):
-        raise ConfigError(f"vehicle.thrust_min = {_show(values['vehicle.thrust_min'])} N must be < "
-                          f"vehicle.thrust_max = {_show(values['vehicle.thrust_max'])} N")
+    bad = np.asarray(t_lo >= t_hi)
+    if np.any(bad):
+        raise ConfigError(f"vehicle.thrust_min = {at('vehicle.thrust_min', bad)} N must be < "
+                          f"vehicle.thrust_max = {at('vehicle.thrust_max', bad)} N{runs(bad)}")
     check_step_counts(float(values["scenario.t_end"]), float(values["scenario.dt"]),
                       float(values["scenario.output_every_s"]))
 
@@ -271,7 +294,7 @@ def load_config(path: str | Path | Iterable[str | Path] | None = None, overrides
         try:
             body = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+            raise ConfigError(f"{p}: not valid TOML: {exc}{_toml_hint(text, str(exc))}") from None
         for section, table in body.items():
             if isinstance(table, dict) and section in schema.SECTIONS:
                 for key in _flatten(table, section + "."):
@@ -281,6 +304,20 @@ def load_config(path: str | Path | Iterable[str | Path] | None = None, overrides
         raw = _merge(raw, body)
     source = None if not paths else " + ".join(str(p) for p in paths)
     return config_from_dict(raw, overrides, allowed_tables, source=source, origin=origin)
+
+
+def _toml_hint(text: str, message: str) -> str:
+    """A hint for the usual TOML slip: a text value without quotes (`actuation = mma`)."""
+    import re
+
+    at = re.search(r"at line (\d+)", message)
+    lines = text.splitlines()
+    if not at or not 0 < int(at.group(1)) <= len(lines):
+        return ""
+    m = re.match(r"\s*([\w.\"-]+)\s*=\s*([A-Za-z_][\w.-]*)\s*(#.*)?$", lines[int(at.group(1)) - 1])
+    if not m or m.group(2) in ("true", "false", "inf", "nan"):
+        return ""
+    return f" (a text value needs quotes: {m.group(1)} = \"{m.group(2)}\")"
 
 
 def _merge(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
@@ -333,8 +370,12 @@ def config_from_dict(raw: Mapping[str, Any], overrides: Iterable[str] = (),
             tables[section] = dict(body)
             continue
         if section not in schema.SECTIONS:
+            import difflib
+
             known = ", ".join(f"[{s}]" for s in schema.SECTIONS + allowed_tables)
-            raise ConfigError(f"{where('[' + section + ']')}unknown table [{section}]: allowed {known}")
+            close = difflib.get_close_matches(section, schema.SECTIONS + allowed_tables, n=1)
+            hint = f" (did you mean [{close[0]}]?)" if close else ""
+            raise ConfigError(f"{where('[' + section + ']')}unknown table [{section}]{hint}: allowed {known}")
         if not isinstance(body, dict):
             raise ConfigError(f"{where(section)}[{section}] must be a table, got {body!r}")
         for key, v in _flatten(body, section + ".").items():
@@ -399,9 +440,12 @@ def describe_fields(section: str | None = None) -> str:
         rows = [r for r in rows if r[0].split(".", 1)[0] == section]
     head = ("key", "default", "unit", "allowed", "meaning")
     widths = [max(len(r[i]) for r in rows + [head]) for i in range(4)]
+    widths[3] = min(widths[3], ALLOWED_WIDTH)  # a long list of choices wraps in its column
     lines = []
     for r in [head] + rows:
-        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:4], widths)) + "  " + r[4])
+        allowed = textwrap.wrap(r[3], ALLOWED_WIDTH, break_on_hyphens=False) or [""]
+        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:3] + (allowed[0],), widths)) + "  " + r[4])
+        lines += [" " * (sum(widths[:3]) + 6) + more for more in allowed[1:]]
         if r is head:
             lines.append("  ".join("-" * w for w in widths) + "  " + "-" * 7)
     return "\n".join(line.rstrip() for line in lines)

@@ -40,6 +40,34 @@ def test_an_error_in_a_file_names_the_file_and_line(tmp_path):
                               "'combined', 'manual' (did you mean 'mma'?)")
 
 
+
+@pytest.mark.parametrize("body, message", [
+    ('[sweep]\nmode = "gird"\n[sweep.axes]\n"control.u_ref" = [1.0]\n',
+     "[sweep] mode = 'gird': allowed 'grid', 'zip', 'random' (did you mean 'grid'?)"),
+    ('[sweep.axes]\n"control.u_ref" = [1.0]\n[output]\ntraces = "yes"\n',
+     "[output] traces = 'yes' must be true or false"),
+    ('[sweep.axes]\n"control.u_ref" = [1.0]\n[output]\nfigures = [{ kind = "lines", x = "control.u_ref", '
+     'metrics = ["max_e_z"] }]\n', "[output] figures[0] (kind = 'lines'): unknown metric(s) ['max_e_z'] (did you mean 'max_abs_e_z'?): "
+     "allowed max_abs_e_z, "),
+    # plain values, the first bad one and how many, never a NumPy repr
+    ('[sweep.axes]\n"vehicle.m_p" = [1.0, -2.0]\n',
+     "sweep axis 'vehicle.m_p': vehicle.m_p = -2.0 (1 of 2 values) is out of range: allowed [1e-06, 10000] kg"),
+    ('[sweep.axes]\n"vehicle.r_bg[2]" = [0.1, -1.0]\n',
+     "sweep: vehicle.r_bg z-component must be > 0 (centre of gravity below CO): got [0.0, 0.0, -1.0] "
+     "(1 of 2 runs)"),
+    ('[sweep.axes]\n"control.u_ref" = [1.0, 2.0]\n"vehicle.alpha_max_deg" = [5.0, 50.0]\n',
+     "sweep: vehicle.alpha_max_deg = 5.0 must be > vehicle.alpha_stall_deg = 25.0 (2 of 4 runs)"),
+    ("[tune]\niterations = 0\n", "tune.iterations = 0 must be a positive integer"),
+])
+def test_an_error_in_a_sweep_output_or_tune_table_names_the_file(body, message, tmp_path, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text(body)
+    command = "tune" if "[tune]" in body else "sweep"
+    assert main([command, str(p), "--check", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mmauv {command}: error: {p}: {message}") and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
 def test_set_on_a_swept_key_is_an_error_that_says_what_to_do(capsys, tmp_path):
     rc = main(["sweep", str(ROOT / "sweeps" / "baseline_speed.toml"), "--set", "control.u_ref=1",
                "--out", str(tmp_path / "o")])
@@ -67,6 +95,47 @@ def test_keys_has_a_header_aligned_columns_and_a_section_filter(capsys):
     assert "(did you mean 'vehicle'?)" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("body, message", [
+    ("[control]\nu_ref = 1.0\nactuation = mma\n",
+     'not valid TOML: Invalid value (at line 3, column 13) (a text value needs quotes: actuation = "mma")'),
+    ("[contol]\nu_ref = 1.0\n", "unknown table [contol] (did you mean [control]?): allowed [environment]"),
+])
+def test_a_toml_slip_in_a_file_gets_a_hint(body, message, tmp_path, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text(body)
+    assert main(["simulate", str(p), "--check"]) == 2
+    assert capsys.readouterr().err.startswith(f"mmauv simulate: error: {p}: {message}")
+
+
+def test_simulate_of_a_sweep_config_says_the_sweep_is_not_run(capsys):
+    assert main(["simulate", str(ROOT / "sweeps" / "baseline_speed.toml"), "--check"]) == 0
+    assert "simulate: note: [sweep] not used: this is one run of the config's base values" in \
+        capsys.readouterr().err
+
+
+def test_keys_wraps_a_long_list_of_choices_in_its_column(capsys):
+    assert main(["keys", "--section", "control"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    col, meaning = lines[0].index("allowed"), lines[0].index("meaning")
+    i = next(i for i, ln in enumerate(lines) if ln.startswith("control.depth_law "))
+    assert lines[i][meaning:].startswith("depth law") and lines[i][meaning - 2:meaning] == "  "
+    assert lines[i + 1][:col].strip() == "" and lines[i + 1][col:].rstrip().endswith("'pi_sat'")
+
+
+@pytest.mark.parametrize("key, full", [("u_ref", "control.u_ref"), ("contrl.K_pz", "control.K_pz")])
+def test_a_key_without_or_with_a_misspelt_table_suggests_the_full_key(key, full, capsys):
+    assert main(["simulate", "--check", "--set", f"{key}=1"]) == 2
+    assert capsys.readouterr().err == f"mmauv simulate: error: unknown key {key!r} (did you mean {full!r}?)\n"
+
+
+def test_help_says_where_to_start(capsys):
+    with pytest.raises(SystemExit) as done:
+        main(["--help"])
+    out = capsys.readouterr().out
+    assert done.value.code == 0 and "docs/guide.md" in out
+    assert "mmauv sweep sweeps/baseline_speed.toml --out runs/baseline_speed" in out
+
+
 def test_report_outside_the_repository_says_where_it_looked(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["report", "--quick"]) == 2
@@ -83,6 +152,23 @@ def test_lost_depth_is_max_abs_e_z_beyond_the_bound():
     _, lost = run_single(load_config(None, base + [f"scenario.max_depth_error={bound}"]))
     assert not m["lost_depth"] and lost["lost_depth"] and not lost["diverged"]
     assert lost["max_abs_e_z"] == m["max_abs_e_z"]  # the bound only flags, it changes nothing
+
+
+def test_t_lost_depth_is_the_first_step_beyond_the_bound(capsys, tmp_path):
+    """Against the full-rate trace (a sample every step): the first t with |e_z| > the bound; NaN
+    when the run never loses its depth, and with an infinite bound (the accumulator is off)."""
+    base = ["scenario.t_end=80", "control.u_ref=1", "scenario.output_every_s=0.01"]
+    trace, m = run_single(load_config(None, base))
+    bound = 0.5 * m["max_abs_e_z"]
+    first = trace["t"][(trace["e_z"].abs() > bound) & (trace["t"] < 80)].iloc[0]
+    _, lost = run_single(load_config(None, base + [f"scenario.max_depth_error={bound}"]))
+    assert lost["lost_depth"] and lost["t_lost_depth"] == first and 50 < first < 80
+    sets = [w for kv in base + [f"scenario.max_depth_error={bound}"] for w in ("--set", kv)]
+    assert main(["simulate", *sets, "--out", str(tmp_path)]) == 0  # the same program: no compile
+    assert f"LOST DEPTH at t = {first:.2f} s" in capsys.readouterr().out
+    assert np.isnan(m["t_lost_depth"]) and not m["lost_depth"]
+    _, off = run_single(load_config(None, base + ["scenario.max_depth_error=inf"]))
+    assert np.isnan(off["t_lost_depth"]) and off["max_abs_e_z"] == m["max_abs_e_z"]
 
 
 def test_simulate_prints_and_draws_a_divergence(capsys, tmp_path):
