@@ -12,7 +12,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mmauv_jax.control.saturation import saturate, smooth_saturation_range
+from mmauv_jax.control.saturation import saturate, smooth_saturation, smooth_saturation_range
 
 
 class ActuatorState(NamedTuple):
@@ -69,7 +69,7 @@ def servo(delta_cmd, state: ActuatorState | None, lim: ActuatorLimits | None, de
     servo; off, the command and None."""
     if not opts.dp_servo:
         return delta_cmd, None
-    nxt = servo_step(state.delta, delta_cmd, lim, delta_max)
+    nxt = servo_step(state.delta, delta_cmd, lim, delta_max, opts.smooth)
     return nxt, nxt
 
 
@@ -96,10 +96,17 @@ def limit_mass_force(tau_p: tuple, lim: ActuatorLimits, smooth: bool) -> tuple:
     return (saturate(tau_p[0], lim.force_max, smooth),) + tuple(tau_p[1:])
 
 
-def servo_step(delta, delta_cmd, lim: ActuatorLimits, delta_max):
+def servo_step(delta, delta_cmd, lim: ActuatorLimits, delta_max, smooth: bool = False):
     """Next servo angle: first-order lag (exact over dt) with the step limited to the rate limit,
-    inside the deflection limit, rad."""
-    move = jnp.clip(lim.servo_gain * (delta_cmd - delta), -lim.servo_step_max, lim.servo_step_max)
+    inside the deflection limit, rad. `smooth` (tuning only, DESIGN.md choice 17): the rate
+    limit is the smooth saturation of eq 4.39 (order 3) on the step, so a rate-limited servo
+    still passes a gradient to its command."""
+    move = lim.servo_gain * (delta_cmd - delta)
+    if smooth:
+        # no outer clip needed: the command is within the deflection limit and the step goes
+        # towards it by at most |delta_cmd - delta|, so delta + move stays inside
+        return delta + smooth_saturation(move, lim.servo_step_max, order=3)
+    move = jnp.clip(move, -lim.servo_step_max, lim.servo_step_max)
     return jnp.clip(delta + move, -delta_max, delta_max)
 
 

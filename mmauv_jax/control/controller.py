@@ -203,7 +203,7 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     elif opts.actuation in (Actuation.DP, Actuation.MMA, Actuation.COMBINED):
         thrust, e_u = surge.surge_thrust(k.kp_u, k.ki_u, u_ref, nu1[0], cs.u_int)
         if opts.thrust_limit:
-            e_u = surge.antiwindup_rate(e_u, thrust, k.act.thrust_min, k.act.thrust_max)
+            e_u = surge.antiwindup_rate(e_u, thrust, k.act.thrust_min, k.act.thrust_max, smooth)
     else:
         raise unknown("control.actuation", opts.actuation)
     thrust, thrust_next = actuators.thruster(thrust, cs.act, k.act, opts)

@@ -107,7 +107,7 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     x = carry.x
     x_new = integrate(c, x, u, m, opts, stage)
     if opts.mma_speed_limit:  # the drive's rail speed limit (model/rail_drive.py)
-        x_new = rail_drive.speed_clamp(c, x_new, params.vehicle.mma_speed_max, stage)
+        x_new = rail_drive.speed_clamp(c, x_new, params.vehicle.mma_speed_max, stage, opts.smooth)
 
     nu1, nu2 = m.vel.nu1, m.vel.nu2
     # elementwise and-chain (no stack/reduce: one fused expression per run)

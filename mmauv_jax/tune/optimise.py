@@ -41,12 +41,13 @@ import pandas as pd
 
 from mmauv_jax.config import schema
 from mmauv_jax.config.loading import Config
+from mmauv_jax.config.options import SWITCH_KEYS, Options, model_switches
 from mmauv_jax.config.params import params_from_values, resolve_derived
 from mmauv_jax.tune.objective import Problem, get_problem
 from mmauv_jax.tune.spec import TERM_FLOOR, TERMS, TuneSpec, parse_tune
 from mmauv_jax.xla.setup import check_dtype
 
-__all__ = ["TuneResult", "parse_tune", "run_tune", "scenario_batch", "tuned_config"]
+__all__ = ["TuneResult", "parse_tune", "run_tune", "scenario_batch", "tune_options", "tuned_config"]
 
 
 def scenario_batch(cfg: Config, scenarios, dtype=None):
@@ -60,6 +61,19 @@ def scenario_batch(cfg: Config, scenarios, dtype=None):
     stacked = {f.key: np.stack([np.asarray(r[f.key], dtype=float) for r in rows])
                for f in schema.FIELDS if not f.is_static}
     return params_from_values(stacked, dtype)
+
+
+def tune_options(cfg: Config, spec: TuneSpec) -> Options:
+    """The exact model's Options of a tuning run: the config's, with each actuator and sensor
+    model switched on (`options.model_switches`) where the config or ANY training or held-out
+    scenario has it on, so one program serves both batches (an inf limit is a no-op)."""
+    values = {}
+    for key in SWITCH_KEYS:
+        seen = [cfg.values.get(key)] + [sc[key] for sc in spec.train + spec.holdout if key in sc]
+        seen = [v for v in seen if v is not None]
+        if seen:
+            values[key] = np.asarray(seen, float)
+    return dataclasses.replace(cfg.options(), smooth=False, **model_switches(values))
 
 
 def tuned_config(cfg: Config, spec: TuneSpec, values) -> Config:
@@ -115,7 +129,7 @@ def run_tune(cfg: Config, spec: TuneSpec | None = None, progress: bool | None = 
     """Tune `spec.gains` on `spec.train` with `spec.method`; evaluate on train and holdout."""
     spec = spec or parse_tune(cfg)
     check_dtype(cfg.options())  # before the scenario batches are made in that dtype
-    opts_exact = dataclasses.replace(cfg.options(), smooth=False)
+    opts_exact = tune_options(cfg, spec)
     opts_tune = dataclasses.replace(opts_exact, smooth=spec.smooth)
     dtype = opts_exact.jnp_dtype
     train = scenario_batch(cfg, spec.train, dtype)
