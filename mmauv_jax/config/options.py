@@ -279,6 +279,7 @@ class Options:
     thrust_lag: bool = False  # vehicle.thrust_time_constant > 0
     sensor_noise: bool = False  # any sensors.* sigma or bias nonzero
     munk_moment: bool = True
+    imu_drift: bool = False  # sensors.q_drift_sigma_deg or u_drift_sigma nonzero (issue 18)
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():
@@ -287,6 +288,9 @@ class Options:
         for name in SWITCHES:
             object.__setattr__(self, name, _check_bool(f"Options.{name}", getattr(self, name)))
         check_step_counts(self.t_end, self.dt, self.output_every_s)
+        if self.imu_drift and not self.sensor_noise:
+            raise ConfigError("Options.imu_drift (the pitch-rate and surge-speed drifts) needs "
+                              "Options.sensor_noise = True")
         if self.heading_law != HeadingLaw.NONE and not self.rudder:
             raise ConfigError(f"control.heading_law = {self.heading_law.value!r} steers with the rudder: "
                               "it needs vehicle.rudder = true")
@@ -333,7 +337,9 @@ SWITCHES: dict[str, tuple[tuple[str, Any], ...]] = {
     "sensor_noise": tuple((k, _nonzero) for k in (
         "sensors.depth_sigma", "sensors.depth_bias", "sensors.pitch_sigma_deg",
         "sensors.pitch_bias_deg", "sensors.q_sigma_deg", "sensors.u_sigma",
-        "sensors.depth_drift_sigma", "sensors.pitch_drift_sigma_deg")),
+        "sensors.depth_drift_sigma", "sensors.pitch_drift_sigma_deg", "sensors.q_drift_sigma_deg",
+        "sensors.u_drift_sigma")),
+    "imu_drift": tuple((k, _nonzero) for k in ("sensors.q_drift_sigma_deg", "sensors.u_drift_sigma")),
 }
 SWITCH_KEYS = tuple(k for pairs in SWITCHES.values() for k, _ in pairs)
 

@@ -272,6 +272,11 @@ FIELDS: tuple[Field, ...] = (
     F("sensors.seed", 0.0, "float", "-",
       "noise seed of the run (an integer; a sweep axis gives independent streams)", 0.0, 2.0**31 - 1,
       integer=True),
+    F("sensors.q_drift_sigma_deg", 0.0, "float", "deg/s",
+      "stationary sigma of the pitch-rate sensor's first-order Gauss-Markov bias (gyro bias drift)",
+      0.0, 100.0),
+    F("sensors.u_drift_sigma", 0.0, "float", "m/s",
+      "stationary sigma of the surge-speed sensor's first-order Gauss-Markov bias", 0.0, 10.0),
 )
 del F
 

@@ -144,7 +144,7 @@ def initial_controller_state(k: Gains, z0, opts=None):
     if opts is not None and actuators.has_state(opts):
         cs = cs._replace(act=actuators.initial_state(opts, zero))
     if opts is not None and opts.sensor_noise:
-        cs = cs._replace(sens=sensors.initial_state(zero))
+        cs = cs._replace(sens=sensors.initial_state(zero, opts.imu_drift))
     return cs
 
 

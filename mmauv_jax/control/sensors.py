@@ -8,7 +8,10 @@ common random numbers). Static switch `Options.sensor_noise`: off, nothing here 
 
 First-order Gauss-Markov drift (Fossen 2021 s13.1, eq 13.9 discretised exactly over dt):
 b_k+1 = exp(-dt/T_c) b_k + sigma_b sqrt(1 - exp(-2 dt/T_c)) w_k, w_k ~ N(0, 1); stationary
-sigma sigma_b, autocorrelation exp(-|tau|/T_c).
+sigma sigma_b, autocorrelation exp(-|tau|/T_c). The pitch-rate and surge-speed sensors have the
+same bias model (the standard IMU / DVL bias drift), static switch `Options.imu_drift`: on, the
+state carries their drifts and their drives are drawn from a second key, fold_in(step key, 1),
+so the draws of the other sensors (and the results of runs without it) stay bit for bit.
 """
 from __future__ import annotations
 
@@ -21,10 +24,13 @@ N_DRAWS = 6  # per step: white noise of depth, pitch, q, u; drift drives of dept
 
 
 class SensorState(NamedTuple):
-    """Gauss-Markov drift of the depth and pitch sensors, each () per run."""
+    """Gauss-Markov drift of the depth and pitch (and with `Options.imu_drift` the pitch-rate and
+    surge-speed) sensors, each () per run; None where off."""
 
     drift_z: jax.Array  # m
     drift_theta: jax.Array  # rad
+    drift_q: jax.Array | None = None  # rad/s
+    drift_u: jax.Array | None = None  # m/s
 
 
 class Measured(NamedTuple):
@@ -36,9 +42,9 @@ class Measured(NamedTuple):
     u: jax.Array  # m/s, surge speed
 
 
-def initial_state(zero) -> SensorState:
+def initial_state(zero, imu_drift: bool = False) -> SensorState:
     """Drift 0 at t = 0 (the sensor is calibrated at the start of the run)."""
-    return SensorState(zero, zero)
+    return SensorState(zero, zero, zero, zero) if imu_drift else SensorState(zero, zero)
 
 
 def standard_normals(seed, k, dtype):
@@ -57,8 +63,23 @@ def standard_normals(seed, k, dtype):
     return tuple(draws[:, j].reshape(shape) for j in range(N_DRAWS))
 
 
+def imu_drift_normals(seed, k, dtype):
+    """The 2 standard normals that drive the pitch-rate and surge-speed drifts at step k, from
+    fold_in(fold_in(key(seed), k), 1): independent of `standard_normals`, which stay as they are."""
+    shape = jnp.shape(seed)
+    flat = jnp.ravel(seed).astype(jnp.uint32)
+
+    def one(s):
+        key = jax.random.fold_in(jax.random.fold_in(jax.random.key(s), k), 1)
+        return jax.random.normal(key, (2,), dtype)
+
+    draws = jax.vmap(one)(flat)
+    return draws[:, 0].reshape(shape), draws[:, 1].reshape(shape)
+
+
 def measure(sp, s: SensorState, k, dt, z, theta, q, u, dtype):
-    """(Measured, SensorState at k + 1) from the true values at step k and the `sensors` params."""
+    """(Measured, SensorState at k + 1) from the true values at step k and the `sensors` params;
+    the pitch-rate and surge-speed drifts where `s` carries them (Options.imu_drift)."""
     w = standard_normals(sp.seed, k, dtype)
     deg = jnp.pi / 180.0
     phi = jnp.exp(-dt / sp.drift_time_constant)
@@ -71,4 +92,9 @@ def measure(sp, s: SensorState, k, dt, z, theta, q, u, dtype):
     nxt = SensorState(
         drift_z=phi * s.drift_z + gain * sp.depth_drift_sigma * w[4],
         drift_theta=phi * s.drift_theta + gain * deg * sp.pitch_drift_sigma_deg * w[5])
+    if s.drift_q is not None:  # Fossen 2021 eq 13.9 (exact over dt), as the depth and pitch drifts
+        w_q, w_u = imu_drift_normals(sp.seed, k, dtype)
+        meas = meas._replace(q=meas.q + s.drift_q, u=meas.u + s.drift_u)
+        nxt = nxt._replace(drift_q=phi * s.drift_q + gain * deg * sp.q_drift_sigma_deg * w_q,
+                           drift_u=phi * s.drift_u + gain * sp.u_drift_sigma * w_u)
     return meas, nxt

@@ -1,5 +1,6 @@
 """Sensor models (issue 18): noise statistics within sampling error, Gauss-Markov
 autocorrelation, determinism per seed, independent batch lanes, the plant stays true, bad input."""
+import dataclasses
 import types
 
 import jax
@@ -9,6 +10,7 @@ import pytest
 
 from mmauv_jax.cli.main import main
 from mmauv_jax.config import params as P
+from mmauv_jax.config.errors import ConfigError
 from mmauv_jax.config.options import default_options, model_switches
 from mmauv_jax.control import sensors
 from mmauv_jax.sim.rollout import simulate, simulate_batch
@@ -93,6 +95,10 @@ BAD = [
     ("sensors.seed=1.5", "sensors.seed = 1.5 is not a whole number: allowed an integer in [0, 2147483647]"),
     ("sensors.seed=-1", "sensors.seed = -1 is out of range: allowed an integer in [0, 2147483647]"),
     ("sensors.drift_time_constant=0", "sensors.drift_time_constant = 0 is out of range: allowed (0, 1e+07] s"),
+    ("sensors.q_drift_sigma_deg=-0.1", "sensors.q_drift_sigma_deg = -0.1 is out of range: allowed [0, 100] deg/s"),
+    ("sensors.q_drift_sigma_deg=101", "sensors.q_drift_sigma_deg = 101 is out of range: allowed [0, 100] deg/s"),
+    ("sensors.u_drift_sigma=-0.1", "sensors.u_drift_sigma = -0.1 is out of range: allowed [0, 10] m/s"),
+    ("sensors.u_drift_sigma=11", "sensors.u_drift_sigma = 11 is out of range: allowed [0, 10] m/s"),
 ]
 
 
@@ -101,3 +107,54 @@ def test_bad_sensor_values_exit_2_before_compute(override, needle, tmp_path, cap
     assert main(["simulate", "--set", override, "--out", str(tmp_path / "o")]) == 2
     assert f"mmauv simulate: error: {needle}" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_gauss_markov_bias_of_the_pitch_rate_and_surge_sensors():
+    """q and u drifts (Options.imu_drift): stationary sigma and autocorrelation exp(-1) at one
+    correlation time; the other sensors' draws are the same bits as without it."""
+    dt, tc, n = 0.01, 0.1, 200_000
+    sig_q_deg, sig_u = 2.0, 0.3
+    sp = types.SimpleNamespace(seed=jnp.asarray(5.0), drift_time_constant=tc, depth_drift_sigma=0.5,
+                               pitch_drift_sigma_deg=0.0, depth_bias=0.0, depth_sigma=0.1,
+                               pitch_bias_deg=0.0, pitch_sigma_deg=0.0, q_sigma_deg=0.0, u_sigma=0.0,
+                               q_drift_sigma_deg=sig_q_deg, u_drift_sigma=sig_u)
+
+    def run(imu):
+        def body(s, k):
+            meas, nxt = sensors.measure(sp, s, k, dt, 0.0, 0.0, 0.0, 0.0, jnp.float64)
+            return nxt, (meas.z, meas.q, meas.u)
+
+        init = sensors.initial_state(jnp.zeros(()), imu)
+        return [np.asarray(a) for a in jax.jit(lambda: jax.lax.scan(body, init, jnp.arange(n)))()[1]]
+
+    z, q, u = run(True)
+    z_off, q_off, u_off = run(False)
+    np.testing.assert_array_equal(z, z_off)  # depth noise and drift: the same bits
+    assert np.all(q_off == 0) and np.all(u_off == 0)  # no q/u noise set and no drift state
+    lag = int(round(tc / dt))
+    n_eff = (n - 1000) * dt / (2 * tc)
+    for x, sig in ((np.rad2deg(q), sig_q_deg), (u, sig_u)):
+        x = x[1000:]
+        assert abs(x.std() / sig - 1) < 4 / np.sqrt(2 * n_eff)
+        assert abs(np.corrcoef(x[:-lag], x[lag:])[0, 1] - np.exp(-1.0)) < 4 / np.sqrt(n_eff)
+    assert abs(np.corrcoef(q[1000:], u[1000:])[0, 1]) < 4 / np.sqrt(n_eff)  # independent drives
+
+
+def test_imu_drift_switch_follows_its_keys_and_keeps_other_runs_bit_identical():
+    """The q/u drift keys switch Options.imu_drift (and sensor_noise) on; a noisy run without
+    them is bit-identical whether or not the batch's program carries the drift (sigma 0)."""
+    assert not model_switches(P.default_values())["imu_drift"]
+    sw = model_switches({"sensors.u_drift_sigma": 0.1})
+    assert sw["imu_drift"] and sw["sensor_noise"]
+    vals = dict(NOISE, **{"sensors.pitch_sigma_deg": 0.0, "sensors.q_sigma_deg": 0.5})
+    opts = _opts(vals, t_end=5.0)
+    assert not opts.imu_drift
+    a, _ = jax.jit(lambda p: simulate(p, opts))(_params(vals))
+    b, _ = jax.jit(lambda p: simulate(p, dataclasses.replace(opts, imu_drift=True)))(_params(vals))
+    for ch in ("z", "z_meas", "theta_deg", "delta_dp_deg"):
+        np.testing.assert_array_equal(np.asarray(a[ch]), np.asarray(b[ch]), err_msg=ch)
+    drift = dict(vals, **{"sensors.u_drift_sigma": 0.2})  # the surge PI reads u
+    c, _ = jax.jit(lambda p: simulate(p, dataclasses.replace(opts, imu_drift=True)))(_params(drift))
+    assert np.any(np.asarray(c["thrust_N"]) != np.asarray(a["thrust_N"]))
+    with pytest.raises(ConfigError, match="Options.imu_drift"):
+        default_options(imu_drift=True)
