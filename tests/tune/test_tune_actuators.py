@@ -127,3 +127,19 @@ def test_short_tune_with_limits_and_noise_lowers_the_exact_objective(limited):
     assert tr["tuned"]["objective"] < 0.99 * tr["baseline"]["objective"], tr
     assert tr["tuned"]["diverged"] == 0 and np.all(np.isfinite(res.history["grad_norm"]))
     assert not np.allclose(res.tuned, res.baseline)
+
+
+def test_the_actuator_tuning_config_tunes_table_4_3_gains_with_limits_and_held_out_seeds():
+    """sweeps/tune_actuators.toml (no compute): the Table 4.3 gains from their printed values,
+    every limit of its actuator set on in the tuning program, held-out seeds not trained on."""
+    from mmauv_jax.config.loading import load_config
+
+    cfg = load_config(Path(__file__).parents[2] / "sweeps" / "tune_actuators.toml")
+    spec = parse_tune(cfg)
+    assert {g.key: g.config_value for g in spec.gains} == {
+        "control.K_pz": 1.0, "control.kappa": 0.0, "control.omega_mma": 0.5, "control.zeta_mma": 2.0}
+    opts = tune.tune_options(cfg, spec)
+    assert opts.mma_force_limit and opts.mma_speed_limit and opts.dp_servo and opts.sensor_noise
+    assert not opts.smooth and spec.smooth
+    seeds = lambda scs: {sc["sensors.seed"] for sc in scs}  # noqa: E731
+    assert len(seeds(spec.train)) >= 2 and not seeds(spec.train) & seeds(spec.holdout)
