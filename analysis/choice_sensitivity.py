@@ -2,7 +2,8 @@
 
 The study's sweep changes one parameter choice at a time (zipped rows) at each u_ref, with and
 without the Munk moments; here the static choices (damping rows, MMA gain mass, theta_max form,
-RK4) are simulated at a few speeds, and the closed loop is linearised (studies/stability.py)
+RK4) and the study config's `extra_choices` (label, folder, settings as --set strings) are
+simulated at a few speeds, and the closed loop is linearised (studies/stability.py)
 with and without the Munk moments. Everything in the tables is computed from these runs.
 """
 import dataclasses
@@ -23,6 +24,15 @@ STATIC = [("scenario.damping_rows = vehicle", "scenario.damping_rows", "vehicle"
           ("control.mma_gain_mass = m_v", "control.mma_gain_mass", "m_v"),
           ("control.theta_max_form = literal", "control.theta_max_form", "literal"),
           ("scenario.integrator = rk4", "scenario.integrator", "rk4")]
+
+
+def _checked_values(ctx, settings):
+    """An extra choice's settings ("key=value" strings, as --set) validated by load_config (a
+    ConfigError names a bad key or value): the changed values."""
+    from mmauv_jax.config.loading import load_config
+
+    changed = load_config(None, list(settings)).values
+    return {s.split("=", 1)[0].strip(): changed[s.split("=", 1)[0].strip()] for s in settings}
 
 
 def _label(r):
@@ -63,15 +73,19 @@ def analyse(ctx):
 
     for (choice, munk), d in s.groupby(["choice", "vehicle.munk_moment"], sort=False):
         add(choice, munk, {a: g for a, g in d.groupby("control.actuation")})
-    # the static choices (one compile each): combined, with the Munk moments, a few speeds
+    # the static choices and the study's extra_choices (one compile each): combined, with the
+    # Munk moments, a few speeds
     speeds = [5.0] if ctx.quick else [2.0, 3.0, 5.0, 10.0]
-    for label, key, val in STATIC[:1] if ctx.quick else STATIC:
+    extra = [(c["label"], _checked_values(ctx, c["set"]), "extra_" + c["folder"])
+             for c in ctx.study.get("extra_choices", [])]
+    static = [(label, {key: val}, f"static_{key.split('.')[1]}") for label, key, val in STATIC]
+    for label, changes, folder in extra[:1] if ctx.quick else static + extra:
         values = dict(ctx.cfg.values)
-        values.update({key: val, "vehicle.munk_moment": True})
+        values.update({**changes, "vehicle.munk_moment": True})
         tables = dict(ctx.cfg.tables)
         tables["sweep"] = {"mode": "grid", "axes": {"control.actuation": ["combined"], "control.u_ref": speeds}}
         cfg = dataclasses.replace(ctx.cfg, values=values, tables=tables)
-        d_out = ctx.out_dir / f"static_{key.split('.')[1]}"
+        d_out = ctx.out_dir / folder
         shutil.rmtree(d_out, ignore_errors=True)
         run_sweep(cfg, d_out, progress=False, yes=True)
         add(label, True, {"combined": load_sweep(d_out, traces=False).summary})

@@ -119,6 +119,13 @@ CLAIMS: dict[str, Claim] = {
     "eq5_11_failsafe_boundary": Claim(
         "5.5", "eq 5.11, 5.15", "the mass holds the stuck planes while |delta_f| < r_max / "
         "(2.033 u^2) (eq 5.11 with theta_d = 0)"),
+    "fig5_5_pitch_at_zero_speed": Claim(
+        "5.2.1", "5.5-5.8", "the combined actuation performs significantly better than the dive-plane-only "
+        "case at small u_ref, even managing to provide significant pitching at zero surge velocity. However, "
+        "due to saturation of the MMA, the pitch providable by the control system is limited (eq 5.1)"),
+    "figA4_lift_curve": Claim(
+        "2.5.1", "A.4", "C_Cl(alpha_stall) = Cl_max (eq 2.54), C_Cl(alpha_max) = 0 (eq 2.55) ... Which "
+        "results in similar lift and drag coefficient as discussed by Tangler and Kocurek"),
 }
 
 AGGREGATES = ("mean", "median", "min", "max", "first", "fraction", "argmax", "argmin",

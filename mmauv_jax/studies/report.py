@@ -138,6 +138,33 @@ def key_table(summary, spec: dict) -> tuple[list, list]:
     return header, rows
 
 
+def summary_rows(header: Sequence[str], rows: Sequence[Sequence[Any]], first_metric: int,
+                 n: int = 9) -> list[int]:
+    """Indices of a long table's rows to print: n evenly spaced (first and last included) and the
+    rows with each metric column's smallest and largest value (columns from first_metric on)."""
+    keep = set(np.unique(np.linspace(0, len(rows) - 1, n).round().astype(int)).tolist())
+    for j in range(first_metric, len(header)):
+        col = np.array([r[j] for r in rows], float)
+        if np.isfinite(col).any():
+            keep |= {int(np.nanargmin(col)), int(np.nanargmax(col))}
+    return sorted(keep)
+
+
+def write_key_table(header: Sequence[str], rows: Sequence[Sequence[Any]], first_metric: int, sdir: Path,
+                    max_rows: int = 16) -> tuple[str, list, list]:
+    """(title, header, rows) of the key table for the report; a table longer than max_rows is
+    written whole to sdir/key_numbers.csv and printed as summary_rows (metrics from first_metric)."""
+    title = "Key numbers (from summary.parquet)"
+    if len(rows) <= max_rows:
+        return title, list(header), list(rows)
+    import pandas as pd
+
+    pd.DataFrame([list(r) for r in rows], columns=list(header)).to_csv(sdir / "key_numbers.csv", index=False)
+    idx = summary_rows(header, rows, first_metric)
+    return (f"{title}: {len(idx)} of {len(rows)} rows (evenly spaced, and each metric's smallest and "
+            "largest); every row in key_numbers.csv", list(header), [rows[i] for i in idx])
+
+
 def variant_label(result, vid: int) -> str:
     for v in result.meta["sweep"]["variants"]:
         if v["index"] == vid:
@@ -238,7 +265,8 @@ def run_study(name: str, path: Path, out: Path, quick: bool, analysis_dir: Path,
                 res["figures"].append((p, spec.get("title", p.stem)))
             if "table" in st:
                 h, rows = key_table(result.summary, st["table"])
-                res["tables"].append(("Key numbers (from summary.parquet)", h, rows))
+                first_metric = len([g for g in st["table"].get("group", []) if g in result.summary]) + 2
+                res["tables"].append(write_key_table(h, rows, first_metric, sdir))
             s = result.summary
             nd = int(s["diverged"].sum())
             msg = f"{len(s)} runs, {nd} diverged"
@@ -285,9 +313,27 @@ def section_md(res: dict, out: Path) -> str:
     return "\n".join(lines)
 
 
+def audit_md(tables: dict, results: list) -> list[str]:
+    """The figure audit (studies.figure_audit) as report lines: every thesis figure of ch. 3-5 and
+    appendix A, the study configs (`tables`: name -> [study] table) that draw it, and the verdicts
+    of this run's checks of its claims."""
+    from mmauv_jax.studies.figure_audit import audit
+
+    rows = audit(tables, [(r["name"], c) for r in results for c in r["checks"]])
+    drawn = sum(r[2] != "NONE" for r in rows)
+    return ["## Thesis figures, one by one", "",
+            f"{drawn} of {len(rows)} figures of ch. 3-5 and appendix A are drawn by a study config of this "
+            "folder (its `thesis_figures`); the verdicts count this run's checks of the claims about each "
+            "figure; the last column names the claims that do not Agree (their study's section says "
+            "why).", "",
+            md_table(["figure", "thesis caption (short)", "drawn by", "new analyses of it", "checks",
+                      "not reproduced"], rows), ""]
+
+
 def write_report(out: Path, results: list, pending: Sequence[str], wall: float, names: Sequence[str],
-                 quick: bool = False, only: bool = False) -> None:
-    """out/report.md for the finished studies (atomically replaced); `pending` are still to run."""
+                 quick: bool = False, only: bool = False, tables: dict | None = None) -> None:
+    """out/report.md for the finished studies (atomically replaced); `pending` are still to run;
+    `tables` (study name -> [study] table of every config of the folder) adds the figure audit."""
     status = (f"in progress: {len(results)} of {len(names)} studies done after {wall:.0f} s; "
               f"still to run: {', '.join(pending)}" if pending else
               f"in **{wall:.0f} s wall** ({wall / 60:.1f} min) on this machine, {len(names)} studies")
@@ -313,6 +359,9 @@ def write_report(out: Path, results: list, pending: Sequence[str], wall: float, 
                      "thresholds in a check's note are ours where the thesis prints no number.", ""] + ([
                      "## Departures from printed values", "",
                      md_table(["setting", "thesis prints", "ours", "why", "study"], deps), ""] if deps else [])
+    if tables and not only:  # after the claims and departures, before the per-study timing table
+        at = len(head) - 2
+        head[at:at] = audit_md(tables, results)
     text = "\n".join(head) + "\n" + "\n".join(section_md(r, out) for r in results)
     tmp = out / "report.md.tmp"
     tmp.write_text(text)
@@ -350,6 +399,7 @@ def run_report(sweeps: str | Path, analysis_dir: str | Path, out: str | Path,
         results.append(r)
         # rewritten after every study: an interrupted report keeps what it finished
         wall = time.perf_counter() - t0
-        write_report(out, results, names[i + 1:], wall, names, quick, bool(only))
+        write_report(out, results, names[i + 1:], wall, names, quick, bool(only),
+                     {n: study_table(p) for n, p in studies.items()})
     print(f"report: wrote {out / 'report.md'} ({wall:.0f} s)")
     return results

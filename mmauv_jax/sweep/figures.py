@@ -296,7 +296,7 @@ def _heatmap(result, spec, path: Path) -> None:
     mesh = None
     for ax, v in zip(axes.flat, variants):
         rows = summary[summary["variant"] == v["index"]]
-        piv = rows.pivot_table(index=y, columns=x, values=metric, aggfunc="first")
+        piv = rows.pivot_table(index=y, columns=x, values=metric, aggfunc="first", dropna=False)
         mesh = ax.pcolormesh(piv.columns.to_numpy(float), piv.index.to_numpy(float),
                              np.ma.masked_invalid(piv.to_numpy(float)), shading="nearest",
                              cmap=spec.get("cmap", "viridis"), vmin=vmin, vmax=vmax)

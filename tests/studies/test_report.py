@@ -30,6 +30,23 @@ def test_md_table():
     assert "x\\|y" in t and "yes" in t
 
 
+def test_long_key_table_summarised(tmp_path):
+    """91 rows: 9 evenly spaced ones (first and last) plus each metric's extremes are printed, every
+    row goes to key_numbers.csv."""
+    import pandas as pd
+
+    rows = [[float(a), 1, 0, -abs(a - 37.0), float(a % 7)] for a in range(-45, 46)]
+    header = ["scenario.pitch_cmd_deg", "runs", "diverged", "final_zdot", "x"]
+    title, h, shown = report.write_key_table(header, rows, 3, tmp_path)
+    keys = [r[0] for r in shown]
+    assert keys[0] == -45.0 and keys[-1] == 45.0 and 37.0 in keys  # the max of final_zdot
+    assert -43.0 in keys and -42.0 in keys  # x: its first largest (6) and smallest (0) value
+    assert len(shown) <= 9 + 4 and f"{len(shown)} of 91 rows" in title
+    full = pd.read_csv(tmp_path / "key_numbers.csv")
+    assert len(full) == 91 and list(full.columns) == header
+    assert report.write_key_table(header, rows[:16], 3, tmp_path / "none")[2] == rows[:16]
+
+
 def md_rows(md, title):
     """The body rows (lists of cell strings) of the markdown table after the line `**title**`."""
     lines = md.splitlines()

@@ -61,3 +61,13 @@ def test_declared_figures(tmp_path):
     paths = make_figures(res, specs)
     assert [p.name for p in paths] == ["sweep.png", "m.png", "sweep-3.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)
+
+
+def test_heatmap_of_a_metric_without_values(tmp_path):
+    """A heatmap of t_diverged where no run diverged (all NaN) draws an empty grid, not an error."""
+    res = fake(tmp_path, {"control.u_ref": np.linspace(0, 8, 3), "vehicle.m_p": [1.0, 2.0]})
+    res.summary["diverged"] = False
+    res.summary["t_diverged"] = np.nan
+    (path,) = make_figures(res, [{"kind": "heatmap", "x": "control.u_ref", "y": "vehicle.m_p",
+                                  "metric": "t_diverged"}])
+    assert path.stat().st_size > 10_000
