@@ -99,6 +99,11 @@ class Dtype(enum.StrEnum):
     FLOAT32 = "float32"
 
 
+class DepthForceSign(enum.StrEnum):
+    CORRECTED = "corrected"  # tau_z,d = +K_p,z e_z: towards z_d (DESIGN choice 9)
+    PRINTED = "printed"  # eq 4.6 as printed, tau_z,d = -K_p,z e_z (linear and quadratic laws only)
+
+
 # config key (schema.FIELDS) -> the enum of its allowed values
 CHOICES: dict[str, type[enum.StrEnum]] = {
     "control.actuation": Actuation,
@@ -114,6 +119,7 @@ CHOICES: dict[str, type[enum.StrEnum]] = {
     "scenario.damping_rows": DampingRows,
     "scenario.dtype": Dtype,
     "control.heading_law": HeadingLaw,
+    "control.depth_force_sign": DepthForceSign,
 }
 # Options field -> config key; `smooth` has none (tuning sets it)
 OPTION_KEYS: dict[str, str] = {
@@ -137,6 +143,7 @@ OPTION_KEYS: dict[str, str] = {
     "heading_law": "control.heading_law",
     "waypoints": "scenario.waypoints",
     "munk_moment": "vehicle.munk_moment",
+    "depth_force_sign": "control.depth_force_sign",
 }
 
 
@@ -279,6 +286,7 @@ class Options:
     thrust_lag: bool = False  # vehicle.thrust_time_constant > 0
     sensor_noise: bool = False  # any sensors.* sigma or bias nonzero
     munk_moment: bool = True
+    depth_force_sign: DepthForceSign = DepthForceSign.CORRECTED
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():

@@ -25,6 +25,7 @@ from mmauv_jax.config import options
 from mmauv_jax.config.options import (  # each choice's allowed values come from its enum
     Actuation,
     DampingRows,
+    DepthForceSign,
     DepthLaw,
     DivePlaneLaw,
     Dtype,
@@ -217,6 +218,9 @@ FIELDS: tuple[Field, ...] = (
       0.0, 100.0, True),
     F("control.wp_accept", 5.0, "float", "m", "waypoint switch: this far before the segment's end",
       0.0, 1e6),
+    F("control.depth_force_sign", "corrected", "choice", choices=allowed_values(DepthForceSign),
+      doc="sign of eq 4.6's tau_z,d in the linear / quadratic laws: corrected (+K_p,z e_z, towards "
+          "z_d) or printed (-K_p,z e_z)"),
     # --- manual actuation ------------------------------------------------------------------
     F("manual.r_px", 0.0, "float", "m", "fixed MMA position reference", -50.0, 50.0),
     F("manual.delta_dp_deg", 0.0, "float", "deg", "fixed dive-plane angle", -90.0, 90.0),

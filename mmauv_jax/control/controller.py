@@ -227,7 +227,8 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
         if opts.reference == Reference.PITCH_CONST:
             return k.pitch_cmd + 0.0 * t
         if opts.reference == Reference.DEPTH_STEPS:
-            return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz)
+            return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz,
+                                      opts.depth_force_sign)
         raise unknown("scenario.reference", opts.reference)
 
     theta_d = stage(pitch_reference)

@@ -33,7 +33,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mmauv_jax.config.options import DepthLaw, ZIntegrator, ZLimiter, unknown
+from mmauv_jax.config.options import DepthForceSign, DepthLaw, ZIntegrator, ZLimiter, unknown
 from mmauv_jax.xla import vmath as vm
 
 HALF_PI = 0.5 * jnp.pi
@@ -82,8 +82,17 @@ def quadratic_pitch(tau_zd, inp: DepthInputs):
     return 2.0 * c / _safe(b + sgn * jnp.sqrt(disc))
 
 
-def pitch_demand(law: DepthLaw, inp: DepthInputs, kp, kd, ki):
-    """theta_d (rad) for the named depth law."""
+def force_gain(kp, sign: DepthForceSign):
+    """K of eq 4.6's tau_z,d = K e_z: +K_p,z (corrected, towards z_d) or -K_p,z (as printed)."""
+    if sign == DepthForceSign.CORRECTED:
+        return kp
+    if sign == DepthForceSign.PRINTED:
+        return -kp
+    raise unknown("control.depth_force_sign", sign)
+
+
+def pitch_demand(law: DepthLaw, inp: DepthInputs, kp, kd, ki, sign: DepthForceSign = DepthForceSign.CORRECTED):
+    """theta_d (rad) for the named depth law; `sign` is eq 4.6's (linear and quadratic laws)."""
     e = inp.e_z
     if law == DepthLaw.SAT_P:
         theta = -kp * e - kd * inp.zdot
@@ -92,9 +101,9 @@ def pitch_demand(law: DepthLaw, inp: DepthInputs, kp, kd, ki):
     elif law == DepthLaw.THETA_MAX_ATAN:
         theta = inp.theta_max * (2.0 / jnp.pi) * (-vm.arctan(kp * e))
     elif law == DepthLaw.LINEAR:
-        theta = linear_pitch(kp * e, inp)
+        theta = linear_pitch(force_gain(kp, sign) * e, inp)
     elif law == DepthLaw.QUADRATIC:
-        theta = quadratic_pitch(kp * e, inp)
+        theta = quadratic_pitch(force_gain(kp, sign) * e, inp)
     elif law == DepthLaw.LOS:
         theta = vertical_force_phase(inp.thrust, inp.drag, inp.lift)[1] - vm.arctan(kp * e)
     elif law == DepthLaw.ILOS:
