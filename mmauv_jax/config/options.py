@@ -65,6 +65,10 @@ class Reference(enum.StrEnum):
     DEPTH_STEPS = "depth_steps"  # the baseline manoeuvre: z_step at t_dive, back to 0 at t_rise
     PITCH_SINE = "pitch_sine"  # theta_d = pitch_amp sin(2 pi t / pitch_period_s)
     PITCH_CONST = "pitch_const"  # theta_d = pitch_cmd
+    # standard manoeuvres (control/manoeuvres.py); the depth loop holds the depth_steps reference
+    TURNING_CIRCLE = "turning_circle"  # yaw-rate-commanded turn from scenario.t_manoeuvre
+    ZIGZAG = "zigzag"  # yaw rate +-scenario.turn_rate_deg_s reversed at +-zigzag_heading_deg
+    SURVEY = "survey"  # los / ilos through scenario.waypoints, depth along each leg (yo-yo)
 
 
 class PlantIntegrator(enum.StrEnum):
@@ -207,6 +211,24 @@ def check_points(key: str, value: Any) -> tuple:
     return tuple(tuple(float(c) for c in row) for row in arr)
 
 
+MANOEUVRES = (Reference.TURNING_CIRCLE, Reference.ZIGZAG, Reference.SURVEY)
+
+
+def _check_manoeuvre(o) -> None:
+    """The standard manoeuvres' needs: turning_circle and zigzag drive the rudder themselves (no
+    heading law); survey follows its waypoints with los or ilos. ConfigError naming the key."""
+    if o.reference in (Reference.TURNING_CIRCLE, Reference.ZIGZAG):
+        if not o.rudder:
+            raise ConfigError(f"scenario.reference = {o.reference.value!r} turns with the rudder: it needs "
+                              "vehicle.rudder = true")
+        if o.heading_law != HeadingLaw.NONE:
+            raise ConfigError(f"scenario.reference = {o.reference.value!r} drives the rudder itself: "
+                              f"control.heading_law = {o.heading_law.value!r} is not allowed: 'none'")
+    if o.reference == Reference.SURVEY and o.heading_law not in (HeadingLaw.LOS, HeadingLaw.ILOS):
+        raise ConfigError(f"scenario.reference = 'survey' follows scenario.waypoints: control.heading_law "
+                          f"= {o.heading_law.value!r} is not allowed: 'los' or 'ilos'")
+
+
 def _show(value: Any) -> str:
     return repr(value.item() if isinstance(value, np.generic) else value)
 
@@ -290,6 +312,7 @@ class Options:
         if self.heading_law != HeadingLaw.NONE and not self.rudder:
             raise ConfigError(f"control.heading_law = {self.heading_law.value!r} steers with the rudder: "
                               "it needs vehicle.rudder = true")
+        _check_manoeuvre(self)
 
     @property
     def n_steps(self) -> int:

@@ -229,7 +229,8 @@ FIELDS: tuple[Field, ...] = (
     F("failure.stuck_from_s", INF, "float", "s", "time the planes stick (inf: never)", 0.0, INF),
     # --- scenario --------------------------------------------------------------------------
     F("scenario.reference", "depth_steps", "choice", choices=allowed_values(Reference),
-      doc="depth_steps: the baseline manoeuvre; pitch_sine / pitch_const: theta_d directly"),
+      doc="depth_steps: the baseline manoeuvre; pitch_sine / pitch_const: theta_d directly; "
+          "turning_circle / zigzag / survey: standard manoeuvres (depth held by the depth law)"),
     F("scenario.z_step", 10.0, "float", "m", "depth of the dive", -1e4, 1e4),
     F("scenario.t_dive", 50.0, "float", "s", "start of the dive", 0.0, INF),
     F("scenario.t_rise", 300.0, "float", "s", "start of the rise back to 0", 0.0, INF),
@@ -256,6 +257,13 @@ FIELDS: tuple[Field, ...] = (
       -360.0, 360.0),
     F("scenario.waypoints", ((0.0, 0.0, 0.0), (1000.0, 0.0, 0.0)), "static_points", "m",
       "LOS / ILOS path: straight lines through these [x, y, z] points (NED)"),
+    # standard manoeuvres (scenario.reference turning_circle / zigzag, control/manoeuvres.py)
+    F("scenario.t_manoeuvre", 100.0, "float", "s",
+      "turning circle / zig-zag: rudder execute time (rudder amidships before)", 0.0, INF),
+    F("scenario.turn_rate_deg_s", 5.0, "float", "deg/s",
+      "turning circle / zig-zag: commanded yaw rate (> 0: to starboard)", -90.0, 90.0),
+    F("scenario.zigzag_heading_deg", 10.0, "float", "deg",
+      "zig-zag: heading change that reverses the rudder", 0.0, 90.0, True),
     # --- sensors (issue 18): what the controllers read; the plant stays true (0: ideal) --------
     F("sensors.depth_sigma", 0.0, "float", "m", "depth sensor white-noise sigma", 0.0, 100.0),
     F("sensors.depth_bias", 0.0, "float", "m", "depth sensor constant bias", -100.0, 100.0),

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 
 from mmauv_jax.config.options import (
+    MANOEUVRES,
     Actuation,
     DivePlaneLaw,
     HeadingLaw,
@@ -21,7 +22,18 @@ from mmauv_jax.config.options import (
     ThetaMaxForm,
     unknown,
 )
-from mmauv_jax.control import actuators, allocation, depth, diveplane, governor, heading, mma, sensors, surge
+from mmauv_jax.control import (
+    actuators,
+    allocation,
+    depth,
+    diveplane,
+    governor,
+    heading,
+    manoeuvres,
+    mma,
+    sensors,
+    surge,
+)
 from mmauv_jax.control.pitch_limit import theta_max_constants, theta_max_step
 from mmauv_jax.control.reference import reference_step
 from mmauv_jax.control.saturation import saturate
@@ -62,6 +74,7 @@ class Gains(NamedTuple):
     delta_manual: jax.Array  # rad: manual.delta_dp_deg
     heading: heading.HeadingGains | None = None  # with vehicle.rudder only (static)
     act: actuators.ActuatorLimits | None = None  # the actuator models' constants (None: all off)
+    man: manoeuvres.ManoeuvreGains | None = None  # turning_circle / zigzag only (static)
 
 
 class ControllerState(NamedTuple):
@@ -76,6 +89,7 @@ class ControllerState(NamedTuple):
     heading: heading.HeadingState | None = None  # with a control.heading_law only (static)
     act: actuators.ActuatorState | None = None  # servo and thruster states (None: models off)
     sens: sensors.SensorState | None = None  # sensor drifts (None: ideal sensors)
+    man: manoeuvres.ManoeuvreState | None = None  # turning_circle / zigzag only (static)
 
 
 class ControlOutput(NamedTuple):
@@ -91,6 +105,7 @@ class ControlOutput(NamedTuple):
     phi_theta: jax.Array  # rad: phase of eq 3.24 at the mass position (Fig 5.17)
     heading: heading.HeadingOutput | None = None  # with a control.heading_law only (static)
     z_meas: jax.Array | None = None  # m: measured depth (None: ideal sensors, z_meas = z)
+    man: manoeuvres.ManoeuvreOutput | None = None  # what the manoeuvre's metrics need (static)
 
 
 def gains(params, c: Plant, opts) -> Gains:
@@ -130,7 +145,8 @@ def gains(params, c: Plant, opts) -> Gains:
                  pitch_omega=2.0 * jnp.pi / sp.pitch_period_s, pitch_cmd=jnp.deg2rad(sp.pitch_cmd_deg),
                  delta_manual=jnp.deg2rad(params.manual.delta_dp_deg),
                  heading=heading.heading_gains(params, c.inertia[2]) if opts.rudder else None,
-                 act=actuators.limits(vp, opts.dt) if actuators.any_on(opts) else None)
+                 act=actuators.limits(vp, opts.dt) if actuators.any_on(opts) else None,
+                 man=manoeuvres.manoeuvre_gains(params) if manoeuvres.has_state(opts.reference) else None)
 
 
 def initial_controller_state(k: Gains, z0, opts=None):
@@ -145,6 +161,8 @@ def initial_controller_state(k: Gains, z0, opts=None):
         cs = cs._replace(act=actuators.initial_state(opts, zero))
     if opts is not None and opts.sensor_noise:
         cs = cs._replace(sens=sensors.initial_state(zero))
+    if opts is not None and manoeuvres.has_state(opts.reference):
+        cs = cs._replace(man=manoeuvres.initial_state(zero))
     return cs
 
 
@@ -210,6 +228,8 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
 
     # depth: reference, error, theta_max, law
     z_ref = depth_reference(t, sp)
+    if opts.reference == Reference.SURVEY:  # depth along the active leg (control/manoeuvres.py)
+        z_ref, e_y_path = manoeuvres.leg_depth(x.x_n, x.y_n, cs.heading.seg, opts.waypoints)
     e_z = cs.x_d - z
     # eq 3.34 reaches 90 deg once the planes alone can hold any pitch (U_r ~ 1.6 m/s with the
     # planes only): cap it (s3.4: MMA authority and the Euler angles degrade towards 90 deg)
@@ -226,7 +246,7 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
             return k.pitch_amp * vm.sin(k.pitch_omega * t)
         if opts.reference == Reference.PITCH_CONST:
             return k.pitch_cmd + 0.0 * t
-        if opts.reference == Reference.DEPTH_STEPS:
+        if opts.reference == Reference.DEPTH_STEPS or opts.reference in MANOEUVRES:
             return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz)
         raise unknown("scenario.reference", opts.reference)
 
@@ -299,7 +319,8 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
 
     # controller states at t + dt
     z_int_next = cs.z_int
-    if opts.reference == Reference.DEPTH_STEPS and opts.depth_law in depth.LAWS_WITH_INTEGRATOR:
+    if (opts.reference == Reference.DEPTH_STEPS or opts.reference in MANOEUVRES) and (
+            opts.depth_law in depth.LAWS_WITH_INTEGRATOR):
         rate = depth.integrator_rate(opts.z_integrator, opts.z_limiter, inp, cp.kappa,
                                      cp.lookahead, cp.zdot_ref_tol, cp.limiter_c, cp.decay_rate,
                                      k.z_int0, smooth)
@@ -307,17 +328,26 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     x_d, v_d, a_d = reference_step(cs.x_d, cs.v_d, cs.a_d, z_ref, cp.omega_ref, cp.zeta_ref,
                                    cp.v_ref_max, dt)
     # rudder (vehicle.rudder) and heading loop (control/heading.py), beside the depth loop
-    delta_r, hs_next, h_out = None, None, None
-    if opts.rudder and opts.heading_law == HeadingLaw.NONE:
+    delta_r, hs_next, h_out, ms_next, m_out = None, None, None, None, None
+    if manoeuvres.has_state(opts.reference):  # turning circle, zig-zag: the rudder is theirs
+        delta_r, ms_next, m_out = manoeuvres.rudder_step(
+            opts.reference, t, x, nu2[2], heading.yaw_authority(c.q_rudder * m.flow.U2, c.r_bdp[0]),
+            k.heading.kp, k.heading.kd, k.heading.rudder_max, cs.man, k.man, dt, smooth)
+    elif opts.rudder and opts.heading_law == HeadingLaw.NONE:
         delta_r = jnp.clip(k.heading.delta_manual, -k.heading.rudder_max, k.heading.rudder_max) + 0.0 * t
     elif opts.rudder:
         delta_r, hs_next, h_out = heading.heading_step(
             opts.heading_law, x, nu2, c.q_rudder * m.flow.U2, c.r_bdp[0], cs.heading, k.heading, opts.waypoints, dt,
             smooth)
     cs_next = ControllerState(cs.u_int + dt * e_u, z_int_next, x_d, v_d, a_d, delta, hs_next,
-                              act=actuators.next_state(servo_next, thrust_next, opts), sens=sens_next)
+                              act=actuators.next_state(servo_next, thrust_next, opts), sens=sens_next,
+                              man=ms_next)
     phi_theta = diveplane.phase(r_x, c.m_v, c.m_p, c.r_bg[2])
     out = ControlOutput(z_ref, cs.x_d, e_z, theta_d, th_max, r_d, q_dp, phi_theta, h_out)
     if opts.sensor_noise:  # metrics and traces see the true error; the laws saw the measured one
         out = out._replace(e_z=cs.x_d - x.z, z_meas=z)
+    if opts.reference == Reference.SURVEY:
+        m_out = manoeuvres.survey_output(x.z, z_ref, e_y_path)
+    if m_out is not None:
+        out = out._replace(man=m_out)
     return Controls(tau_p, thrust, delta, delta_r), cs_next, out

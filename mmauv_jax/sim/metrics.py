@@ -12,7 +12,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mmauv_jax.config.options import HeadingLaw, Options
+from mmauv_jax.config.options import MANOEUVRES, HeadingLaw, Options, Reference
 from mmauv_jax.config.params import Params
 from mmauv_jax.control.controller import ControlOutput, Gains
 from mmauv_jax.model.dynamics import Controls, Measurement, Plant
@@ -31,6 +31,9 @@ METRICS = (
     "max_abs_tau_p", "mean_abs_tau_p", "max_abs_v_px", "max_mma_power_W", "mean_mma_power_W",
     "mma_energy_J", "max_abs_delta_rate_deg_s", "mean_abs_delta_rate_deg_s",
     "mma_force_limit_s", "mma_speed_limit_s", "dp_rate_limit_s", "thrust_limit_s",
+    # standard manoeuvres (control/manoeuvres.py; NaN for any other scenario.reference)
+    "advance_m", "transfer_m", "tactical_diameter_m", "overshoot1_deg", "overshoot2_deg",
+    "track_error_rms_m", "track_error_max_m",
 )
 
 
@@ -66,11 +69,48 @@ class Acc(NamedTuple):
     n_lim_speed: jax.Array  # steps with |v_bp,x| at vehicle.mma_speed_max
     n_lim_rate: jax.Array  # steps with the plane rate at vehicle.dp_rate_max_deg
     n_lim_thrust: jax.Array  # steps with the thrust at vehicle.thrust_min or thrust_max
+    man: ManoeuvreAcc | None = None  # the standard manoeuvres' figures (None: other references)
 
 
-def initial_acc(zero) -> Acc:
-    """The accumulators before the first step; `zero` is batched like the run (batched_zero)."""
-    return Acc(*(zero,) * 13, zero - 1.0, zero - 1.0, zero, zero, zero, *(zero,) * 11)
+class ManoeuvreAcc(NamedTuple):
+    """Figures of a standard manoeuvre, each () per run (control/manoeuvres.py)."""
+
+    advance: jax.Array  # m: advance at 90 deg heading change (NaN until reached)
+    transfer: jax.Array  # m: transfer at 90 deg
+    tactical: jax.Array  # m: transfer at 180 deg, the tactical diameter
+    overshoot1: jax.Array  # rad: max heading change beyond the switching angle after reversal 1
+    overshoot2: jax.Array  # rad: the same, to the other side, after reversal 2 (-inf: not yet)
+    sum_sq_track: jax.Array  # m^2: survey track error squared, summed over the counted steps
+    max_track: jax.Array  # m
+
+
+def initial_acc(zero, opts: Options | None = None) -> Acc:
+    """The accumulators before the first step; `zero` is batched like the run (batched_zero);
+    `opts` adds the manoeuvre figures where scenario.reference is a standard manoeuvre."""
+    acc = Acc(*(zero,) * 13, zero - 1.0, zero - 1.0, zero, zero, zero, *(zero,) * 11)
+    if opts is not None and opts.reference in MANOEUVRES:
+        acc = acc._replace(man=ManoeuvreAcc(*(zero + jnp.nan,) * 3, *(zero - jnp.inf,) * 2, zero, zero))
+    return acc
+
+
+def _manoeuvre_figures(a: ManoeuvreAcc, live, w, mo, k: Gains) -> ManoeuvreAcc:
+    """The figures after the step: first crossings of 90 / 180 deg (turning circle), peaks after
+    the first two reversals (zig-zag), the survey's track error."""
+    if mo.track_error is not None:
+        return a._replace(sum_sq_track=a.sum_sq_track + w * mo.track_error**2,
+                          max_track=jnp.where(live, jnp.maximum(a.max_track, mo.track_error), a.max_track))
+    at90 = live & mo.started & (mo.dpsi >= 0.5 * jnp.pi) & jnp.isnan(a.advance)
+    at180 = live & mo.started & (mo.dpsi >= jnp.pi) & jnp.isnan(a.tactical)
+    a = a._replace(advance=jnp.where(at90, mo.advance, a.advance),
+                   transfer=jnp.where(at90, mo.transfer, a.transfer),
+                   tactical=jnp.where(at180, mo.transfer, a.tactical))
+    if mo.n_switch is not None:
+        beyond = mo.dpsi - k.man.zz_heading
+        a = a._replace(
+            overshoot1=jnp.where(live & (mo.n_switch == 1.0), jnp.maximum(a.overshoot1, beyond), a.overshoot1),
+            overshoot2=jnp.where(live & (mo.n_switch == 2.0),
+                                 jnp.maximum(a.overshoot2, -mo.dpsi - k.man.zz_heading), a.overshoot2))
+    return a
 
 
 def _at_limit(value, limit):
@@ -140,6 +180,7 @@ def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out:
                          lambda: _at_limit(ddelta, jnp.deg2rad(vp.dp_rate_max_deg))),
         n_lim_thrust=count(opts.thrust_limit, a.n_lim_thrust, lambda: _at_limit(u.thrust, vp.thrust_max)
                            | _at_limit(-u.thrust, -vp.thrust_min)),
+        man=None if a.man is None else _manoeuvre_figures(a.man, live, w, out.man, k),
     )
 
 
@@ -195,6 +236,26 @@ def finalise(a: Acc, diverged, t_diverged, last: Sample, params: Params, opts: O
         "dp_rate_limit_s": a.n_lim_rate * dt,
         "thrust_limit_s": a.n_lim_thrust * dt,
         **heading_metrics(a, last, n, opts),
+        **manoeuvre_metrics(a, n, opts),
+    }
+
+
+def manoeuvre_metrics(a: Acc, n, opts: Options) -> dict:
+    """advance, transfer, tactical diameter (turning circle), overshoot angles (zig-zag), track
+    error (survey); NaN where the reference does not define them (static) or never got there."""
+    nan = jnp.nan + 0.0 * a.n
+    r = opts.reference
+    mo = a.man
+    turn = r == Reference.TURNING_CIRCLE
+    peak = lambda v: jnp.where(jnp.isfinite(v), v * RAD2DEG, jnp.nan)  # noqa: E731
+    return {
+        "advance_m": mo.advance if turn else nan,
+        "transfer_m": mo.transfer if turn else nan,
+        "tactical_diameter_m": mo.tactical if turn else nan,
+        "overshoot1_deg": peak(mo.overshoot1) if r == Reference.ZIGZAG else nan,
+        "overshoot2_deg": peak(mo.overshoot2) if r == Reference.ZIGZAG else nan,
+        "track_error_rms_m": jnp.sqrt(mo.sum_sq_track / n) if r == Reference.SURVEY else nan,
+        "track_error_max_m": mo.max_track if r == Reference.SURVEY else nan,
     }
 
 

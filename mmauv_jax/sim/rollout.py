@@ -75,7 +75,7 @@ def initial_carry(params: Params, consts: Consts, opts: Options) -> Carry:
     # batched makes it iterate to a fixpoint, re-batching the whole step (nested: 4 times).
     # k stays unbatched: it is the predicate of the stages (stages.make_stage).
     zero = dyn.batched_zero(z0, dtype)
-    acc = metrics.initial_acc(zero)
+    acc = metrics.initial_acc(zero, opts)
     return Carry(jnp.zeros((), jnp.int32), x, cs, acc, dyn.batched_zero(z0, bool), zero + jnp.nan)
 
 
