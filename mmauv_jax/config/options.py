@@ -301,6 +301,7 @@ class Options:
     thrust_lag: bool = False  # vehicle.thrust_time_constant > 0
     sensor_noise: bool = False  # any sensors.* sigma or bias nonzero
     munk_moment: bool = True
+    rudder_servo: bool = False  # vehicle.rudder_time_constant > 0 or rudder_rate_max_deg finite
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():
@@ -357,6 +358,7 @@ SWITCHES: dict[str, tuple[tuple[str, Any], ...]] = {
         "sensors.depth_sigma", "sensors.depth_bias", "sensors.pitch_sigma_deg",
         "sensors.pitch_bias_deg", "sensors.q_sigma_deg", "sensors.u_sigma",
         "sensors.depth_drift_sigma", "sensors.pitch_drift_sigma_deg")),
+    "rudder_servo": (("vehicle.rudder_time_constant", _nonzero), ("vehicle.rudder_rate_max_deg", _finite)),
 }
 SWITCH_KEYS = tuple(k for pairs in SWITCHES.values() for k, _ in pairs)
 

@@ -153,6 +153,10 @@ FIELDS: tuple[Field, ...] = (
     F("vehicle.munk_moment", True, "static_bool",
       doc="keep the added-mass Munk moments -nu1 x (A11 nu1) of eq 2.42 (false: zeroed, as Fossen's "
           "PythonVehicleSimulator REMUS 100 does without quadratic damping)"),
+    F("vehicle.rudder_time_constant", 0.0, "float", "s",
+      "rudder servo first-order time constant (0: none; the planes' servo model)", 0.0, 1e4),
+    F("vehicle.rudder_rate_max_deg", INF, "float", "deg/s", "rudder servo rate limit (inf: none)",
+      0.0, INF, True),
     # --- control (Table 4.3) ---------------------------------------------------------------
     F("control.actuation", "combined", "choice", choices=allowed_values(Actuation),
       doc="dp: dive-planes only; mma: moving mass only; combined; manual: fixed r_px, delta, thrust"),

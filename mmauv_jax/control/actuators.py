@@ -20,6 +20,7 @@ class ActuatorState(NamedTuple):
 
     delta: jax.Array | None = None  # rad: dive-plane servo angle at the end of the last step
     thrust: jax.Array | None = None  # N: thruster output of the first-order lag
+    delta_rudder: jax.Array | None = None  # rad: rudder servo angle at the end of the last step
 
 
 class ActuatorLimits(NamedTuple):
@@ -31,6 +32,8 @@ class ActuatorLimits(NamedTuple):
     thrust_min: jax.Array  # N
     thrust_max: jax.Array  # N
     thrust_gain: jax.Array  # -: 1 - exp(-dt / T_thrust) (1: no lag)
+    rudder_gain: jax.Array | None = None  # -: 1 - exp(-dt / T_rudder) (1: no lag)
+    rudder_step_max: jax.Array | None = None  # rad: rudder rate limit times dt
 
 
 def limits(vp, dt) -> ActuatorLimits:
@@ -40,7 +43,9 @@ def limits(vp, dt) -> ActuatorLimits:
         servo_gain=first_order_gain(vp.dp_time_constant, dt),
         servo_step_max=jnp.deg2rad(vp.dp_rate_max_deg) * dt,
         thrust_min=vp.thrust_min, thrust_max=vp.thrust_max,
-        thrust_gain=first_order_gain(vp.thrust_time_constant, dt))
+        thrust_gain=first_order_gain(vp.thrust_time_constant, dt),
+        rudder_gain=first_order_gain(vp.rudder_time_constant, dt),
+        rudder_step_max=jnp.deg2rad(vp.rudder_rate_max_deg) * dt)
 
 
 def first_order_gain(time_constant, dt):
@@ -50,16 +55,32 @@ def first_order_gain(time_constant, dt):
 
 def any_on(opts) -> bool:
     """Whether any actuator model is switched on (then `Gains.act` holds `limits`)."""
-    return opts.mma_force_limit or opts.dp_servo or opts.thrust_limit or opts.thrust_lag
+    return opts.mma_force_limit or opts.dp_servo or opts.thrust_limit or opts.thrust_lag or rudder_servo_on(opts)
 
 
 def has_state(opts) -> bool:
     """Whether the controller state carries an `ActuatorState` (servo or thruster lag on)."""
-    return opts.dp_servo or opts.thrust_lag
+    return opts.dp_servo or opts.thrust_lag or rudder_servo_on(opts)
 
 
-def next_state(servo_next, thrust_next, opts) -> ActuatorState | None:
-    return ActuatorState(servo_next, thrust_next) if has_state(opts) else None
+def rudder_servo_on(opts) -> bool:
+    """The rudder servo runs where the vehicle has a rudder and its servo switch is on."""
+    return opts.rudder and opts.rudder_servo
+
+
+def next_state(servo_next, thrust_next, opts, rudder_next=None) -> ActuatorState | None:
+    return ActuatorState(servo_next, thrust_next, rudder_next) if has_state(opts) else None
+
+
+def rudder_servo(delta_cmd, state: ActuatorState | None, lim: ActuatorLimits | None, rudder_max, opts):
+    """(rudder angle applied over [t_k, t_k + dt), servo angle at t_k+1): the planes' servo model
+    (`servo_step`: first-order lag, rate limit, deflection limit) with the rudder's constants;
+    off, the command and None."""
+    if not rudder_servo_on(opts):
+        return delta_cmd, None
+    lim_r = lim._replace(servo_gain=lim.rudder_gain, servo_step_max=lim.rudder_step_max)
+    nxt = servo_step(state.delta_rudder, delta_cmd, lim_r, rudder_max)
+    return nxt, nxt
 
 
 def servo(delta_cmd, state: ActuatorState | None, lim: ActuatorLimits | None, delta_max, opts):
@@ -87,7 +108,8 @@ def thruster(thrust_cmd, state: ActuatorState | None, lim: ActuatorLimits | None
 def initial_state(opts, zero) -> ActuatorState:
     """Servo at 0 rad, thruster at 0 N (batched like `zero`), None for models that are off."""
     return ActuatorState(delta=zero if opts.dp_servo else None,
-                         thrust=zero if opts.thrust_lag else None)
+                         thrust=zero if opts.thrust_lag else None,
+                         delta_rudder=zero if rudder_servo_on(opts) else None)
 
 
 def limit_mass_force(tau_p: tuple, lim: ActuatorLimits, smooth: bool) -> tuple:

@@ -339,9 +339,12 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
         delta_r, hs_next, h_out = heading.heading_step(
             opts.heading_law, x, nu2, c.q_rudder * m.flow.U2, c.r_bdp[0], cs.heading, k.heading, opts.waypoints, dt,
             smooth)
+    rudder_next = None
+    if delta_r is not None:  # the rudder servo (vehicle.rudder_time_constant, rudder_rate_max_deg)
+        delta_r, rudder_next = actuators.rudder_servo(delta_r, cs.act, k.act, k.heading.rudder_max, opts)
     cs_next = ControllerState(cs.u_int + dt * e_u, z_int_next, x_d, v_d, a_d, delta, hs_next,
-                              act=actuators.next_state(servo_next, thrust_next, opts), sens=sens_next,
-                              man=ms_next)
+                              act=actuators.next_state(servo_next, thrust_next, opts, rudder_next),
+                              sens=sens_next, man=ms_next)
     phi_theta = diveplane.phase(r_x, c.m_v, c.m_p, c.r_bg[2])
     out = ControlOutput(z_ref, cs.x_d, e_z, theta_d, th_max, r_d, q_dp, phi_theta, h_out)
     if opts.sensor_noise:  # metrics and traces see the true error; the laws saw the measured one
