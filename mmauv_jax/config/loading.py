@@ -27,6 +27,7 @@ from mmauv_jax.config.options import (
     Options,
     check_choice,
     check_points,
+    check_profile,
     check_step_counts,
     options_from_values,
 )
@@ -90,6 +91,8 @@ def check_value(key: str, value: Any) -> Any:
         return check_choice(key, value).value  # a plain string in the config values
     if f.kind == "static_points":
         return check_points(key, value)
+    if f.kind == "static_profile":
+        return check_profile(key, value)
     if f.kind == "vec3":
         arr = _as_float_array(key, value, _expected(f))
         if arr.shape[-1:] != (3,):

@@ -141,6 +141,7 @@ OPTION_KEYS: dict[str, str] = {
     "heading_law": "control.heading_law",
     "waypoints": "scenario.waypoints",
     "munk_moment": "vehicle.munk_moment",
+    "current_profile": "environment.current_profile",
 }
 
 
@@ -229,6 +230,26 @@ def _check_manoeuvre(o) -> None:
                           f"= {o.heading_law.value!r} is not allowed: 'los' or 'ilos'")
 
 
+def check_profile(key: str, value: Any) -> tuple:
+    """A list of [depth, factor] pairs, depths strictly increasing (monotone in depth), as a
+    tuple of float 2-tuples (hashable, static); empty: no profile. ConfigError naming the key."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.zeros((1,))
+    if arr.size == 0 and not isinstance(value, str):
+        return ()
+    if isinstance(value, (str, bool)) or arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 2:
+        raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed a list of at least 2 "
+                          "[depth, factor] pairs (m, -), or [] for a constant current")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{key} = {_show(value)} is not finite: allowed [depth, factor] pairs")
+    if np.any(np.diff(arr[:, 0]) <= 0.0):
+        raise ConfigError(f"{key} = {_show(value)} is not monotone in depth: allowed [depth, factor] "
+                          "pairs with depth strictly increasing")
+    return tuple(tuple(float(c) for c in row) for row in arr)
+
+
 def _show(value: Any) -> str:
     return repr(value.item() if isinstance(value, np.generic) else value)
 
@@ -250,6 +271,8 @@ def _check_field(key: str, value: Any):
         return _check_bool(key, value)
     if f.kind == "static_points":
         return check_points(key, value)
+    if f.kind == "static_profile":
+        return check_profile(key, value)
     if f.kind != "static_float":
         raise ValueError(f"{key}: kind {f.kind!r} is not an option")
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -302,6 +325,7 @@ class Options:
     sensor_noise: bool = False  # any sensors.* sigma or bias nonzero
     munk_moment: bool = True
     rudder_servo: bool = False  # vehicle.rudder_time_constant > 0 or rudder_rate_max_deg finite
+    current_profile: tuple = ()  # ((depth m, factor), ...): environment.current_profile (static)
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():

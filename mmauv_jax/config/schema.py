@@ -46,7 +46,7 @@ INF = math.inf
 class Field:
     key: str
     default: Any
-    kind: str  # float | vec3 | bool | choice | static_float | static_bool | static_points
+    kind: str  # float | vec3 | bool | choice | static_float | static_bool | static_points | static_profile
     unit: str = "-"
     doc: str = ""
     lo: float = -INF
@@ -66,7 +66,7 @@ class Field:
 
     @property
     def is_static(self) -> bool:
-        return self.kind in ("choice", "static_float", "static_bool", "static_points")
+        return self.kind in ("choice", "static_float", "static_bool", "static_points", "static_profile")
 
     def range_text(self) -> str:
         if self.kind == "choice":
@@ -75,6 +75,8 @@ class Field:
             return "true or false"
         if self.kind == "static_points":
             return "a list of at least 2 [x, y, z] points"
+        if self.kind == "static_profile":
+            return "a list of [depth, factor] pairs, depth strictly increasing (empty: constant)"
         left = "(" if self.lo_open else "["
         num = (lambda v: f"{v:.0f}") if self.integer else (lambda v: f"{v:g}")
         lo = "-inf" if self.lo == -INF else num(self.lo)
@@ -91,6 +93,9 @@ FIELDS: tuple[Field, ...] = (
     F("environment.rho_w", 997.0, "float", "kg/m^3", "water density", 1.0, 2000.0),
     F("environment.current_ned", (0.0, 0.0, 0.0), "vec3", "m/s",
       "constant ocean current in NED (north, east, down)", -5.0, 5.0),
+    F("environment.current_profile", (), "static_profile", "m, -",
+      "depth profile: [depth, factor] pairs scaling current_ned, linear between them, constant "
+      "beyond (empty: the constant current)"),
     # --- vehicle (Tables 4.1, 4.2) ---------------------------------------------------------
     F("vehicle.m_v", 80.0, "float", "kg", "vehicle mass without the moving mass", 1e-3, 1e5),
     F("vehicle.m_p", 1.0, "float", "kg", "moving (point) mass", 1e-6, 1e4),

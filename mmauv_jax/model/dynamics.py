@@ -22,6 +22,7 @@ import jax.numpy as jnp
 
 from mmauv_jax.model import mass
 from mmauv_jax.model import state as st
+from mmauv_jax.model.currents import current_at
 from mmauv_jax.model.hydrodynamics import (
     Flow,
     dive_plane_force,
@@ -98,6 +99,9 @@ class Plant(NamedTuple):
     cl_post: jax.Array  # () per run, 1/rad: Cl_max / (alpha_max - alpha_stall), after stall
     q_rudder: jax.Array  # () per run, kg/m: 1/2 rho A_rudder C_dp, rudder force per U_r^2 and rad
     munk_moment: bool = True  # Python flag like damping_vehicle_rows_only (vehicle.munk_moment)
+    # static (depth m, factor) points of environment.current_profile, () for a constant current;
+    # a Python value like the flags above (None inside simulate_batch's loop over runs)
+    current_profile: tuple | None = ()
 
 
 def base_damping(vp, ep, inertia):
@@ -120,7 +124,7 @@ def _split(a):
 
 
 def plant_constants(params, damping_vehicle_rows_only: bool = False,
-                    stage: Stage = direct, munk_moment: bool = True) -> Plant:
+                    stage: Stage = direct, munk_moment: bool = True, current_profile: tuple = ()) -> Plant:
     """Derived plant constants of one run (eq 2.25-2.27, 2.34, 2.93; call inside jit, outside the
     scan); `stage` is passed to `mass.vehicle_block_inverse`."""
     vp, ep = params.vehicle, params.environment
@@ -150,6 +154,7 @@ def plant_constants(params, damping_vehicle_rows_only: bool = False,
         A_dp=vp.A_dp, C_dp=vp.C_dp,
         damping_vehicle_rows_only=damping_vehicle_rows_only,
         munk_moment=munk_moment,
+        current_profile=current_profile,
         inv_m_p=1.0 / vp.m_p,
         q_drag=0.5 * ep.rho_w * vp.A_cd * vp.Cd,
         q_lift=0.5 * ep.rho_w * vp.A_cl,
@@ -211,7 +216,7 @@ def measure(c: Plant, x: PlantState, smooth: bool = False, stage: Stage = direct
 
     def rest():
         vel = mass.velocities(c, st.momenta(x), x.r_px)
-        nu_r1 = sub(vel.nu1, ned_to_body(att, c.current_ned))
+        nu_r1 = sub(vel.nu1, ned_to_body(att, current_at(c.current_ned, x.z, c.current_profile)))
         flow = relative_flow(nu_r1)
         hull_drag, hull_lift = hull_lift_drag(c, flow, smooth)
         return Measurement(vel, att, nu_r1, flow, hull_drag, hull_lift)
