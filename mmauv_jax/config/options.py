@@ -326,6 +326,7 @@ class Options:
     munk_moment: bool = True
     rudder_servo: bool = False  # vehicle.rudder_time_constant > 0 or rudder_rate_max_deg finite
     current_profile: tuple = ()  # ((depth m, factor), ...): environment.current_profile (static)
+    current_gm: bool = False  # environment.current_speed_sigma or current_dir_sigma_deg nonzero
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():
@@ -383,6 +384,7 @@ SWITCHES: dict[str, tuple[tuple[str, Any], ...]] = {
         "sensors.pitch_bias_deg", "sensors.q_sigma_deg", "sensors.u_sigma",
         "sensors.depth_drift_sigma", "sensors.pitch_drift_sigma_deg")),
     "rudder_servo": (("vehicle.rudder_time_constant", _nonzero), ("vehicle.rudder_rate_max_deg", _finite)),
+    "current_gm": (("environment.current_speed_sigma", _nonzero), ("environment.current_dir_sigma_deg", _nonzero)),
 }
 SWITCH_KEYS = tuple(k for pairs in SWITCHES.values() for k, _ in pairs)
 

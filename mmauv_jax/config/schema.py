@@ -96,6 +96,13 @@ FIELDS: tuple[Field, ...] = (
     F("environment.current_profile", (), "static_profile", "m, -",
       "depth profile: [depth, factor] pairs scaling current_ned, linear between them, constant "
       "beyond (empty: the constant current)"),
+    F("environment.current_speed_sigma", 0.0, "float", "m/s",
+      "stationary sigma of the current speed's first-order Gauss-Markov deviation (seed: sensors.seed)",
+      0.0, 5.0),
+    F("environment.current_dir_sigma_deg", 0.0, "float", "deg",
+      "stationary sigma of the current direction's Gauss-Markov deviation", 0.0, 180.0),
+    F("environment.current_time_constant", 600.0, "float", "s",
+      "correlation time of the current's Gauss-Markov speed and direction", 0.0, 1e7, True),
     # --- vehicle (Tables 4.1, 4.2) ---------------------------------------------------------
     F("vehicle.m_v", 80.0, "float", "kg", "vehicle mass without the moving mass", 1e-3, 1e5),
     F("vehicle.m_p", 1.0, "float", "kg", "moving (point) mass", 1e-6, 1e4),

@@ -4,9 +4,14 @@ The profile is a static tuple of (depth m, factor) points, depths strictly incre
 current at depth z is environment.current_ned times the piecewise-linear interpolation of the
 factors, constant beyond the end points (Fossen 2021 s8.3: a current as a function of depth).
 Without a profile the current is the constant vector (the program of a constant current).
+`gauss_markov_step` varies its speed and direction slowly in time (static switch
+Options.current_gm; the state lives in the rollout's carry, `rollout.Carry.env`).
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import jax
 import jax.numpy as jnp
 
 
@@ -25,3 +30,46 @@ def current_at(current_ned: tuple, z, profile):
         return current_ned
     s = depth_factor(z, profile)
     return tuple(s * v for v in current_ned)
+
+
+class CurrentState(NamedTuple):
+    """Gauss-Markov deviations of the current from environment.current_ned, each () per run."""
+
+    speed: jax.Array  # m/s: added to the horizontal speed |v_c,n, v_c,e|
+    direction: jax.Array  # rad: added to the direction the current flows towards
+
+
+def initial_state(zero) -> CurrentState:
+    """No deviation at t = 0: the run starts in the configured current."""
+    return CurrentState(zero, zero)
+
+
+def _normals(seed, k, dtype):
+    """Two standard normals of step k per run (shaped like `seed`), from the stream
+    fold_in(fold_in(key(seed), k), 1): independent of the sensors' fold_in(key(seed), k)."""
+    shape = jnp.shape(seed)
+
+    def one(s):
+        key = jax.random.fold_in(jax.random.fold_in(jax.random.key(s), k), 1)
+        return jax.random.normal(key, (2,), dtype)
+
+    draws = jax.vmap(one)(jnp.ravel(seed).astype(jnp.uint32))
+    return draws[:, 0].reshape(shape), draws[:, 1].reshape(shape)
+
+
+def gauss_markov_step(ep, seed, s: CurrentState, k, dt, current_ned: tuple, dtype):
+    """(current at step k, 3 x () NED m/s; CurrentState at k + 1). Speed and direction of the
+    horizontal current are first-order Gauss-Markov processes (Fossen 2021 ch. 10, ocean
+    currents; exact over dt: x_k+1 = exp(-dt/T) x_k + sigma sqrt(1 - exp(-2 dt/T)) w_k, stationary
+    sigma `environment.current_speed_sigma` / `current_dir_sigma_deg`, correlation time
+    `current_time_constant`); the vertical component stays as configured."""
+    vn, ve, vd = current_ned
+    speed = jnp.sqrt(vn * vn + ve * ve) + s.speed
+    beta = jnp.arctan2(ve, vn) + s.direction
+    cur = (speed * jnp.cos(beta), speed * jnp.sin(beta), vd)
+    phi = jnp.exp(-dt / ep.current_time_constant)
+    gain = jnp.sqrt(1.0 - phi * phi)
+    w_s, w_d = _normals(seed, k, dtype)
+    nxt = CurrentState(phi * s.speed + gain * ep.current_speed_sigma * w_s,
+                       phi * s.direction + gain * jnp.deg2rad(ep.current_dir_sigma_deg) * w_d)
+    return cur, nxt

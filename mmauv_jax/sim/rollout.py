@@ -31,8 +31,8 @@ import jax.numpy as jnp
 from mmauv_jax.config.options import Options
 from mmauv_jax.config.params import Params
 from mmauv_jax.control import controller as ctl
+from mmauv_jax.model import currents, rail_drive
 from mmauv_jax.model import dynamics as dyn
-from mmauv_jax.model import rail_drive
 from mmauv_jax.model.state import PlantState
 from mmauv_jax.sim import metrics
 from mmauv_jax.sim.integrators import integrate
@@ -56,6 +56,7 @@ class Carry(NamedTuple):
     acc: metrics.Acc
     diverged: jax.Array  # () per run, bool
     t_diverged: jax.Array  # () per run, s: time of the first bad step (NaN while alive)
+    env: currents.CurrentState | None = None  # Gauss-Markov current (Options.current_gm only)
 
 
 def prepare(params: Params, opts: Options, stage: Stage = direct) -> Consts:
@@ -77,7 +78,8 @@ def initial_carry(params: Params, consts: Consts, opts: Options) -> Carry:
     # k stays unbatched: it is the predicate of the stages (stages.make_stage).
     zero = dyn.batched_zero(z0, dtype)
     acc = metrics.initial_acc(zero, opts)
-    return Carry(jnp.zeros((), jnp.int32), x, cs, acc, dyn.batched_zero(z0, bool), zero + jnp.nan)
+    env = currents.initial_state(zero) if opts.current_gm else None
+    return Carry(jnp.zeros((), jnp.int32), x, cs, acc, dyn.batched_zero(z0, bool), zero + jnp.nan, env)
 
 
 def _observe(carry: Carry, params: Params, consts: Consts, opts: Options,
@@ -104,6 +106,12 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     sp = params.scenario
     dt = opts.dt
     stage = make_stage(carry.k >= 0)
+    env_next = None
+    if opts.current_gm:  # the current of this step, seen by every force (model/currents.py)
+        cur, env_next = currents.gauss_markov_step(params.environment, params.sensors.seed, carry.env, carry.k,
+                                                   dt, c.current_ned, opts.jnp_dtype)
+        c = c._replace(current_ned=cur)
+        consts = consts._replace(plant=c)
     t, m, u, cs_next, out = _observe(carry, params, consts, opts, stage)
     x = carry.x
     x_new = integrate(c, x, u, m, opts, stage)
@@ -134,7 +142,8 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     x_next = jax.tree_util.tree_map(keep, x_new, x)
     cs_next = jax.tree_util.tree_map(keep, cs_next, carry.cs)
     new_carry = Carry(carry.k + 1, x_next, cs_next, acc, diverged,
-                      jnp.where(newly, t, carry.t_diverged))
+                      jnp.where(newly, t, carry.t_diverged),
+                      None if env_next is None else jax.tree_util.tree_map(keep, env_next, carry.env))
     return new_carry, Observation(t, x, m, carry.cs, out, u)
 
 
@@ -212,7 +221,7 @@ def _with_flag(consts: Consts, flag) -> Consts:
 
 
 # The step index is one scalar for the whole batch (it is the stages' unbatched predicate).
-_CARRY_AXES = Carry(None, 0, 0, 0, 0, 0)
+_CARRY_AXES = Carry(None, 0, 0, 0, 0, 0, 0)
 
 
 def _prepare_staged(index_and_params, opts: Options) -> Consts:
