@@ -94,7 +94,7 @@ def segments(waypoints):
     return out
 
 
-def _select(seg, values, like):
+def select_by_segment(seg, values, like):
     """values[round(seg)] for a float index seg (a chain of selects over the static list)."""
     return functools.reduce(lambda acc, iv: jnp.where(seg > iv[0] - 0.5, iv[1], acc),
                             enumerate(values[1:], start=1), values[0] + 0.0 * like)
@@ -104,7 +104,7 @@ def line_errors(x_n, y_n, seg, waypoints):
     """(along-track s, cross-track e, path angle a, segment length) on the active line (Fossen 2021
     eq 12.73), m and rad."""
     lines = segments(waypoints)
-    x0, y0, ca, sa, length, a = (_select(seg, [ln[i] for ln in lines], x_n) for i in range(6))
+    x0, y0, ca, sa, length, a = (select_by_segment(seg, [ln[i] for ln in lines], x_n) for i in range(6))
     dx, dy = x_n - x0, y_n - y0
     return dx * ca + dy * sa, -dx * sa + dy * ca, a, length
 

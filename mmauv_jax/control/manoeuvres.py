@@ -29,6 +29,7 @@ import jax.numpy as jnp
 from mmauv_jax.config.options import Reference, unknown
 from mmauv_jax.control import heading
 from mmauv_jax.control.saturation import saturate
+from mmauv_jax.xla import vmath as vm
 
 
 class ManoeuvreGains(NamedTuple):
@@ -106,7 +107,7 @@ def rudder_step(reference, t, x, r, yaw_authority, kp, kd, rudder_max, ms: Manoe
     ms_next = ManoeuvreState(x0, y0, psi0, psi_c + jnp.where(started, dt * r_c, 0.0 * r), sign,
                              ms.n_switch if flip is None else ms.n_switch + jnp.where(flip, 1.0, 0.0))
     dx, dy = x.x_n - x0, x.y_n - y0
-    c0, s0 = jnp.cos(psi0), jnp.sin(psi0)
+    s0, c0 = vm.sin_cos(psi0)
     out = ManoeuvreOutput(started=started, dpsi=side * dpsi, advance=dx * c0 + dy * s0,
                           transfer=side * (-dx * s0 + dy * c0), n_switch=n_switch)
     return delta_r, ms_next, out
@@ -116,8 +117,8 @@ def leg_depth(x_n, y_n, seg, waypoints):
     """Depth of the survey path at the vehicle's along-track position on the active leg: from the
     leg's start z to its end z, clipped to the leg (m)."""
     along, e_y, _, length = heading.line_errors(x_n, y_n, seg, waypoints)
-    z0 = heading._select(seg, [p[2] for p in waypoints[:-1]], x_n)
-    z1 = heading._select(seg, [p[2] for p in waypoints[1:]], x_n)
+    z0 = heading.select_by_segment(seg, [p[2] for p in waypoints[:-1]], x_n)
+    z1 = heading.select_by_segment(seg, [p[2] for p in waypoints[1:]], x_n)
     return z0 + (z1 - z0) * jnp.clip(along / length, 0.0, 1.0), e_y
 
 

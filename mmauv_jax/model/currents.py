@@ -14,6 +14,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from mmauv_jax.xla import vmath as vm
+
 
 def depth_factor(z, profile):
     """The profile's factor at depth z (m): f_0 + sum_i slope_i (clip(z, z_i, z_i+1) - z_i), a
@@ -65,8 +67,8 @@ def gauss_markov_step(ep, seed, s: CurrentState, k, dt, current_ned: tuple, dtyp
     `current_time_constant`); the vertical component stays as configured."""
     vn, ve, vd = current_ned
     speed = jnp.sqrt(vn * vn + ve * ve) + s.speed
-    beta = jnp.arctan2(ve, vn) + s.direction
-    cur = (speed * jnp.cos(beta), speed * jnp.sin(beta), vd)
+    sb, cb = vm.sin_cos(vm.atan2(ve, vn) + s.direction)
+    cur = (speed * cb, speed * sb, vd)
     phi = jnp.exp(-dt / ep.current_time_constant)
     gain = jnp.sqrt(1.0 - phi * phi)
     w_s, w_d = _normals(seed, k, dtype)
