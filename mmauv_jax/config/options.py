@@ -65,6 +65,10 @@ class Reference(enum.StrEnum):
     DEPTH_STEPS = "depth_steps"  # the baseline manoeuvre: z_step at t_dive, back to 0 at t_rise
     PITCH_SINE = "pitch_sine"  # theta_d = pitch_amp sin(2 pi t / pitch_period_s)
     PITCH_CONST = "pitch_const"  # theta_d = pitch_cmd
+    # standard manoeuvres (control/manoeuvres.py); the depth loop holds the depth_steps reference
+    TURNING_CIRCLE = "turning_circle"  # yaw-rate-commanded turn from scenario.t_manoeuvre
+    ZIGZAG = "zigzag"  # yaw rate +-scenario.turn_rate_deg_s reversed at +-zigzag_heading_deg
+    SURVEY = "survey"  # los / ilos through scenario.waypoints, depth along each leg (yo-yo)
 
 
 class PlantIntegrator(enum.StrEnum):
@@ -144,6 +148,7 @@ OPTION_KEYS: dict[str, str] = {
     "waypoints": "scenario.waypoints",
     "munk_moment": "vehicle.munk_moment",
     "depth_force_sign": "control.depth_force_sign",
+    "current_profile": "environment.current_profile",
 }
 
 
@@ -214,6 +219,44 @@ def check_points(key: str, value: Any) -> tuple:
     return tuple(tuple(float(c) for c in row) for row in arr)
 
 
+MANOEUVRES = (Reference.TURNING_CIRCLE, Reference.ZIGZAG, Reference.SURVEY)
+
+
+def _check_manoeuvre(o) -> None:
+    """The standard manoeuvres' needs: turning_circle and zigzag drive the rudder themselves (no
+    heading law); survey follows its waypoints with los or ilos. ConfigError naming the key."""
+    if o.reference in (Reference.TURNING_CIRCLE, Reference.ZIGZAG):
+        if not o.rudder:
+            raise ConfigError(f"scenario.reference = {o.reference.value!r} turns with the rudder: it needs "
+                              "vehicle.rudder = true")
+        if o.heading_law != HeadingLaw.NONE:
+            raise ConfigError(f"scenario.reference = {o.reference.value!r} drives the rudder itself: "
+                              f"control.heading_law = {o.heading_law.value!r} is not allowed: 'none'")
+    if o.reference == Reference.SURVEY and o.heading_law not in (HeadingLaw.LOS, HeadingLaw.ILOS):
+        raise ConfigError(f"scenario.reference = 'survey' follows scenario.waypoints: control.heading_law "
+                          f"= {o.heading_law.value!r} is not allowed: 'los' or 'ilos'")
+
+
+def check_profile(key: str, value: Any) -> tuple:
+    """A list of [depth, factor] pairs, depths strictly increasing (monotone in depth), as a
+    tuple of float 2-tuples (hashable, static); empty: no profile. ConfigError naming the key."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.zeros((1,))
+    if arr.size == 0 and not isinstance(value, str):
+        return ()
+    if isinstance(value, (str, bool)) or arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 2:
+        raise ConfigError(f"{key} = {_show(value)} has the wrong type: allowed a list of at least 2 "
+                          "[depth, factor] pairs (m, -), or [] for a constant current")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{key} = {_show(value)} is not finite: allowed [depth, factor] pairs")
+    if np.any(np.diff(arr[:, 0]) <= 0.0):
+        raise ConfigError(f"{key} = {_show(value)} is not monotone in depth: allowed [depth, factor] "
+                          "pairs with depth strictly increasing")
+    return tuple(tuple(float(c) for c in row) for row in arr)
+
+
 def _show(value: Any) -> str:
     return show_value(value)
 
@@ -235,6 +278,8 @@ def _check_field(key: str, value: Any):
         return _check_bool(key, value)
     if f.kind == "static_points":
         return check_points(key, value)
+    if f.kind == "static_profile":
+        return check_profile(key, value)
     if f.kind != "static_float":
         raise ValueError(f"{key}: kind {f.kind!r} is not an option")
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -290,6 +335,9 @@ class Options:
     depth_loss_time: bool = True  # scenario.max_depth_error finite (default 50 m): t_lost_depth
     imu_drift: bool = False  # sensors.q_drift_sigma_deg or u_drift_sigma nonzero (issue 18)
     depth_force_sign: DepthForceSign = DepthForceSign.CORRECTED
+    rudder_servo: bool = False  # vehicle.rudder_time_constant > 0 or rudder_rate_max_deg finite
+    current_profile: tuple = ()  # ((depth m, factor), ...): environment.current_profile (static)
+    current_gm: bool = False  # environment.current_speed_sigma or current_dir_sigma_deg nonzero
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():
@@ -304,6 +352,7 @@ class Options:
         if self.heading_law != HeadingLaw.NONE and not self.rudder:
             raise ConfigError(f"control.heading_law = {self.heading_law.value!r} steers with the rudder: "
                               "it needs vehicle.rudder = true")
+        _check_manoeuvre(self)
 
     @property
     def n_steps(self) -> int:
@@ -352,6 +401,8 @@ SWITCHES: dict[str, tuple[tuple[str, Any], ...]] = {
     # not a model: the first time |e_z| > scenario.max_depth_error, one more accumulator per step
     "depth_loss_time": (("scenario.max_depth_error", _finite),),
     "imu_drift": tuple((k, _nonzero) for k in ("sensors.q_drift_sigma_deg", "sensors.u_drift_sigma")),
+    "rudder_servo": (("vehicle.rudder_time_constant", _nonzero), ("vehicle.rudder_rate_max_deg", _finite)),
+    "current_gm": (("environment.current_speed_sigma", _nonzero), ("environment.current_dir_sigma_deg", _nonzero)),
 }
 SWITCH_KEYS = tuple(k for pairs in SWITCHES.values() for k, _ in pairs)
 

@@ -47,7 +47,7 @@ INF = math.inf
 class Field:
     key: str
     default: Any
-    kind: str  # float | vec3 | bool | choice | static_float | static_bool | static_points
+    kind: str  # float | vec3 | bool | choice | static_float | static_bool | static_points | static_profile
     unit: str = "-"
     doc: str = ""
     lo: float = -INF
@@ -67,7 +67,7 @@ class Field:
 
     @property
     def is_static(self) -> bool:
-        return self.kind in ("choice", "static_float", "static_bool", "static_points")
+        return self.kind in ("choice", "static_float", "static_bool", "static_points", "static_profile")
 
     def range_text(self) -> str:
         if self.kind == "choice":
@@ -76,6 +76,8 @@ class Field:
             return "true or false"
         if self.kind == "static_points":
             return "a list of at least 2 [x, y, z] points"
+        if self.kind == "static_profile":
+            return "a list of [depth, factor] pairs, depth strictly increasing (empty: constant)"
         left = "(" if self.lo_open else "["
         num = (lambda v: f"{v:.0f}") if self.integer else (lambda v: f"{v:g}")
         lo = "-inf" if self.lo == -INF else num(self.lo)
@@ -92,6 +94,16 @@ FIELDS: tuple[Field, ...] = (
     F("environment.rho_w", 997.0, "float", "kg/m^3", "water density", 1.0, 2000.0),
     F("environment.current_ned", (0.0, 0.0, 0.0), "vec3", "m/s",
       "constant ocean current in NED (north, east, down)", -5.0, 5.0),
+    F("environment.current_profile", (), "static_profile", "m, -",
+      "depth profile: [depth, factor] pairs scaling current_ned, linear between them, constant "
+      "beyond (empty: the constant current)"),
+    F("environment.current_speed_sigma", 0.0, "float", "m/s",
+      "stationary sigma of the current speed's first-order Gauss-Markov deviation (seed: sensors.seed)",
+      0.0, 5.0),
+    F("environment.current_dir_sigma_deg", 0.0, "float", "deg",
+      "stationary sigma of the current direction's Gauss-Markov deviation", 0.0, 180.0),
+    F("environment.current_time_constant", 600.0, "float", "s",
+      "correlation time of the current's Gauss-Markov speed and direction", 0.0, 1e7, True),
     # --- vehicle (Tables 4.1, 4.2) ---------------------------------------------------------
     F("vehicle.m_v", 80.0, "float", "kg", "vehicle mass without the moving mass", 1e-3, 1e5),
     F("vehicle.m_p", 1.0, "float", "kg", "moving (point) mass", 1e-6, 1e4),
@@ -154,6 +166,10 @@ FIELDS: tuple[Field, ...] = (
     F("vehicle.munk_moment", True, "static_bool",
       doc="keep the added-mass Munk moments -nu1 x (A11 nu1) of eq 2.42 (false: zeroed, as Fossen's "
           "PythonVehicleSimulator REMUS 100 does without quadratic damping)"),
+    F("vehicle.rudder_time_constant", 0.0, "float", "s",
+      "rudder servo first-order time constant (0: none; the planes' servo model)", 0.0, 1e4),
+    F("vehicle.rudder_rate_max_deg", INF, "float", "deg/s", "rudder servo rate limit (inf: none)",
+      0.0, INF, True),
     # --- control (Table 4.3) ---------------------------------------------------------------
     F("control.actuation", "combined", "choice", choices=allowed_values(Actuation),
       doc="dp: dive-planes only; mma: moving mass only; combined; manual: fixed r_px, delta, thrust"),
@@ -233,7 +249,8 @@ FIELDS: tuple[Field, ...] = (
     F("failure.stuck_from_s", INF, "float", "s", "time the planes stick (inf: never)", 0.0, INF),
     # --- scenario --------------------------------------------------------------------------
     F("scenario.reference", "depth_steps", "choice", choices=allowed_values(Reference),
-      doc="depth_steps: the baseline manoeuvre; pitch_sine / pitch_const: theta_d directly"),
+      doc="depth_steps: the baseline manoeuvre; pitch_sine / pitch_const: theta_d directly; "
+          "turning_circle / zigzag / survey: standard manoeuvres (depth held by the depth law)"),
     F("scenario.z_step", 10.0, "float", "m", "depth of the dive", -1e4, 1e4),
     F("scenario.t_dive", 50.0, "float", "s", "start of the dive", 0.0, INF),
     F("scenario.t_rise", 300.0, "float", "s", "start of the rise back to 0", 0.0, INF),
@@ -260,6 +277,13 @@ FIELDS: tuple[Field, ...] = (
       -360.0, 360.0),
     F("scenario.waypoints", ((0.0, 0.0, 0.0), (1000.0, 0.0, 0.0)), "static_points", "m",
       "LOS / ILOS path: straight lines through these [x, y, z] points (NED)"),
+    # standard manoeuvres (scenario.reference turning_circle / zigzag, control/manoeuvres.py)
+    F("scenario.t_manoeuvre", 100.0, "float", "s",
+      "turning circle / zig-zag: rudder execute time (rudder amidships before)", 0.0, INF),
+    F("scenario.turn_rate_deg_s", 5.0, "float", "deg/s",
+      "turning circle / zig-zag: commanded yaw rate (> 0: to starboard)", -90.0, 90.0),
+    F("scenario.zigzag_heading_deg", 10.0, "float", "deg",
+      "zig-zag: heading change that reverses the rudder", 0.0, 90.0, True),
     # --- sensors (issue 18): what the controllers read; the plant stays true (0: ideal) --------
     F("sensors.depth_sigma", 0.0, "float", "m", "depth sensor white-noise sigma", 0.0, 100.0),
     F("sensors.depth_bias", 0.0, "float", "m", "depth sensor constant bias", -100.0, 100.0),

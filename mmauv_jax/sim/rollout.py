@@ -31,8 +31,8 @@ import jax.numpy as jnp
 from mmauv_jax.config.options import Options
 from mmauv_jax.config.params import Params
 from mmauv_jax.control import controller as ctl
+from mmauv_jax.model import currents, rail_drive
 from mmauv_jax.model import dynamics as dyn
-from mmauv_jax.model import rail_drive
 from mmauv_jax.model.state import PlantState
 from mmauv_jax.sim import metrics
 from mmauv_jax.sim.integrators import integrate
@@ -56,12 +56,14 @@ class Carry(NamedTuple):
     acc: metrics.Acc
     diverged: jax.Array  # () per run, bool
     t_diverged: jax.Array  # () per run, s: time of the first bad step (NaN while alive)
+    env: currents.CurrentState | None = None  # Gauss-Markov current (Options.current_gm only)
 
 
 def prepare(params: Params, opts: Options, stage: Stage = direct) -> Consts:
     """Per-run constants (plant factorisation, gains): once per parameter set, outside the scan.
     `stage` is passed to `dyn.plant_constants` (`simulate_batch` uses it)."""
-    c = dyn.plant_constants(params, opts.damping_vehicle_rows_only, stage, opts.munk_moment)
+    c = dyn.plant_constants(params, opts.damping_vehicle_rows_only, stage, opts.munk_moment,
+                            opts.current_profile)
     return Consts(c, ctl.gains(params, c, opts))
 
 
@@ -76,7 +78,8 @@ def initial_carry(params: Params, consts: Consts, opts: Options) -> Carry:
     # k stays unbatched: it is the predicate of the stages (stages.make_stage).
     zero = dyn.batched_zero(z0, dtype)
     acc = metrics.initial_acc(zero, opts)
-    return Carry(jnp.zeros((), jnp.int32), x, cs, acc, dyn.batched_zero(z0, bool), zero + jnp.nan)
+    env = currents.initial_state(zero) if opts.current_gm else None
+    return Carry(jnp.zeros((), jnp.int32), x, cs, acc, dyn.batched_zero(z0, bool), zero + jnp.nan, env)
 
 
 def _observe(carry: Carry, params: Params, consts: Consts, opts: Options,
@@ -103,6 +106,12 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     sp = params.scenario
     dt = opts.dt
     stage = make_stage(carry.k >= 0)
+    env_next = None
+    if opts.current_gm:  # the current of this step, seen by every force (model/currents.py)
+        cur, env_next = currents.gauss_markov_step(params.environment, params.sensors.seed, carry.env, carry.k,
+                                                   dt, c.current_ned, opts.jnp_dtype)
+        c = c._replace(current_ned=cur)
+        consts = consts._replace(plant=c)
     t, m, u, cs_next, out = _observe(carry, params, consts, opts, stage)
     x = carry.x
     x_new = integrate(c, x, u, m, opts, stage)
@@ -133,7 +142,8 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     x_next = jax.tree_util.tree_map(keep, x_new, x)
     cs_next = jax.tree_util.tree_map(keep, cs_next, carry.cs)
     new_carry = Carry(carry.k + 1, x_next, cs_next, acc, diverged,
-                      jnp.where(newly, t, carry.t_diverged))
+                      jnp.where(newly, t, carry.t_diverged),
+                      None if env_next is None else jax.tree_util.tree_map(keep, env_next, carry.env))
     return new_carry, Observation(t, x, m, carry.cs, out, u)
 
 
@@ -203,13 +213,15 @@ def simulate(params: Params, opts: Options):
 
 
 def _with_flag(consts: Consts, flag) -> Consts:
-    """Plant's Python flags put back: flag = (damping_vehicle_rows_only, munk_moment) or None."""
-    d, m = (None, None) if flag is None else flag
-    return consts._replace(plant=consts.plant._replace(damping_vehicle_rows_only=d, munk_moment=m))
+    """Plant's Python flags put back: flag = (damping_vehicle_rows_only, munk_moment,
+    current_profile) or None."""
+    d, m, cp = (None, None, None) if flag is None else flag
+    return consts._replace(plant=consts.plant._replace(damping_vehicle_rows_only=d, munk_moment=m,
+                                                       current_profile=cp))
 
 
 # The step index is one scalar for the whole batch (it is the stages' unbatched predicate).
-_CARRY_AXES = Carry(None, 0, 0, 0, 0, 0)
+_CARRY_AXES = Carry(None, 0, 0, 0, 0, 0, 0)
 
 
 def _prepare_staged(index_and_params, opts: Options) -> Consts:
@@ -252,7 +264,7 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
     # prepare's one Python flag (Plant.damping_vehicle_rows_only) is no array: it crosses the
     # loop over runs and the vmaps as None (no leaves) and is put back where the step branches
     # on it at trace time
-    flag = (opts.damping_vehicle_rows_only, opts.munk_moment)
+    flag = (opts.damping_vehicle_rows_only, opts.munk_moment, opts.current_profile)
     example = jax.tree_util.tree_unflatten(treedef, [
         jax.ShapeDtypeStruct(x.shape[1:] if v else x.shape, x.dtype) for x, v in zip(leaves, varying)])
     index = jax.ShapeDtypeStruct((), jnp.int32)
