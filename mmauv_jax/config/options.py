@@ -36,6 +36,7 @@ class DepthLaw(enum.StrEnum):
     LOS = "los"  # eq 4.13
     ILOS = "ilos"  # eq 4.20 with an integrator (ZIntegrator)
     PI_SAT = "pi_sat"  # eq 4.64 (Table 4.3 default)
+    PVS = "pvs"  # PVS's REMUS 100 depth autopilot, stern planes to scenario.depth_cmd (control/pvs_autopilot.py)
 
 
 class DivePlaneLaw(enum.StrEnum):
@@ -92,6 +93,7 @@ class HeadingLaw(enum.StrEnum):
     PID = "pid"  # heading PID with yaw-rate feedback and a reference model (Fossen 2021 ch. 16)
     LOS = "los"  # LOS guidance on the lines through scenario.waypoints (Fossen 2021 eq 12.87)
     ILOS = "ilos"  # integral LOS, holds the track in a cross-current (Fossen 2021 eq 12.108)
+    PVS = "pvs"  # PVS's REMUS 100 sliding-mode heading autopilot (Fossen 2021 eq 16.479)
 
 
 class Dtype(enum.StrEnum):
@@ -290,6 +292,7 @@ class Options:
         if self.heading_law != HeadingLaw.NONE and not self.rudder:
             raise ConfigError(f"control.heading_law = {self.heading_law.value!r} steers with the rudder: "
                               "it needs vehicle.rudder = true")
+        check_pvs_autopilot(self)
 
     @property
     def n_steps(self) -> int:
@@ -319,6 +322,21 @@ class Options:
         if self.dtype == Dtype.FLOAT32:
             return jnp.float32
         raise unknown("scenario.dtype", self.dtype)
+
+
+def check_pvs_autopilot(opts) -> None:
+    """PVS's depthHeadingAutopilot is one autopilot: its depth and heading laws come together,
+    with the depth reference of scenario.depth_cmd. ConfigError naming the key otherwise."""
+    depth_pvs, heading_pvs = opts.depth_law == DepthLaw.PVS, opts.heading_law == HeadingLaw.PVS
+    if depth_pvs and not heading_pvs:
+        raise ConfigError(f"control.depth_law = 'pvs' is PVS's depthHeadingAutopilot: it needs "
+                          f"control.heading_law = 'pvs' (got {opts.heading_law.value!r})")
+    if heading_pvs and not depth_pvs:
+        raise ConfigError(f"control.heading_law = 'pvs' is PVS's depthHeadingAutopilot: it needs "
+                          f"control.depth_law = 'pvs' (got {opts.depth_law.value!r})")
+    if depth_pvs and opts.reference != Reference.DEPTH_STEPS:
+        raise ConfigError(f"control.depth_law = 'pvs' follows scenario.depth_cmd: it needs "
+                          f"scenario.reference = 'depth_steps' (got {opts.reference.value!r})")
 
 
 # Options switch -> the (config key, "the model is on" test of a value array) pairs that set it

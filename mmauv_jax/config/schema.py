@@ -252,10 +252,12 @@ FIELDS: tuple[Field, ...] = (
     F("scenario.dtype", "float64", "choice", choices=allowed_values(Dtype), doc="floating point precision"),
     F("scenario.max_depth_error", 50.0, "float", "m",
       "depth-loss bound: a run whose |e_z| exceeds it is flagged lost_depth (inf: never)", 1e-6, INF),
-    F("scenario.heading_cmd_deg", 0.0, "float", "deg", "heading command of control.heading_law = pid",
+    F("scenario.heading_cmd_deg", 0.0, "float", "deg", "heading command of control.heading_law = pid or pvs",
       -360.0, 360.0),
     F("scenario.waypoints", ((0.0, 0.0, 0.0), (1000.0, 0.0, 0.0)), "static_points", "m",
       "LOS / ILOS path: straight lines through these [x, y, z] points (NED)"),
+    F("scenario.depth_cmd", 0.0, "float", "m", "depth command of control.depth_law = pvs (PVS's z_d)",
+      -1e4, 1e4),
     # --- sensors (issue 18): what the controllers read; the plant stays true (0: ideal) --------
     F("sensors.depth_sigma", 0.0, "float", "m", "depth sensor white-noise sigma", 0.0, 100.0),
     F("sensors.depth_bias", 0.0, "float", "m", "depth sensor constant bias", -100.0, 100.0),

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 
 from mmauv_jax.config.options import (
     Actuation,
+    DepthLaw,
     DivePlaneLaw,
     HeadingLaw,
     MmaGainMass,
@@ -21,7 +22,18 @@ from mmauv_jax.config.options import (
     ThetaMaxForm,
     unknown,
 )
-from mmauv_jax.control import actuators, allocation, depth, diveplane, governor, heading, mma, sensors, surge
+from mmauv_jax.control import (
+    actuators,
+    allocation,
+    depth,
+    diveplane,
+    governor,
+    heading,
+    mma,
+    pvs_autopilot,
+    sensors,
+    surge,
+)
 from mmauv_jax.control.pitch_limit import theta_max_constants, theta_max_step
 from mmauv_jax.control.reference import reference_step
 from mmauv_jax.control.saturation import saturate
@@ -76,6 +88,7 @@ class ControllerState(NamedTuple):
     heading: heading.HeadingState | None = None  # with a control.heading_law only (static)
     act: actuators.ActuatorState | None = None  # servo and thruster states (None: models off)
     sens: sensors.SensorState | None = None  # sensor drifts (None: ideal sensors)
+    pvs: pvs_autopilot.PvsState | None = None  # with control.depth_law = pvs only (static)
 
 
 class ControlOutput(NamedTuple):
@@ -145,6 +158,8 @@ def initial_controller_state(k: Gains, z0, opts=None):
         cs = cs._replace(act=actuators.initial_state(opts, zero))
     if opts is not None and opts.sensor_noise:
         cs = cs._replace(sens=sensors.initial_state(zero))
+    if opts is not None and opts.depth_law == DepthLaw.PVS:
+        cs = cs._replace(pvs=pvs_autopilot.initial_state(z0, zero))
     return cs
 
 
@@ -192,6 +207,8 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
                                           nu1[0], opts.jnp_dtype)
         z, theta = meas.z, meas.theta
         nu1, nu2 = (meas.u,) + tuple(nu1[1:]), (nu2[0], meas.q, nu2[2])
+    if opts.depth_law == DepthLaw.PVS:  # PVS's REMUS 100 autopilot replaces the laws below
+        return pvs_control_step(x, m, z, theta, nu1, nu2, cs, params, c, k, opts, sens_next)
 
     # surge (eq 3.4); the failsafe governor lowers u_ref once the planes are stuck (eq 5.16)
     stuck = t >= fp.stuck_from_s
@@ -321,3 +338,26 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     if opts.sensor_noise:  # metrics and traces see the true error; the laws saw the measured one
         out = out._replace(e_z=cs.x_d - x.z, z_meas=z)
     return Controls(tau_p, thrust, delta, delta_r), cs_next, out
+
+
+def pvs_control_step(x: PlantState, m: Measurement, z, theta, nu1, nu2, cs: ControllerState, params,
+                     c: Plant, k: Gains, opts, sens_next):
+    """control_step with control.depth_law = heading_law = pvs (control/pvs_autopilot.py): stern
+    planes and rudder from PVS's depthHeadingAutopilot, the propeller at control.rpm, the moving
+    mass (if any) held at the centre. z, theta, nu1, nu2 as the laws read them (measured)."""
+    cmd, pvs_next = pvs_autopilot.autopilot_step(
+        z, theta, x.psi, nu1[2], nu2[1], nu2[2], params.scenario.depth_cmd, k.heading.psi_cmd, cs.pvs,
+        opts.dt)
+    zero = 0.0 * z
+    # our signs: delta > 0 tail down (nose up), delta_r > 0 tail to starboard (nose to port)
+    delta, delta_r = -cmd.delta_s, -cmd.delta_r
+    cs_next = cs._replace(delta_prev=delta, sens=sens_next, pvs=pvs_next)
+    h_out = heading.HeadingOutput(cmd.psi_d, -pvs_autopilot.ssa(x.psi - cmd.psi_d), zero)
+    out = ControlOutput(params.scenario.depth_cmd + zero, cmd.z_d, cmd.z_d - x.z, cmd.theta_d,
+                        k.theta_cap + zero, zero, dive_plane_pressure(c, m.flow.U2),
+                        diveplane.phase(x.r_px, c.m_v, c.m_p, c.r_bg[2]), h_out,
+                        z if opts.sensor_noise else None)
+    # the mass's PD (eq 3.19) holds it at the centre
+    tau_p = mma.mass_force(zero, x.r_px, m.vel.v_bp[0], k.kp_mm, k.kd_mm, c.m_p, c.g,
+                           gravity_direction_body(m.att))
+    return Controls(tau_p, zero, delta, delta_r), cs_next, out

@@ -112,3 +112,22 @@ def heading_step(psi, r, psi_cmd, s: PvsHeadingState, g: PvsGains, dt):
     delta = (g.t_nomoto * r_r_dot + r_r - g.k_d * sigma - g.k_sigma * switch) / g.k_nomoto
     psi_d, r_d, a_d = reference_step(s.psi_d, s.r_d, s.a_d, psi_cmd, g.wn_psi, g.zeta_psi, g.r_max, dt)
     return delta, s.psi_d, PvsHeadingState(psi_d, r_d, a_d, s.e_int + dt * w)
+
+
+class PvsCommands(NamedTuple):
+    """The autopilot's commands and what it computed at t_k, each () per run."""
+
+    delta_r: jax.Array  # rad: rudder command, PVS's sign (> 0: nose to starboard)
+    delta_s: jax.Array  # rad: stern-plane command, PVS's sign (> 0: nose down)
+    theta_d: jax.Array  # rad: pitch demand of the depth PI
+    z_d: jax.Array  # m: low-pass depth reference used at t_k
+    psi_d: jax.Array  # rad: reference-model heading used at t_k
+
+
+def autopilot_step(z, theta, psi, w, q, r, z_cmd, psi_cmd, s: PvsState, dt, g: PvsGains = PVS_GAINS):
+    """Both loops of depthHeadingAutopilot at t_k: (PvsCommands, PvsState at t_k+1). Inputs in m,
+    rad, m/s (body heave, over ground), rad/s; z_cmd m, psi_cmd rad. The propeller command is
+    the constant control.rpm (PVS's n_d), not part of the law."""
+    delta_s, theta_d, z_d, depth_next = depth_step(z, theta, w, q, z_cmd, s.depth, g, dt)
+    delta_r, psi_d, heading_next = heading_step(psi, r, psi_cmd, s.heading, g, dt)
+    return PvsCommands(delta_r, delta_s, theta_d, z_d, psi_d), PvsState(depth_next, heading_next)

@@ -78,3 +78,21 @@ def test_sliding_mode_switches_to_sign_outside_the_boundary_layer():
     np.testing.assert_allclose(d_in, lin(0.5 * g.phi_b) - g.k_sigma * 0.5 / g.k_nomoto, rtol=1e-14)
     np.testing.assert_allclose(d_edge, lin(g.phi_b) - g.k_sigma / g.k_nomoto, rtol=1e-14)
     np.testing.assert_allclose(d_out, lin(3 * g.phi_b) - g.k_sigma / g.k_nomoto, rtol=1e-14)
+
+
+@pytest.mark.parametrize("sets, key", [
+    (["control.depth_law=pvs"], "control.heading_law"),
+    (["vehicle.rudder=true", "control.heading_law=pvs"], "control.depth_law"),
+    (["vehicle.rudder=true", "control.depth_law=pvs", "control.heading_law=pvs",
+      "scenario.reference=pitch_sine"], "scenario.reference"),
+    (["control.depth_law=pvs", "control.heading_law=pvs"], "vehicle.rudder"),
+    (["vehicle.rudder=true", "control.depth_law=pvs", "control.heading_law=pvs",
+      "scenario.depth_cmd=1e5"], "scenario.depth_cmd"),
+])
+def test_bad_pvs_autopilot_input_exits_2_naming_the_key(tmp_path, capsys, sets, key):
+    from mmauv_jax.cli.main import main
+
+    args = ["simulate", "--check"] + [a for s in sets for a in ("--set", s)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "error" in err and key in err and "Traceback" not in err
