@@ -21,7 +21,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from mmauv_jax.config import schema
+from mmauv_jax.config import presets, schema
 from mmauv_jax.config.errors import ConfigError  # importable from here as before
 from mmauv_jax.config.options import (
     Options,
@@ -352,6 +352,10 @@ def config_from_dict(raw: Mapping[str, Any], overrides: Iterable[str] = (),
         values[key] = check_scalar_value(key, v)  # the message names the key: no prefix needed
         explicit.add(key)
         set_keys.add(key)
+    # the preset's table replaces the defaults of the keys not set (config/presets.py)
+    for key, v in presets.preset_values(values["vehicle.preset"]).items():
+        if key not in explicit and not (key == "vehicle.m_p" and "vehicle.sigma_p" in values):
+            values[key] = check_scalar_value(key, v)
     for alias, field in schema.ALIAS_FIELD.items():
         if alias in values and field in explicit:
             raise ConfigError(f"{alias} and {field} are both set: give one of them")

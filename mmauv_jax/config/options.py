@@ -65,11 +65,14 @@ class Reference(enum.StrEnum):
     DEPTH_STEPS = "depth_steps"  # the baseline manoeuvre: z_step at t_dive, back to 0 at t_rise
     PITCH_SINE = "pitch_sine"  # theta_d = pitch_amp sin(2 pi t / pitch_period_s)
     PITCH_CONST = "pitch_const"  # theta_d = pitch_cmd
+    STEP_INPUT = "step_input"  # PVS's remus100 stepInput: rudder, stern planes and rpm steps (REMUS)
 
 
 class PlantIntegrator(enum.StrEnum):
     EULER = "euler"  # forward Euler, as the thesis's MATLAB loop
     RK4 = "rk4"  # classical Runge-Kutta 4, controls held over the step
+    # momenta by forward Euler, then the pose from the NEW velocities (PVS's mainLoop order)
+    SEMI_IMPLICIT_EULER = "semi_implicit_euler"
 
 
 class ThetaMaxForm(enum.StrEnum):
@@ -94,6 +97,12 @@ class HeadingLaw(enum.StrEnum):
     ILOS = "ilos"  # integral LOS, holds the track in a cross-current (Fossen 2021 eq 12.108)
 
 
+class VehiclePreset(enum.StrEnum):
+    LOVDAL2021 = "lovdal2021"  # the thesis vehicle (Tables 4.1-4.2)
+    REMUS100 = "remus100"  # Fossen's REMUS 100 as PythonVehicleSimulator writes it (model/remus100.py)
+    REMUS100_PHYSICAL = "remus100_physical"  # the same forces in the momentum-form Coriolis
+
+
 class Dtype(enum.StrEnum):
     FLOAT64 = "float64"
     FLOAT32 = "float32"
@@ -114,6 +123,7 @@ CHOICES: dict[str, type[enum.StrEnum]] = {
     "scenario.damping_rows": DampingRows,
     "scenario.dtype": Dtype,
     "control.heading_law": HeadingLaw,
+    "vehicle.preset": VehiclePreset,
 }
 # Options field -> config key; `smooth` has none (tuning sets it)
 OPTION_KEYS: dict[str, str] = {
@@ -137,6 +147,7 @@ OPTION_KEYS: dict[str, str] = {
     "heading_law": "control.heading_law",
     "waypoints": "scenario.waypoints",
     "munk_moment": "vehicle.munk_moment",
+    "preset": "vehicle.preset",
 }
 
 
@@ -279,6 +290,7 @@ class Options:
     thrust_lag: bool = False  # vehicle.thrust_time_constant > 0
     sensor_noise: bool = False  # any sensors.* sigma or bias nonzero
     munk_moment: bool = True
+    preset: VehiclePreset = VehiclePreset.LOVDAL2021
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():
@@ -290,6 +302,24 @@ class Options:
         if self.heading_law != HeadingLaw.NONE and not self.rudder:
             raise ConfigError(f"control.heading_law = {self.heading_law.value!r} steers with the rudder: "
                               "it needs vehicle.rudder = true")
+        if self.reference == Reference.STEP_INPUT and self.preset == VehiclePreset.LOVDAL2021:
+            raise ConfigError("scenario.reference = 'step_input' steps the REMUS 100's rudder, stern "
+                              "planes and propeller: it needs vehicle.preset = 'remus100' or "
+                              "'remus100_physical'")
+        if self.preset != VehiclePreset.LOVDAL2021 and not self.rudder:
+            raise ConfigError(f"vehicle.preset = {self.preset.value!r} has a tail rudder: it needs "
+                              "vehicle.rudder = true")
+
+    @property
+    def remus_form(self) -> str | None:
+        """The plant's REMUS flag (`Plant.remus_form`): None for the thesis vehicle."""
+        if self.preset == VehiclePreset.LOVDAL2021:
+            return None
+        if self.preset == VehiclePreset.REMUS100:
+            return "pvs"
+        if self.preset == VehiclePreset.REMUS100_PHYSICAL:
+            return "physical"
+        raise unknown("vehicle.preset", self.preset)
 
     @property
     def n_steps(self) -> int:

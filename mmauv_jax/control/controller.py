@@ -21,7 +21,18 @@ from mmauv_jax.config.options import (
     ThetaMaxForm,
     unknown,
 )
-from mmauv_jax.control import actuators, allocation, depth, diveplane, governor, heading, mma, sensors, surge
+from mmauv_jax.control import (
+    actuators,
+    allocation,
+    depth,
+    diveplane,
+    governor,
+    heading,
+    mma,
+    remus_inputs,
+    sensors,
+    surge,
+)
 from mmauv_jax.control.pitch_limit import theta_max_constants, theta_max_step
 from mmauv_jax.control.reference import reference_step
 from mmauv_jax.control.saturation import saturate
@@ -76,6 +87,7 @@ class ControllerState(NamedTuple):
     heading: heading.HeadingState | None = None  # with a control.heading_law only (static)
     act: actuators.ActuatorState | None = None  # servo and thruster states (None: models off)
     sens: sensors.SensorState | None = None  # sensor drifts (None: ideal sensors)
+    remus: remus_inputs.RemusActState | None = None  # REMUS actuators (None: the thesis vehicle)
 
 
 class ControlOutput(NamedTuple):
@@ -145,6 +157,8 @@ def initial_controller_state(k: Gains, z0, opts=None):
         cs = cs._replace(act=actuators.initial_state(opts, zero))
     if opts is not None and opts.sensor_noise:
         cs = cs._replace(sens=sensors.initial_state(zero))
+    if opts is not None and opts.remus_form is not None:
+        cs = cs._replace(remus=remus_inputs.initial_state(zero))
     return cs
 
 
@@ -226,6 +240,8 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
             return k.pitch_amp * vm.sin(k.pitch_omega * t)
         if opts.reference == Reference.PITCH_CONST:
             return k.pitch_cmd + 0.0 * t
+        if opts.reference == Reference.STEP_INPUT:  # open loop (control/remus_inputs.py)
+            return 0.0 * t
         if opts.reference == Reference.DEPTH_STEPS:
             return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz)
         raise unknown("scenario.reference", opts.reference)
@@ -320,4 +336,9 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     out = ControlOutput(z_ref, cs.x_d, e_z, theta_d, th_max, r_d, q_dp, phi_theta, h_out)
     if opts.sensor_noise:  # metrics and traces see the true error; the laws saw the measured one
         out = out._replace(e_z=cs.x_d - x.z, z_meas=z)
-    return Controls(tau_p, thrust, delta, delta_r), cs_next, out
+    u = Controls(tau_p, thrust, delta, delta_r)
+    if opts.remus_form is not None:  # REMUS rudder, stern planes and propeller (static)
+        u, remus_next = remus_inputs.remus_controls(t, u, cs.remus, params, k.delta_max,
+                                                    k.heading.rudder_max, opts)
+        cs_next = cs_next._replace(remus=remus_next)
+    return u, cs_next, out

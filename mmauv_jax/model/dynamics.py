@@ -20,7 +20,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mmauv_jax.model import mass
+from mmauv_jax.model import mass, remus100
 from mmauv_jax.model import state as st
 from mmauv_jax.model.hydrodynamics import (
     Flow,
@@ -98,6 +98,9 @@ class Plant(NamedTuple):
     cl_post: jax.Array  # () per run, 1/rad: Cl_max / (alpha_max - alpha_stall), after stall
     q_rudder: jax.Array  # () per run, kg/m: 1/2 rho A_rudder C_dp, rudder force per U_r^2 and rad
     munk_moment: bool = True  # Python flag like damping_vehicle_rows_only (vehicle.munk_moment)
+    # REMUS 100 (vehicle.preset, model/remus100.py): None for the thesis vehicle (static)
+    remus_form: str | None = None  # Python flag: "pvs" | "physical" (Options.remus_form)
+    remus: remus100.RemusConsts | None = None
 
 
 def base_damping(vp, ep, inertia):
@@ -120,11 +123,17 @@ def _split(a):
 
 
 def plant_constants(params, damping_vehicle_rows_only: bool = False,
-                    stage: Stage = direct, munk_moment: bool = True) -> Plant:
+                    stage: Stage = direct, munk_moment: bool = True, remus_form: str | None = None) -> Plant:
     """Derived plant constants of one run (eq 2.25-2.27, 2.34, 2.93; call inside jit, outside the
-    scan); `stage` is passed to `mass.vehicle_block_inverse`."""
+    scan); `stage` is passed to `mass.vehicle_block_inverse`. `remus_form` (static): the REMUS 100
+    of model/remus100.py (spheroid inertia about CO) instead of the thesis vehicle."""
     vp, ep = params.vehicle, params.environment
-    inertia = mass.box_inertia(vp.m_v, vp.length, vp.width, vp.height)
+    if remus_form is None:
+        inertia = mass.box_inertia(vp.m_v, vp.length, vp.width, vp.height)
+    else:  # spheroid about CG moved to CO (parallel axes; exact for r_bg on the z axis)
+        i_cg = remus100.spheroid_inertia(vp.m_v, vp.length, vp.width)
+        zg2 = vp.m_v * vp.r_bg[2] ** 2
+        inertia = (i_cg[0] + zg2, i_cg[1] + zg2, i_cg[2])
     added1 = (vp.X_udot, vp.Y_vdot, vp.Z_wdot)
     added2 = (vp.K_pdot, vp.M_qdot, vp.N_rdot)
     r_bg = _split(vp.r_bg)
@@ -157,6 +166,9 @@ def plant_constants(params, damping_vehicle_rows_only: bool = False,
         cl_pre=vp.Cl_max / alpha_stall,
         cl_post=vp.Cl_max / (alpha_max - alpha_stall),
         q_rudder=0.5 * ep.rho_w * vp.A_rudder * vp.C_dp,
+        remus_form=remus_form,
+        remus=None if remus_form is None else remus100.remus_constants(
+            vp, ep, r_bg, inertia, added1, added2, d1, d2),
     )
 
 
@@ -187,6 +199,7 @@ class Controls(NamedTuple):
     # rad: rudder angle (> 0: tail to starboard); None: the vehicle has no rudder (a static
     # switch, vehicle.rudder: the rudderless program is the thesis's)
     delta_rudder: jax.Array | None = None
+    rpm: jax.Array | None = None  # rpm: REMUS propeller speed (None: the thesis's thruster force)
 
 
 class Measurement(NamedTuple):
@@ -265,6 +278,42 @@ def momentum_rates_free(c: Plant, x: PlantState, fr: Forces):
     return tuple(a + b + d + e for a, b, d, e in zip(fr.coriolis, fr.restoring, fr.damping, ext))
 
 
+def remus_rates_free(c: Plant, x: PlantState, m: Measurement, u: Controls, fr: Forces):
+    """P' of the REMUS 100 (model/remus100.py) without the rail force (9-tuple): the hull's
+    forces about CO in place of eq 2.38-2.40's, the moving mass's terms as the momentum form
+    (its Coriolis part, weight, motor force). Form "pvs": the hull Coriolis as PVS writes it at
+    nu_r (plus M dnu_c/dt); "physical": the momentum form's (DESIGN choice 23)."""
+    rc = c.remus
+    pp = st.mass_momentum(x)
+    nu1, nu2 = m.vel.nu1, m.vel.nu2
+    rx = (x.r_px, 0.0, 0.0)
+    # the point mass's share of the momentum-form Coriolis terms (eq 2.42 with P_p only)
+    mass_f = scale(-1.0, cross(nu2, pp))
+    mass_m = scale(-1.0, add(cross(nu1, pp), cross(nu2, cross(rx, pp))))
+    if c.remus_form == "pvs":
+        uc, vc, _ = remus100.current_pvs(c.current_ned[:2], x.psi)
+        nu_r = (nu1[0] - uc, nu1[1] - vc, nu1[2])
+        cor_f, cor_m = remus100.hull_coriolis_pvs(rc, nu_r, nu2)
+        # M dnu_c/dt with dnu_c/dt = (r v_c, -r u_c, 0) (PVS's Dnu_c): [A d; m r_g x d]
+        dnc = (nu2[2] * vc, -nu2[2] * uc, 0.0)
+        cor_f = add(cor_f, tuple((rc.m + a) * d for a, d in zip(rc.added1, dnc)))
+        cor_m = add(cor_m, scale(rc.m, cross(rc.r_bg, dnc)))
+    elif c.remus_form == "physical":
+        nu_r = m.nu_r1
+        cor_f = sub(fr.coriolis[3:6], mass_f)
+        cor_m = sub(fr.coriolis[6:9], mass_m)
+    else:
+        raise ValueError(f"vehicle.preset: unknown REMUS form {c.remus_form!r}")
+    speed = jnp.sqrt(nu1[0] * nu1[0] + nu1[1] * nu1[1] + nu1[2] * nu1[2])
+    # the plant's Controls use the thesis's signs; model/remus100.py PVS's
+    hf, hm = remus100.hull_forces(rc, nu_r, nu2, speed, -u.delta_rudder, -u.delta, u.rpm)
+    rest = fr.restoring
+    rows_p = add(fr.coriolis[0:3], rest[0:3], fr.tau_p)
+    rows_v = add(mass_f, cor_f, hf, rest[3:6])
+    rows_h = add(mass_m, cor_m, hm, rest[6:9])
+    return rows_p + rows_v + rows_h
+
+
 def rail_force(c: Plant, x: PlantState, vel: mass.Velocities, Pdot_free):
     """Constraint force (0, l_y, l_z) on the mass that holds it on the rail (eq 2.38 with the
     rail, DESIGN.md).
@@ -301,7 +350,10 @@ def plant_rhs(c: Plant, x: PlantState, u: Controls, smooth: bool = False,
     vel, att = m.vel, m.att
     fr = forces(c, x, m, u)
     # staged: the rail force needs all nine free rates, and P_p,y/z' need the rail force
-    pd = stage(lambda: momentum_rates_free(c, x, fr))
+    if c.remus is None:
+        pd = stage(lambda: momentum_rates_free(c, x, fr))
+    else:
+        pd = stage(lambda: remus_rates_free(c, x, m, u, fr))
     ly, lz = rail_force(c, x, vel, pd)
     pd = (pd[0], pd[1] + ly, pd[2] + lz) + pd[3:]
     pos_dot = body_to_ned(att, vel.nu1)

@@ -61,7 +61,8 @@ class Carry(NamedTuple):
 def prepare(params: Params, opts: Options, stage: Stage = direct) -> Consts:
     """Per-run constants (plant factorisation, gains): once per parameter set, outside the scan.
     `stage` is passed to `dyn.plant_constants` (`simulate_batch` uses it)."""
-    c = dyn.plant_constants(params, opts.damping_vehicle_rows_only, stage, opts.munk_moment)
+    c = dyn.plant_constants(params, opts.damping_vehicle_rows_only, stage, opts.munk_moment,
+                            opts.remus_form)
     return Consts(c, ctl.gains(params, c, opts))
 
 
@@ -203,9 +204,11 @@ def simulate(params: Params, opts: Options):
 
 
 def _with_flag(consts: Consts, flag) -> Consts:
-    """Plant's Python flags put back: flag = (damping_vehicle_rows_only, munk_moment) or None."""
-    d, m = (None, None) if flag is None else flag
-    return consts._replace(plant=consts.plant._replace(damping_vehicle_rows_only=d, munk_moment=m))
+    """Plant's Python flags put back: flag = (damping_vehicle_rows_only, munk_moment, remus_form)
+    or None."""
+    d, m, r = (None, None, None) if flag is None else flag
+    return consts._replace(plant=consts.plant._replace(damping_vehicle_rows_only=d, munk_moment=m,
+                                                       remus_form=r))
 
 
 # The step index is one scalar for the whole batch (it is the stages' unbatched predicate).
@@ -252,7 +255,7 @@ def simulate_batch(params_b: Params, opts: Options, varying: tuple | None = None
     # prepare's one Python flag (Plant.damping_vehicle_rows_only) is no array: it crosses the
     # loop over runs and the vmaps as None (no leaves) and is put back where the step branches
     # on it at trace time
-    flag = (opts.damping_vehicle_rows_only, opts.munk_moment)
+    flag = (opts.damping_vehicle_rows_only, opts.munk_moment, opts.remus_form)
     example = jax.tree_util.tree_unflatten(treedef, [
         jax.ShapeDtypeStruct(x.shape[1:] if v else x.shape, x.dtype) for x, v in zip(leaves, varying)])
     index = jax.ShapeDtypeStruct((), jnp.int32)

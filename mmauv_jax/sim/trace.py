@@ -66,6 +66,7 @@ class Sample(NamedTuple):
     tau_p_N: jax.Array  # N, moving-mass motor force along the rail, tau_p,x
     z_meas: jax.Array  # m, depth the controllers read (control/sensors.py; = z with ideal sensors)
     phi_theta_deg: jax.Array  # deg, phase phi_theta of eq 3.24 (Fig 5.17)
+    rpm: jax.Array  # rpm, REMUS propeller state (0 for the thesis vehicle)
 
 
 TRACE_CHANNELS = Sample._fields
@@ -82,7 +83,7 @@ def sample(obs: Observation) -> Sample:
     t, x, m, cs, out, u = obs
     zdot = _zdot(m)
     nu1, nu2 = m.vel.nu1, m.vel.nu2
-    return Sample(
+    s = Sample(
         t=t, x_n=x.x_n, y_n=x.y_n, z=x.z, z_ref=out.z_ref, z_d=out.z_d, e_z=out.e_z, zdot=zdot,
         theta_deg=x.theta * RAD2DEG, theta_d_deg=out.theta_d * RAD2DEG,
         theta_max_deg=out.theta_max * RAD2DEG, phi_deg=x.phi * RAD2DEG, psi_deg=x.psi * RAD2DEG,
@@ -95,7 +96,12 @@ def sample(obs: Observation) -> Sample:
         e_y=0.0 if out.heading is None else out.heading.e_y,
         tau_p_N=u.tau_p[0], z_meas=x.z if out.z_meas is None else out.z_meas,
         phi_theta_deg=out.phi_theta * RAD2DEG,
+        rpm=0.0 if cs.remus is None else cs.remus.n,
     )
+    if cs.remus is not None:  # the REMUS actuator STATES (PVS's u_actual; applied: clipped)
+        s = s._replace(delta_dp_deg=-cs.remus.delta_s * RAD2DEG,
+                       delta_rudder_deg=-cs.remus.delta_r * RAD2DEG)
+    return s
 
 
 def trace_dict(samples) -> dict:
