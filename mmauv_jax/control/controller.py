@@ -31,6 +31,7 @@ from mmauv_jax.control import (
     heading,
     mma,
     pvs_autopilot,
+    remus_inputs,
     sensors,
     surge,
 )
@@ -88,6 +89,7 @@ class ControllerState(NamedTuple):
     heading: heading.HeadingState | None = None  # with a control.heading_law only (static)
     act: actuators.ActuatorState | None = None  # servo and thruster states (None: models off)
     sens: sensors.SensorState | None = None  # sensor drifts (None: ideal sensors)
+    remus: remus_inputs.RemusActState | None = None  # REMUS actuators (None: the thesis vehicle)
     pvs: pvs_autopilot.PvsState | None = None  # with control.depth_law = pvs only (static)
 
 
@@ -158,6 +160,8 @@ def initial_controller_state(k: Gains, z0, opts=None):
         cs = cs._replace(act=actuators.initial_state(opts, zero))
     if opts is not None and opts.sensor_noise:
         cs = cs._replace(sens=sensors.initial_state(zero))
+    if opts is not None and opts.remus_form is not None:
+        cs = cs._replace(remus=remus_inputs.initial_state(zero))
     if opts is not None and opts.depth_law == DepthLaw.PVS:
         cs = cs._replace(pvs=pvs_autopilot.initial_state(z0, zero))
     return cs
@@ -208,7 +212,7 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
         z, theta = meas.z, meas.theta
         nu1, nu2 = (meas.u,) + tuple(nu1[1:]), (nu2[0], meas.q, nu2[2])
     if opts.depth_law == DepthLaw.PVS:  # PVS's REMUS 100 autopilot replaces the laws below
-        return pvs_control_step(x, m, z, theta, nu1, nu2, cs, params, c, k, opts, sens_next)
+        return pvs_control_step(t, x, m, z, theta, nu1, nu2, cs, params, c, k, opts, sens_next)
 
     # surge (eq 3.4); the failsafe governor lowers u_ref once the planes are stuck (eq 5.16)
     stuck = t >= fp.stuck_from_s
@@ -243,6 +247,8 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
             return k.pitch_amp * vm.sin(k.pitch_omega * t)
         if opts.reference == Reference.PITCH_CONST:
             return k.pitch_cmd + 0.0 * t
+        if opts.reference == Reference.STEP_INPUT:  # open loop (control/remus_inputs.py)
+            return 0.0 * t
         if opts.reference == Reference.DEPTH_STEPS:
             return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz)
         raise unknown("scenario.reference", opts.reference)
@@ -337,14 +343,20 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     out = ControlOutput(z_ref, cs.x_d, e_z, theta_d, th_max, r_d, q_dp, phi_theta, h_out)
     if opts.sensor_noise:  # metrics and traces see the true error; the laws saw the measured one
         out = out._replace(e_z=cs.x_d - x.z, z_meas=z)
-    return Controls(tau_p, thrust, delta, delta_r), cs_next, out
+    u = Controls(tau_p, thrust, delta, delta_r)
+    if opts.remus_form is not None:  # REMUS rudder, stern planes and propeller (static)
+        u, remus_next = remus_inputs.remus_controls(t, u, cs.remus, params, k.delta_max,
+                                                    k.heading.rudder_max, opts)
+        cs_next = cs_next._replace(remus=remus_next)
+    return u, cs_next, out
 
 
-def pvs_control_step(x: PlantState, m: Measurement, z, theta, nu1, nu2, cs: ControllerState, params,
+def pvs_control_step(t, x: PlantState, m: Measurement, z, theta, nu1, nu2, cs: ControllerState, params,
                      c: Plant, k: Gains, opts, sens_next):
-    """control_step with control.depth_law = heading_law = pvs (control/pvs_autopilot.py): stern
-    planes and rudder from PVS's depthHeadingAutopilot, the propeller at control.rpm, the moving
-    mass (if any) held at the centre. z, theta, nu1, nu2 as the laws read them (measured)."""
+    """control_step with control.depth_law = heading_law = pvs (control/pvs_autopilot.py) on a
+    REMUS preset: stern planes and rudder commanded by PVS's depthHeadingAutopilot through the
+    REMUS actuators (control/remus_inputs.py), the propeller at control.rpm, the moving mass (if
+    any) held at the centre. z, theta, nu1, nu2 as the laws read them (measured)."""
     cmd, pvs_next = pvs_autopilot.autopilot_step(
         z, theta, x.psi, nu1[2], nu2[1], nu2[2], params.scenario.depth_cmd, k.heading.psi_cmd, cs.pvs,
         opts.dt)
@@ -360,4 +372,6 @@ def pvs_control_step(x: PlantState, m: Measurement, z, theta, nu1, nu2, cs: Cont
     # the mass's PD (eq 3.19) holds it at the centre
     tau_p = mma.mass_force(zero, x.r_px, m.vel.v_bp[0], k.kp_mm, k.kd_mm, c.m_p, c.g,
                            gravity_direction_body(m.att))
-    return Controls(tau_p, zero, delta, delta_r), cs_next, out
+    u, remus_next = remus_inputs.remus_controls(t, Controls(tau_p, zero, delta, delta_r), cs.remus, params,
+                                                k.delta_max, k.heading.rudder_max, opts)
+    return u, cs_next._replace(remus=remus_next), out

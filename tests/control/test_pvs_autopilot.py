@@ -80,14 +80,17 @@ def test_sliding_mode_switches_to_sign_outside_the_boundary_layer():
     np.testing.assert_allclose(d_out, lin(3 * g.phi_b) - g.k_sigma / g.k_nomoto, rtol=1e-14)
 
 
+REMUS = ["vehicle.preset=remus100"]
+BOTH = ["control.depth_law=pvs", "control.heading_law=pvs"]
+
+
 @pytest.mark.parametrize("sets, key", [
-    (["control.depth_law=pvs"], "control.heading_law"),
-    (["vehicle.rudder=true", "control.heading_law=pvs"], "control.depth_law"),
-    (["vehicle.rudder=true", "control.depth_law=pvs", "control.heading_law=pvs",
-      "scenario.reference=pitch_sine"], "scenario.reference"),
-    (["control.depth_law=pvs", "control.heading_law=pvs"], "vehicle.rudder"),
-    (["vehicle.rudder=true", "control.depth_law=pvs", "control.heading_law=pvs",
-      "scenario.depth_cmd=1e5"], "scenario.depth_cmd"),
+    (REMUS + ["control.depth_law=pvs"], "control.heading_law"),
+    (REMUS + ["control.heading_law=pvs"], "control.depth_law"),
+    (REMUS + BOTH + ["scenario.reference=pitch_sine"], "scenario.reference"),
+    (["vehicle.rudder=true"] + BOTH, "vehicle.preset"),  # the thesis vehicle, even with a rudder
+    (BOTH, "control.heading_law"),  # the thesis vehicle has no rudder
+    (REMUS + BOTH + ["scenario.depth_cmd=1e5"], "scenario.depth_cmd"),
 ])
 def test_bad_pvs_autopilot_input_exits_2_naming_the_key(tmp_path, capsys, sets, key):
     from mmauv_jax.cli.main import main
