@@ -21,7 +21,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import serial_numpy as sn
+
+try:  # run from benchmarks/ (throughput.py puts it on sys.path) or imported as benchmarks.*
+    import serial_numpy as sn
+except ModuleNotFoundError:
+    from benchmarks import serial_numpy as sn
 
 STRIPS = 20
 PVS = dict(wn_z=0.02, kp_z=0.1, t_z=100.0, kp_theta=5.0, kd_theta=2.0, ki_theta=0.3, k_w=5.0,

@@ -25,7 +25,11 @@ stops; compile times are `lower().compile()` of the same function, ahead of the 
   measured here as NumPy's BLAS matrix product (2048^2, both cores: the fastest flops this
   machine does); a chain of sin on both devices with jnp.sin (XLA's libm call) and with
   vmath.sin shows why the step does not use the former;
-* peak RSS of this process; float32 vs float64 and Euler vs RK4 over the 600 s baseline.
+* peak RSS of this process; float32 vs float64 and Euler vs RK4 over the 600 s baseline;
+* "remus": the REMUS 100 (`vehicle.preset = "remus100"`) under PVS's depth-heading autopilot in
+  a current, semi-implicit Euler at dt = 0.02 s, --batch-t-end horizon, the largest batch on all
+  devices, against its own serial NumPy port (benchmarks/serial_numpy_remus.py, checked by
+  tests/sim/test_benchmark_port_remus.py): printed with its ratio to that port.
 
 The LAST line is the headline: best float64 and float32 sim-steps/s and their ratio to serial.
 Numbers depend on the load of the machine: check `uptime` (printed first).
@@ -49,6 +53,7 @@ sys.path.insert(0, str(HERE))
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import serial_numpy  # noqa: E402
+import serial_numpy_remus  # noqa: E402
 from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
 
 import mmauv_jax as mm  # noqa: E402
@@ -66,6 +71,12 @@ ACTUATORS_ON = {"vehicle.mma_force_max": 2.0, "vehicle.mma_speed_max": 0.05,
                 "sensors.depth_bias": 0.05, "sensors.pitch_sigma_deg": 0.5, "sensors.pitch_bias_deg": 0.2,
                 "sensors.q_sigma_deg": 0.2, "sensors.u_sigma": 0.02, "sensors.depth_drift_sigma": 0.05,
                 "sensors.pitch_drift_sigma_deg": 0.2}
+
+# the "remus" row: the REMUS 100 under PVS's depth-heading autopilot in a current (issue 20)
+REMUS_SETS = ["vehicle.preset=remus100", "control.depth_law=pvs", "control.heading_law=pvs",
+              "scenario.depth_cmd=30", "scenario.heading_cmd_deg=50", "control.rpm=1525",
+              "environment.current_speed=0.5", "environment.current_dir_deg=170", "scenario.dt=0.02",
+              "scenario.integrator=semi_implicit_euler"]
 
 CPU_TIMES = []  # process CPU seconds of the last median_time call, per rep
 
@@ -193,6 +204,7 @@ def main(argv=None):
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--serial-steps", type=int, default=3000)
     ap.add_argument("--no-accuracy", action="store_true")
+    ap.add_argument("--no-remus", action="store_true", help="skip the REMUS 100 row")
     args = ap.parse_args(argv)
     if args.quick:
         args.t_end, args.batch_t_end, args.batches, args.serial_steps = 60.0, 60.0, "64,1024", 500
@@ -296,6 +308,21 @@ def main(argv=None):
         row("act_all", dt, nd, b, args.batch_t_end, c_s, median_time(run, reps, warmup=b <= 4096),
             b * o.n_steps)
 
+    # the REMUS 100 under the pvs autopilot against its own serial NumPy port
+    remus = None
+    if not args.no_remus:
+        cfg = mm.load_config(None, REMUS_SETS + [f"scenario.t_end={args.batch_t_end:g}"])
+        pr, orr = cfg.params(), cfg.options()
+        ts = [serial_numpy_remus.time_steps(pr, orr, args.serial_steps) for _ in range(reps)]
+        remus_serial = args.serial_steps / float(np.median(ts))
+        nd, b = max(devices), max(batches)
+        run, _, c_s = compile_batched(orr, nd, batch_of(pr, b))
+        rate = row("remus", "float64", nd, b, args.batch_t_end, c_s,
+                   median_time(run, reps, warmup=b <= 4096), b * orr.n_steps)
+        remus = (rate, remus_serial)
+        print(f"remus: serial NumPy port {remus_serial:,.0f} steps/s; batched {rate / 1e6:.3f} M "
+              f"sim-steps/s = {rate / remus_serial:,.0f}x")
+
     # accuracy (600 s baseline): float32 vs float64, Euler vs RK4
     acc = {}
     if not args.no_accuracy:
@@ -318,6 +345,11 @@ def main(argv=None):
           " | M per CPU-s | flops % peak |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
+        if r["kind"] == "remus":  # its own model: its own serial port, flops not analysed
+            print(f"| remus | {r['dtype']} | {r['dev']} | {r['batch']} | {r['t_end']:.0f} | "
+                  f"{fmt_compile(r['compile_s'])} | {r['wall']:.3f} | {r['rate'] / 1e6:.3f} | "
+                  f"{r['rate'] / remus[1]:,.0f} (vs its port) | {r['cpu_rate'] / 1e6:.3f} | - |")
+            continue
         fl, _ = cost[r["dtype"]]
         pk = peaks[r["dtype"]]
         print(f"| {r['kind']} | {r['dtype']} | {r['dev']} | {r['batch']} | {r['t_end']:.0f} | "
