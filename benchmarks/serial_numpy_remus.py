@@ -28,9 +28,8 @@ except ModuleNotFoundError:
     from benchmarks import serial_numpy as sn
 
 STRIPS = 20
-PVS = dict(wn_z=0.02, kp_z=0.1, t_z=100.0, kp_theta=5.0, kd_theta=2.0, ki_theta=0.3, k_w=5.0,
-           wn_psi=0.1, zeta_psi=1.0, r_max=5.0 * math.pi / 180.0, lam=0.1, phi_b=0.1, k_d=0.5,
-           k_sigma=0.05, k_nomoto=0.25, t_nomoto=1.0)
+GAIN_KEYS = ("wn_z", "kp_z", "t_z", "kp_theta", "kd_theta", "ki_theta", "k_w", "wn_psi", "zeta_psi",
+             "r_max_deg", "lambda", "phi_b", "k_d", "k_sigma", "k_nomoto", "t_nomoto")
 
 
 def ssa(a):
@@ -75,6 +74,9 @@ class RemusModel(sn.Model):
         self.kt1 = e.rho_w * dp**4 * (v.prop_KT_max - v.prop_KT0) * slope
         self.kq1 = e.rho_w * dp**5 * (v.prop_KQ_max - v.prop_KQ0) * slope
         self.rudder_max = math.radians(v.rudder_max_deg)
+        self.pvs = {k: getattr(self.c, "pvs_" + k) for k in GAIN_KEYS}
+        self.pvs["r_max"] = math.radians(self.pvs["r_max_deg"])
+        self.pvs["lam"] = self.pvs["lambda"]
 
     # --- plant -------------------------------------------------------------------------------
     def hull(self, nu1, nu2, nu_r, delta_r, delta_s, n_rpm):
@@ -175,7 +177,7 @@ class RemusModel(sn.Model):
     # --- controller --------------------------------------------------------------------------
     def control(self, x, m, cs):
         """(u, cs_next): cs = [z_d, z_int, theta_int, psi_d, r_d, a_d, e_int, act_r, act_s, act_n]."""
-        g, dt = PVS, self.opts.dt
+        g, dt = self.pvs, self.opts.dt
         z_d, z_int, th_int, psi_d, r_d, a_d, e_int, act_r, act_s, act_n = cs
         nu1, nu2 = m["nu1"], m["nu2"]
         z, theta, psi = x[12], x[14], x[15]

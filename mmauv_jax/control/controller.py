@@ -75,6 +75,7 @@ class Gains(NamedTuple):
     delta_manual: jax.Array  # rad: manual.delta_dp_deg
     heading: heading.HeadingGains | None = None  # with vehicle.rudder only (static)
     act: actuators.ActuatorLimits | None = None  # the actuator models' constants (None: all off)
+    pvs: pvs_autopilot.PvsGains | None = None  # with control.depth_law = pvs only (static)
 
 
 class ControllerState(NamedTuple):
@@ -145,7 +146,8 @@ def gains(params, c: Plant, opts) -> Gains:
                  pitch_omega=2.0 * jnp.pi / sp.pitch_period_s, pitch_cmd=jnp.deg2rad(sp.pitch_cmd_deg),
                  delta_manual=jnp.deg2rad(params.manual.delta_dp_deg),
                  heading=heading.heading_gains(params, c.inertia[2]) if opts.rudder else None,
-                 act=actuators.limits(vp, opts.dt) if actuators.any_on(opts) else None)
+                 act=actuators.limits(vp, opts.dt) if actuators.any_on(opts) else None,
+                 pvs=pvs_autopilot.pvs_gains(cp) if opts.depth_law == DepthLaw.PVS else None)
 
 
 def initial_controller_state(k: Gains, z0, opts=None):
@@ -359,7 +361,7 @@ def pvs_control_step(t, x: PlantState, m: Measurement, z, theta, nu1, nu2, cs: C
     any) held at the centre. z, theta, nu1, nu2 as the laws read them (measured)."""
     cmd, pvs_next = pvs_autopilot.autopilot_step(
         z, theta, x.psi, nu1[2], nu2[1], nu2[2], params.scenario.depth_cmd, k.heading.psi_cmd, cs.pvs,
-        opts.dt)
+        opts.dt, k.pvs)
     zero = 0.0 * z
     # our signs: delta > 0 tail down (nose up), delta_r > 0 tail to starboard (nose to port)
     delta, delta_r = -cmd.delta_s, -cmd.delta_r

@@ -6,7 +6,7 @@ z_d' = w_z (z_cmd - z_d) discretised exactly, a PI on the depth error giving the
 a PID on ssa(theta - theta_d) with heave-velocity feedback giving the stern-plane angle; heading
 by the integral sliding-mode law of eq 16.479 on a first-order Nomoto model with the
 third-order reference model of eq 12.14 (Fossen's refModel3, `reference.reference_step`). The
-gains are PVS's values (`PVS_GAINS`). Commands are in PVS's signs (delta_s > 0 and delta_r > 0
+gains are the `control.pvs_*` keys (`pvs_gains`), PVS's values by default (`PVS_GAINS`). Commands are in PVS's signs (delta_s > 0 and delta_r > 0
 give a negative heave and sway force at the tail, so nose down and nose to starboard); no
 saturation here (the plant limits the actual angles). Scalars are () per run.
 """
@@ -22,7 +22,7 @@ from mmauv_jax.control.reference import reference_step
 
 
 class PvsGains(NamedTuple):
-    """The autopilot's constants (PVS's REMUS 100 values by default)."""
+    """The autopilot's constants, each () per run (or a float)."""
 
     wn_z: float  # rad/s: depth low-pass reference bandwidth
     kp_z: float  # rad/m: outer depth PI, proportional
@@ -45,6 +45,15 @@ class PvsGains(NamedTuple):
 PVS_GAINS = PvsGains(wn_z=0.02, kp_z=0.1, t_z=100.0, kp_theta=5.0, kd_theta=2.0, ki_theta=0.3,
                      k_w=5.0, wn_psi=0.1, zeta_psi=1.0, r_max=5.0 * math.pi / 180.0, lam=0.1,
                      phi_b=0.1, k_d=0.5, k_sigma=0.05, k_nomoto=5.0 / 20.0, t_nomoto=1.0)
+
+
+def pvs_gains(cp) -> PvsGains:
+    """The gains of the `control.pvs_*` keys (cp = params.control), r_max in rad/s."""
+    return PvsGains(wn_z=cp.pvs_wn_z, kp_z=cp.pvs_kp_z, t_z=cp.pvs_t_z, kp_theta=cp.pvs_kp_theta,
+                    kd_theta=cp.pvs_kd_theta, ki_theta=cp.pvs_ki_theta, k_w=cp.pvs_k_w,
+                    wn_psi=cp.pvs_wn_psi, zeta_psi=cp.pvs_zeta_psi, r_max=jnp.deg2rad(cp.pvs_r_max_deg),
+                    lam=cp.pvs_lambda, phi_b=cp.pvs_phi_b, k_d=cp.pvs_k_d, k_sigma=cp.pvs_k_sigma,
+                    k_nomoto=cp.pvs_k_nomoto, t_nomoto=cp.pvs_t_nomoto)
 
 
 class PvsDepthState(NamedTuple):
@@ -86,7 +95,7 @@ def depth_step(z, theta, w, q, z_cmd, s: PvsDepthState, g: PvsGains, dt):
 
     z (m, down), theta (rad), w (m/s, body heave), q (rad/s), z_cmd (m). The reference is
     filtered first and the filtered value is used at this step; the integrators are Euler."""
-    a = math.exp(-dt * g.wn_z)
+    a = jnp.exp(-dt * g.wn_z)  # a per-run constant: XLA hoists it out of the time loop
     z_d = a * s.z_d + (1.0 - a) * z_cmd  # exact discretisation of z_d' = w_z (z_cmd - z_d)
     theta_d = g.kp_z * ((z - z_d) + s.z_int / g.t_z)  # outer PI (nose down when too shallow)
     e_theta = ssa(theta - theta_d)

@@ -91,6 +91,7 @@ BOTH = ["control.depth_law=pvs", "control.heading_law=pvs"]
     (["vehicle.rudder=true"] + BOTH, "vehicle.preset"),  # the thesis vehicle, even with a rudder
     (BOTH, "control.heading_law"),  # the thesis vehicle has no rudder
     (REMUS + BOTH + ["scenario.depth_cmd=1e5"], "scenario.depth_cmd"),
+    (REMUS + BOTH + ["control.pvs_t_z=0"], "control.pvs_t_z"),
 ])
 def test_bad_pvs_autopilot_input_exits_2_naming_the_key(tmp_path, capsys, sets, key):
     from mmauv_jax.cli.main import main
@@ -99,3 +100,17 @@ def test_bad_pvs_autopilot_input_exits_2_naming_the_key(tmp_path, capsys, sets, 
     assert main(args) == 2
     err = capsys.readouterr().err
     assert "error" in err and key in err and "Traceback" not in err
+
+
+def test_gain_keys_default_to_pvs_values_and_reach_the_law():
+    from mmauv_jax.config.params import default_params, replace
+
+    cp = default_params().control
+    assert pa.pvs_gains(cp) == pytest.approx(pa.PVS_GAINS)
+    zero = jnp.zeros(())
+    s = pa.PvsDepthState(zero, zero, zero)
+    g2 = pa.pvs_gains(replace(default_params(), **{"control.pvs_k_w": 2.0 * pa.PVS_GAINS.k_w}).control)
+    # only the heave feedback differs: delta_s = ... + K_w w
+    d1 = pa.depth_step(zero, zero, 0.1, zero, 0.0, s, pa.PVS_GAINS, 0.02)[0]
+    d2 = pa.depth_step(zero, zero, 0.1, zero, 0.0, s, g2, 0.02)[0]
+    np.testing.assert_allclose(d2 - d1, pa.PVS_GAINS.k_w * 0.1, rtol=1e-12)
