@@ -1,4 +1,5 @@
-"""`mmauv keys [--section NAME]`: every config key with its default, unit and range."""
+"""`mmauv keys [--section NAME] [--preset NAME]`: every config key with its default, unit and range,
+or one vehicle preset's table of keys as TOML."""
 from __future__ import annotations
 
 
@@ -6,6 +7,15 @@ def cmd_keys(args) -> int:
     from mmauv_jax.config import schema
     from mmauv_jax.config.loading import describe_fields
 
+    preset = getattr(args, "preset", None)
+    if preset is not None:
+        from mmauv_jax.config import presets
+        from mmauv_jax.config.options import check_choice
+
+        name = check_choice("vehicle.preset", preset).value
+        print(f"# vehicle.preset = {name!r}: copy into a config and edit (mmauv keys explains each key)")
+        print(presets.preset_toml(name), end="")
+        return 0
     section = getattr(args, "section", None)
     print(describe_fields(section))
     n = sum(1 for f in schema.FIELDS if section in (None, f.section))

@@ -83,6 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("keys", help="list every config key with its default, unit and range")
     p.add_argument("--section", default=None, metavar="NAME",
                    help="only the keys of one table, e.g. vehicle, control, scenario")
+    p.add_argument("--preset", default=None, metavar="NAME",
+                   help="print a vehicle preset's table of keys as TOML to copy into a config "
+                        "(vehicle.preset: lovdal2021, remus100, remus100_physical)")
     p.set_defaults(func=_lazy("cli.keys", "cmd_keys"))
     return ap
 

@@ -18,7 +18,7 @@ _REMUS100: dict[str, Any] = {
     "environment.rho_w": 1026.0,
     "environment.g": 9.81,
     "vehicle.m_v": 31.029384975800244,  # 4/3 pi rho (L/2) (D/2)^2
-    "vehicle.m_p": 1e-6,  # no moving mass (the lower bound): PVS's 6-DOF model
+    "vehicle.m_p": 1e-9,  # no moving mass (the lower bound): PVS's 6-DOF model
     "vehicle.length": 1.6,
     "vehicle.width": 0.19,  # hull diameter D
     "vehicle.height": 0.19,
@@ -61,16 +61,21 @@ def preset_values(name: str) -> dict[str, Any]:
 
 
 def preset_toml(name: str) -> str:
-    """The preset as TOML tables, ready to paste into a config."""
+    """The preset as TOML tables, ready to paste into a config: its table, then (REMUS) the
+    REMUS-only keys at their defaults; lovdal2021: the thesis vehicle's keys at their defaults."""
     import tomli_w
 
     from mmauv_jax.config import schema
 
+    values: dict[str, Any] = {"vehicle.preset": name}
+    if name == "lovdal2021":
+        values.update({f.key: f.default for f in schema.FIELDS if f.section == "vehicle" and
+                       f.default is not None and not f.doc.startswith("REMUS") and f.key not in values})
+    else:
+        values.update(PRESETS[name])
+        values.update({f.key: f.default for f in schema.FIELDS
+                       if f.doc.startswith("REMUS") and f.key not in values})
     tables: dict[str, dict[str, Any]] = {}
-    values = {**{f.key: f.default for f in schema.FIELDS if f.key.startswith("vehicle.") and
-                 f.doc.startswith("REMUS")}, **PRESETS[name]} if name != "lovdal2021" else {
-        f.key: f.default for f in schema.FIELDS if f.section == "vehicle" and f.default is not None}
-    values["vehicle.preset"] = name
     for key, v in values.items():
         section, leaf = key.split(".", 1)
         tables.setdefault(section, {})[leaf] = list(v) if isinstance(v, tuple) else v

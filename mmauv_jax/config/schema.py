@@ -94,7 +94,7 @@ FIELDS: tuple[Field, ...] = (
       "constant ocean current in NED (north, east, down)", -5.0, 5.0),
     # --- vehicle (Tables 4.1, 4.2) ---------------------------------------------------------
     F("vehicle.m_v", 80.0, "float", "kg", "vehicle mass without the moving mass", 1e-3, 1e5),
-    F("vehicle.m_p", 1.0, "float", "kg", "moving (point) mass", 1e-6, 1e4),
+    F("vehicle.m_p", 1.0, "float", "kg", "moving (point) mass", 1e-9, 1e4),
     F("vehicle.length", 2.02, "float", "m", "hull length l", 1e-3, 100.0),
     F("vehicle.width", 0.2, "float", "m", "hull width b", 1e-3, 20.0),
     F("vehicle.height", 0.2, "float", "m", "hull height h", 1e-3, 20.0),

@@ -35,9 +35,9 @@ def test_every_key_with_odd_values_exits_0_or_2_naming_the_key(key, capsys, monk
     ("scenario.dt=1e-320", "scenario.dt = 1e-320 is out of range: allowed [1e-05, 0.05] s"),
     ("vehicle.m_v=1e-320", "vehicle.m_v = 1e-320 is out of range: allowed [0.001, 100000] kg"),
     ("vehicle.length=1e-320", "vehicle.length = 1e-320 is out of range: allowed [0.001, 100] m"),
-    ("vehicle.m_p=[1, 2]", "vehicle.m_p = [1, 2] has the wrong type: expected a number in [1e-06, 10000] "
+    ("vehicle.m_p=[1, 2]", "vehicle.m_p = [1, 2] has the wrong type: expected a number in [1e-09, 10000] "
                            "kg, one value (to run several values, make vehicle.m_p an axis in [sweep.axes])"),
-    ("vehicle.m_p=abc", "vehicle.m_p = 'abc' has the wrong type: expected a number in [1e-06, 10000] kg"),
+    ("vehicle.m_p=abc", "vehicle.m_p = 'abc' has the wrong type: expected a number in [1e-09, 10000] kg"),
     ("control.actuation=MMA", "(did you mean 'mma'?)"),
 ])
 def test_the_inputs_that_raised_exit_2_with_the_message(override, message, capsys, monkeypatch, tmp_path):

@@ -63,7 +63,7 @@ def test_override_parsing():
 BAD_VALUES = [
     (["vehicle.foo=1"], "unknown key 'vehicle.foo' (did you mean"),
     (["vehicle.m_v=-80"], "vehicle.m_v = -80 is out of range: allowed [0.001, 100000] kg"),
-    (["vehicle.m_p=0"], "vehicle.m_p = 0 is out of range: allowed [1e-06, 10000] kg"),
+    (["vehicle.m_p=0"], "vehicle.m_p = 0 is out of range: allowed [1e-09, 10000] kg"),
     (["vehicle.m_v=heavy"], "vehicle.m_v = 'heavy' has the wrong type: expected a number in [0.001, 100000] kg"),
     (["vehicle.neutral_buoyancy=1"], "vehicle.neutral_buoyancy = 1 has the wrong type: expected true or false"),
     (["vehicle.r_max=1.5"],

@@ -127,8 +127,8 @@ def test_a_static_axis_value_with_bad_step_counts_names_the_variant():
 @pytest.mark.parametrize("override, message", [
     ("control.actuation=MMA", "control.actuation = 'MMA' is not allowed: one of 'dp', 'mma', "
                               "'combined', 'manual' (did you mean 'mma'?)"),
-    ("scenario.integrator=RK4", "scenario.integrator = 'RK4' is not allowed: one of 'euler', 'rk4' "
-                                "(did you mean 'rk4'?)"),
+    ("scenario.integrator=RK4", "scenario.integrator = 'RK4' is not allowed: one of 'euler', 'rk4', "
+                                "'semi_implicit_euler' (did you mean 'rk4'?)"),
     ("scenario.dt=abc", "scenario.dt = 'abc' has the wrong type: expected a number in [1e-05, 0.05] s"),
 ])
 def test_cli_exits_2_with_the_message_before_compute(override, message, tmp_path, capsys, monkeypatch):

@@ -143,7 +143,7 @@ BAD = [
     ({"control.u_ref": {"start": 0, "stop": 1}}, {},
      "sweep axis 'control.u_ref': range needs start, stop and num (missing num)"),
     ({"vehicle.m_p": [1.0, -2.0]}, {}, "sweep axis 'vehicle.m_p': vehicle.m_p = "),
-    ({"vehicle.m_p": [1.0, -2.0]}, {}, "is out of range: allowed [1e-06, 10000] kg"),
+    ({"vehicle.m_p": [1.0, -2.0]}, {}, "is out of range: allowed [1e-09, 10000] kg"),
     ({"vehicle.sigma_p": [0.5, 1.5]}, {}, "is out of range: allowed (0, 1]"),
     ({"failure.stuck_dp_deg": [10.0, 60.0]}, {}, "failure.stuck_dp_deg = "),
     ({"failure.stuck_dp_deg": [10.0, 60.0]}, {},
