@@ -10,6 +10,8 @@ the PVS commit and the exact command.
     python tests/data/make_pvs_fixture.py /path/to/PythonVehicleSimulator \
         --scenario autopilot --depth 30 --heading-deg 50 --rpm 1525 --current-speed 0.5 \
         --current-dir-deg 170 --out tests/data/pvs_remus100_autopilot.npz
+    python tests/data/make_pvs_fixture.py /path/to/PythonVehicleSimulator --scenario step_input \
+        --current-speed 0.5 --current-dir-deg 170 --out tests/data/pvs_remus100_step_current.npz
 
 Units as PVS: eta = [x, y, z (m), phi, theta, psi (rad)], nu = [u, v, w (m/s), p, q, r (rad/s)],
 u = [delta_r, delta_s (rad), n (rpm)]; row k is the state at t = k * dt before step k.
@@ -42,8 +44,8 @@ def run(root: Path, args: argparse.Namespace) -> dict:
     sys.path.insert(0, str(root / "src"))
     remus_mod = importlib.import_module("python_vehicle_simulator.vehicles.remus100")
     loop = importlib.import_module("python_vehicle_simulator.lib.mainLoop")
-    if args.scenario == "step_input":
-        vehicle = remus_mod.remus100()
+    if args.scenario == "step_input":  # PVS's default control; the current acts in dynamics
+        vehicle = remus_mod.remus100("stepInput", 0, 0, 0, args.current_speed, args.current_dir_deg)
     else:
         vehicle = remus_mod.remus100("depthHeadingAutopilot", args.depth, args.heading_deg, args.rpm,
                                      args.current_speed, args.current_dir_deg)

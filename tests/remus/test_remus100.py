@@ -14,14 +14,14 @@ from mmauv_jax.sim.rollout import simulate
 
 DATA = Path(__file__).parents[1] / "data"
 DEG = np.pi / 180.0
+SIMULATE = jax.jit(simulate, static_argnums=1)  # one compile per Options across the tests
 
 
-def run_step_input(preset="remus100", extra=()):
+def run_step_input(preset="remus100", extra=(), t_end=200):
     cfg = load_config(None, [f"vehicle.preset={preset}", "scenario.reference=step_input",
-                             "scenario.dt=0.02", "scenario.t_end=200", "scenario.output_every_s=0.2",
+                             "scenario.dt=0.02", f"scenario.t_end={t_end}", "scenario.output_every_s=0.2",
                              "scenario.integrator=semi_implicit_euler", *extra])
-    p, o = cfg.params(), cfg.options()
-    trace, _ = jax.jit(lambda p: simulate(p, o))(p)
+    trace, _ = SIMULATE(cfg.params(), cfg.options())
     tr = {k: np.asarray(v) for k, v in trace.items()}
     return dict(
         eta=np.stack([tr["x_n"], tr["y_n"], tr["z"], tr["phi_deg"] * DEG, tr["theta_deg"] * DEG,
@@ -36,9 +36,14 @@ def relative_error(ours, ref):
     return np.abs(ours - ref).max(0) / np.abs(ref).max(0)
 
 
-def test_step_input_reproduces_pvs():
-    ref = np.load(DATA / "pvs_remus100_step_input.npz")
-    ours = run_step_input()
+@pytest.mark.parametrize("fixture, extra", [
+    ("pvs_remus100_step_input.npz", ()),
+    # PVS's current (V_c, beta_c) through the yaw angle, with its M dnu_c/dt
+    ("pvs_remus100_step_current.npz", ("environment.current_speed=0.5", "environment.current_dir_deg=170")),
+])
+def test_step_input_reproduces_pvs(fixture, extra):
+    ref = np.load(DATA / fixture)
+    ours = run_step_input(extra=extra)
     assert len(ours["eta"]) == len(ref["t"]) == 1001
     for group in ("eta", "nu", "u_actual"):
         err = relative_error(ours[group], ref[group])
@@ -51,8 +56,9 @@ def test_physical_form_departs_from_pvs():
     """remus100_physical (all Munk moments, full propeller roll moment) is another model: it
     leaves PVS's trajectory by far more than the check's 1e-6 (figure in DESIGN choice 23)."""
     ref = np.load(DATA / "pvs_remus100_step_input.npz")
-    ours = run_step_input("remus100_physical")
-    assert relative_error(ours["eta"], ref["eta"]).max() > 1e-2
+    ours = run_step_input("remus100_physical", t_end=20)
+    n = len(ours["eta"])
+    assert relative_error(ours["eta"], ref["eta"][:n]).max() > 1e-2
 
 
 def test_preset_numbers_are_the_spheroid_and_lamb_values():
@@ -94,8 +100,7 @@ def test_remus_with_a_moving_mass_holds_depth_by_the_mass_alone():
     cfg = load_config(None, ["vehicle.preset=remus100", "control.actuation=mma", "vehicle.sigma_p=0.05",
                              "vehicle.r_max=0.2", "vehicle.mma_force_max=5", "vehicle.mma_speed_max=0.05",
                              "control.rpm=1000", "scenario.t_end=250", "scenario.dt=0.02"])
-    p, o = cfg.params(), cfg.options()
-    trace, met = jax.jit(lambda p: simulate(p, o))(p)
+    trace, met = SIMULATE(cfg.params(), cfg.options())
     z, t = np.asarray(trace["z"]), np.asarray(trace["t"])
     assert not bool(met["diverged"])
     assert np.abs(z[t >= 200] - 10.0).max() < 0.1
