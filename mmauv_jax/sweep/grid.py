@@ -391,6 +391,9 @@ def _check_dist(key: str, spec: Mapping[str, Any]) -> dict[str, Any]:
 
 def _parse_axis(key: str, spec: Any, mode: str) -> Axis:
     base, comp, f = _parse_key(key)
+    if base == "vehicle.preset":  # a preset is a table of defaults, applied when a config loads
+        raise _axis_error(key, "a vehicle preset cannot be swept: run one sweep per preset "
+                               "(--set vehicle.preset=NAME)")
     static = f is not None and f.is_static
     vector = f is not None and f.kind == "vec3" and comp is None
     if isinstance(spec, Mapping) and "dist" in spec:

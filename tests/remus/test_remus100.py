@@ -116,3 +116,10 @@ def test_keys_preset_prints_a_config_that_loads_as_the_preset(tmp_path, capsys):
     from_file = load_config(path).values
     from_preset = load_config(None, ["vehicle.preset=remus100"]).values
     assert from_file == from_preset and from_file["vehicle.m_v"] == presets.PRESETS["remus100"]["vehicle.m_v"]
+
+
+def test_a_sweep_over_the_preset_exits_2(tmp_path, capsys):
+    cfg = tmp_path / "s.toml"
+    cfg.write_text('[sweep.axes]\n"vehicle.preset" = ["lovdal2021", "remus100"]\n')
+    assert main(["sweep", str(cfg), "--check", "--out", str(tmp_path / "o")]) == 2
+    assert "vehicle.preset" in capsys.readouterr().err
