@@ -48,4 +48,5 @@ def test_remus_under_the_pvs_autopilot_in_a_current_reproduces_pvs(pvs):
     assert abs(pvs["eta"][-1, 2] - 30.0) < 1.0 and abs(pvs["eta"][-1, 5] - 50 * R) < 0.02
     for key in ("eta", "nu", "u_actual"):
         err = relative_error(ours[key], pvs[key])
-        assert np.all(err < 1e-6), (key, err)
+        # the issue asks 1e-6; measured <= 7e-10 (the preset's 1e-9 kg moving mass)
+        assert np.all(err < 1e-8), (key, err)
