@@ -36,6 +36,7 @@ class DepthLaw(enum.StrEnum):
     LOS = "los"  # eq 4.13
     ILOS = "ilos"  # eq 4.20 with an integrator (ZIntegrator)
     PI_SAT = "pi_sat"  # eq 4.64 (Table 4.3 default)
+    PVS = "pvs"  # PVS's REMUS 100 depth autopilot, stern planes to scenario.depth_cmd (control/pvs_autopilot.py)
 
 
 class DivePlaneLaw(enum.StrEnum):
@@ -69,11 +70,14 @@ class Reference(enum.StrEnum):
     TURNING_CIRCLE = "turning_circle"  # yaw-rate-commanded turn from scenario.t_manoeuvre
     ZIGZAG = "zigzag"  # yaw rate +-scenario.turn_rate_deg_s reversed at +-zigzag_heading_deg
     SURVEY = "survey"  # los / ilos through scenario.waypoints, depth along each leg (yo-yo)
+    STEP_INPUT = "step_input"  # PVS's remus100 stepInput: rudder, stern planes and rpm steps (REMUS)
 
 
 class PlantIntegrator(enum.StrEnum):
     EULER = "euler"  # forward Euler, as the thesis's MATLAB loop
     RK4 = "rk4"  # classical Runge-Kutta 4, controls held over the step
+    # momenta by forward Euler, then the pose from the NEW velocities (PVS's mainLoop order)
+    SEMI_IMPLICIT_EULER = "semi_implicit_euler"
 
 
 class ThetaMaxForm(enum.StrEnum):
@@ -96,6 +100,13 @@ class HeadingLaw(enum.StrEnum):
     PID = "pid"  # heading PID with yaw-rate feedback and a reference model (Fossen 2021 ch. 16)
     LOS = "los"  # LOS guidance on the lines through scenario.waypoints (Fossen 2021 eq 12.87)
     ILOS = "ilos"  # integral LOS, holds the track in a cross-current (Fossen 2021 eq 12.108)
+    PVS = "pvs"  # PVS's REMUS 100 sliding-mode heading autopilot (Fossen 2021 eq 16.479)
+
+
+class VehiclePreset(enum.StrEnum):
+    LOVDAL2021 = "lovdal2021"  # the thesis vehicle (Tables 4.1-4.2)
+    REMUS100 = "remus100"  # Fossen's REMUS 100 as PythonVehicleSimulator writes it (model/remus100.py)
+    REMUS100_PHYSICAL = "remus100_physical"  # the same forces in the momentum-form Coriolis
 
 
 class Dtype(enum.StrEnum):
@@ -124,6 +135,7 @@ CHOICES: dict[str, type[enum.StrEnum]] = {
     "scenario.dtype": Dtype,
     "control.heading_law": HeadingLaw,
     "control.depth_force_sign": DepthForceSign,
+    "vehicle.preset": VehiclePreset,
 }
 # Options field -> config key; `smooth` has none (tuning sets it)
 OPTION_KEYS: dict[str, str] = {
@@ -149,6 +161,7 @@ OPTION_KEYS: dict[str, str] = {
     "munk_moment": "vehicle.munk_moment",
     "depth_force_sign": "control.depth_force_sign",
     "current_profile": "environment.current_profile",
+    "preset": "vehicle.preset",
 }
 
 
@@ -338,6 +351,7 @@ class Options:
     rudder_servo: bool = False  # vehicle.rudder_time_constant > 0 or rudder_rate_max_deg finite
     current_profile: tuple = ()  # ((depth m, factor), ...): environment.current_profile (static)
     current_gm: bool = False  # environment.current_speed_sigma or current_dir_sigma_deg nonzero
+    preset: VehiclePreset = VehiclePreset.LOVDAL2021
 
     def __post_init__(self):
         for name, key in OPTION_KEYS.items():
@@ -353,6 +367,25 @@ class Options:
             raise ConfigError(f"control.heading_law = {self.heading_law.value!r} steers with the rudder: "
                               "it needs vehicle.rudder = true")
         _check_manoeuvre(self)
+        if self.reference == Reference.STEP_INPUT and self.preset == VehiclePreset.LOVDAL2021:
+            raise ConfigError("scenario.reference = 'step_input' steps the REMUS 100's rudder, stern "
+                              "planes and propeller: it needs vehicle.preset = 'remus100' or "
+                              "'remus100_physical'")
+        if self.preset != VehiclePreset.LOVDAL2021 and not self.rudder:
+            raise ConfigError(f"vehicle.preset = {self.preset.value!r} has a tail rudder: it needs "
+                              "vehicle.rudder = true")
+        check_pvs_autopilot(self)
+
+    @property
+    def remus_form(self) -> str | None:
+        """The plant's REMUS flag (`Plant.remus_form`): None for the thesis vehicle."""
+        if self.preset == VehiclePreset.LOVDAL2021:
+            return None
+        if self.preset == VehiclePreset.REMUS100:
+            return "pvs"
+        if self.preset == VehiclePreset.REMUS100_PHYSICAL:
+            return "physical"
+        raise unknown("vehicle.preset", self.preset)
 
     @property
     def n_steps(self) -> int:
@@ -382,6 +415,27 @@ class Options:
         if self.dtype == Dtype.FLOAT32:
             return jnp.float32
         raise unknown("scenario.dtype", self.dtype)
+
+
+def check_pvs_autopilot(opts) -> None:
+    """PVS's depthHeadingAutopilot is one autopilot of the REMUS 100: its depth and heading laws
+    come together, on a REMUS preset, with the depth reference of scenario.depth_cmd.
+    ConfigError naming the key otherwise."""
+    depth_pvs, heading_pvs = opts.depth_law == DepthLaw.PVS, opts.heading_law == HeadingLaw.PVS
+    if (depth_pvs or heading_pvs) and opts.preset == VehiclePreset.LOVDAL2021:
+        key = "control.depth_law" if depth_pvs else "control.heading_law"
+        raise ConfigError(f"{key} = 'pvs' is PVS's REMUS 100 autopilot (rudder, stern planes, rpm): "
+                          "it needs vehicle.preset = 'remus100' or 'remus100_physical' (the thesis "
+                          "vehicle has no rudder)")
+    if depth_pvs and not heading_pvs:
+        raise ConfigError(f"control.depth_law = 'pvs' is PVS's depthHeadingAutopilot: it needs "
+                          f"control.heading_law = 'pvs' (got {opts.heading_law.value!r})")
+    if heading_pvs and not depth_pvs:
+        raise ConfigError(f"control.heading_law = 'pvs' is PVS's depthHeadingAutopilot: it needs "
+                          f"control.depth_law = 'pvs' (got {opts.depth_law.value!r})")
+    if depth_pvs and opts.reference != Reference.DEPTH_STEPS:
+        raise ConfigError(f"control.depth_law = 'pvs' follows scenario.depth_cmd: it needs "
+                          f"scenario.reference = 'depth_steps' (got {opts.reference.value!r})")
 
 
 # Options switch -> the (config key, "the model is on" test of a value array) pairs that set it

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 from mmauv_jax.config.options import (
     MANOEUVRES,
     Actuation,
+    DepthLaw,
     DivePlaneLaw,
     HeadingLaw,
     MmaGainMass,
@@ -31,6 +32,8 @@ from mmauv_jax.control import (
     heading,
     manoeuvres,
     mma,
+    pvs_autopilot,
+    remus_inputs,
     sensors,
     surge,
 )
@@ -75,6 +78,7 @@ class Gains(NamedTuple):
     heading: heading.HeadingGains | None = None  # with vehicle.rudder only (static)
     act: actuators.ActuatorLimits | None = None  # the actuator models' constants (None: all off)
     man: manoeuvres.ManoeuvreGains | None = None  # turning_circle / zigzag only (static)
+    pvs: pvs_autopilot.PvsGains | None = None  # with control.depth_law = pvs only (static)
 
 
 class ControllerState(NamedTuple):
@@ -90,6 +94,8 @@ class ControllerState(NamedTuple):
     act: actuators.ActuatorState | None = None  # servo and thruster states (None: models off)
     sens: sensors.SensorState | None = None  # sensor drifts (None: ideal sensors)
     man: manoeuvres.ManoeuvreState | None = None  # turning_circle / zigzag only (static)
+    remus: remus_inputs.RemusActState | None = None  # REMUS actuators (None: the thesis vehicle)
+    pvs: pvs_autopilot.PvsState | None = None  # with control.depth_law = pvs only (static)
 
 
 class ControlOutput(NamedTuple):
@@ -145,7 +151,8 @@ def gains(params, c: Plant, opts) -> Gains:
                  delta_manual=jnp.deg2rad(params.manual.delta_dp_deg),
                  heading=heading.heading_gains(params, c.inertia[2]) if opts.rudder else None,
                  act=actuators.limits(vp, opts.dt) if actuators.any_on(opts) else None,
-                 man=manoeuvres.manoeuvre_gains(params) if manoeuvres.has_state(opts.reference) else None)
+                 man=manoeuvres.manoeuvre_gains(params) if manoeuvres.has_state(opts.reference) else None,
+                 pvs=pvs_autopilot.pvs_gains(cp) if opts.depth_law == DepthLaw.PVS else None)
 
 
 def initial_controller_state(k: Gains, z0, opts=None):
@@ -162,6 +169,10 @@ def initial_controller_state(k: Gains, z0, opts=None):
         cs = cs._replace(sens=sensors.initial_state(zero, opts.imu_drift))
     if opts is not None and manoeuvres.has_state(opts.reference):
         cs = cs._replace(man=manoeuvres.initial_state(zero))
+    if opts is not None and opts.remus_form is not None:
+        cs = cs._replace(remus=remus_inputs.initial_state(zero))
+    if opts is not None and opts.depth_law == DepthLaw.PVS:
+        cs = cs._replace(pvs=pvs_autopilot.initial_state(z0, zero))
     return cs
 
 
@@ -209,6 +220,8 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
                                           nu1[0], opts.jnp_dtype)
         z, theta = meas.z, meas.theta
         nu1, nu2 = (meas.u,) + tuple(nu1[1:]), (nu2[0], meas.q, nu2[2])
+    if opts.depth_law == DepthLaw.PVS:  # PVS's REMUS 100 autopilot replaces the laws below
+        return pvs_control_step(t, x, m, z, theta, nu1, nu2, cs, params, c, k, opts, sens_next)
 
     # surge (eq 3.4); the failsafe governor lowers u_ref once the planes are stuck (eq 5.16)
     stuck = t >= fp.stuck_from_s
@@ -245,6 +258,8 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
             return k.pitch_amp * vm.sin(k.pitch_omega * t)
         if opts.reference == Reference.PITCH_CONST:
             return k.pitch_cmd + 0.0 * t
+        if opts.reference == Reference.STEP_INPUT:  # open loop (control/remus_inputs.py)
+            return 0.0 * t
         if opts.reference == Reference.DEPTH_STEPS or opts.reference in MANOEUVRES:
             return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz,
                                       opts.depth_force_sign)
@@ -352,4 +367,35 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
         m_out = manoeuvres.survey_output(x.z, z_ref, e_y_path)
     if m_out is not None:
         out = out._replace(man=m_out)
-    return Controls(tau_p, thrust, delta, delta_r), cs_next, out
+    u = Controls(tau_p, thrust, delta, delta_r)
+    if opts.remus_form is not None:  # REMUS rudder, stern planes and propeller (static)
+        u, remus_next = remus_inputs.remus_controls(t, u, cs.remus, params, k.delta_max,
+                                                    k.heading.rudder_max, opts)
+        cs_next = cs_next._replace(remus=remus_next)
+    return u, cs_next, out
+
+
+def pvs_control_step(t, x: PlantState, m: Measurement, z, theta, nu1, nu2, cs: ControllerState, params,
+                     c: Plant, k: Gains, opts, sens_next):
+    """control_step with control.depth_law = heading_law = pvs (control/pvs_autopilot.py) on a
+    REMUS preset: stern planes and rudder commanded by PVS's depthHeadingAutopilot through the
+    REMUS actuators (control/remus_inputs.py), the propeller at control.rpm, the moving mass (if
+    any) held at the centre. z, theta, nu1, nu2 as the laws read them (measured)."""
+    cmd, pvs_next = pvs_autopilot.autopilot_step(
+        z, theta, x.psi, nu1[2], nu2[1], nu2[2], params.scenario.depth_cmd, k.heading.psi_cmd, cs.pvs,
+        opts.dt, k.pvs)
+    zero = 0.0 * z
+    # our signs: delta > 0 tail down (nose up), delta_r > 0 tail to starboard (nose to port)
+    delta, delta_r = -cmd.delta_s, -cmd.delta_r
+    cs_next = cs._replace(delta_prev=delta, sens=sens_next, pvs=pvs_next)
+    h_out = heading.HeadingOutput(cmd.psi_d, -pvs_autopilot.ssa(x.psi - cmd.psi_d), zero)
+    out = ControlOutput(params.scenario.depth_cmd + zero, cmd.z_d, cmd.z_d - x.z, cmd.theta_d,
+                        k.theta_cap + zero, zero, dive_plane_pressure(c, m.flow.U2),
+                        h_out,
+                        z if opts.sensor_noise else None)
+    # the mass's PD (eq 3.19) holds it at the centre
+    tau_p = mma.mass_force(zero, x.r_px, m.vel.v_bp[0], k.kp_mm, k.kd_mm, c.m_p, c.g,
+                           gravity_direction_body(m.att))
+    u, remus_next = remus_inputs.remus_controls(t, Controls(tau_p, zero, delta, delta_r), cs.remus, params,
+                                                k.delta_max, k.heading.rudder_max, opts)
+    return u, cs_next._replace(remus=remus_next), out
