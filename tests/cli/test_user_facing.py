@@ -2,6 +2,7 @@
 what they wrote (issue 16)."""
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 
 from mmauv_jax.cli.main import main
 from mmauv_jax.config.loading import ConfigError, load_config
+from mmauv_jax.config.options import DepthLaw
 from mmauv_jax.sim.metrics import METRICS
 from mmauv_jax.sim.single import run_single
 
@@ -51,7 +53,7 @@ def test_an_error_in_a_file_names_the_file_and_line(tmp_path):
      "allowed max_abs_e_z, "),
     # plain values, the first bad one and how many, never a NumPy repr
     ('[sweep.axes]\n"vehicle.m_p" = [1.0, -2.0]\n',
-     "sweep axis 'vehicle.m_p': vehicle.m_p = -2.0 (1 of 2 values) is out of range: allowed [1e-06, 10000] kg"),
+     "sweep axis 'vehicle.m_p': vehicle.m_p = -2.0 (1 of 2 values) is out of range: allowed [1e-09, 10000] kg"),
     ('[sweep.axes]\n"vehicle.r_bg[2]" = [0.1, -1.0]\n',
      "sweep: vehicle.r_bg z-component must be > 0 (centre of gravity below CO): got [0.0, 0.0, -1.0] "
      "(1 of 2 runs)"),
@@ -87,8 +89,9 @@ def test_keys_has_a_header_aligned_columns_and_a_section_filter(capsys):
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split() == ["key", "default", "unit", "allowed", "meaning"]
     rows = [ln for ln in lines[2:] if ln.startswith("scenario.")]
-    assert rows and all(ln.startswith("scenario.") for ln in lines[2:-1])
     col = lines[0].index("default")
+    # every line a key's row or the continuation of a wrapped choice list (key column blank)
+    assert rows and all(ln.startswith("scenario.") or not ln[:col].strip() for ln in lines[2:-1])
     assert all(ln[col - 2:col] == "  " and ln[col] != " " for ln in rows)  # defaults in one column
     assert lines[-1].startswith("keys: ")
     assert main(["keys", "--section", "vehicel"]) == 2
@@ -119,7 +122,8 @@ def test_keys_wraps_a_long_list_of_choices_in_its_column(capsys):
     col, meaning = lines[0].index("allowed"), lines[0].index("meaning")
     i = next(i for i, ln in enumerate(lines) if ln.startswith("control.depth_law "))
     assert lines[i][meaning:].startswith("depth law") and lines[i][meaning - 2:meaning] == "  "
-    assert lines[i + 1][:col].strip() == "" and lines[i + 1][col:].rstrip().endswith("'pi_sat'")
+    more = list(itertools.takewhile(lambda ln: not ln[:col].strip(), lines[i + 1:]))
+    assert more and more[-1][col:].rstrip().endswith(repr(list(DepthLaw)[-1].value))
 
 
 @pytest.mark.parametrize("key, full", [("u_ref", "control.u_ref"), ("contrl.K_pz", "control.K_pz")])
