@@ -87,7 +87,9 @@ def analyse(ctx):
     for ax, (act, lab) in zip(axes, ACTS):
         for u, t, th, thd in by_act[act]:
             ax.plot(t, np.full_like(t, u), thd, color="k", alpha=0.15, lw=0.8)
-            lc = Line3DCollection(_segments(t, np.full_like(t, u), th), cmap=CMAP, norm=norm, lw=1.2)
+            lc = Line3DCollection(
+                _segments(t, np.full_like(t, u), np.clip(th, -30.0, 30.0)), cmap=CMAP, norm=norm, lw=1.2
+            )
             lc.set_array(np.abs(th - thd)[:-1])
             ax.add_collection(lc)
         ax.set_xlim(0, max(float(t.max()) for _, t, _, _ in by_act[act]))
@@ -103,7 +105,8 @@ def analyse(ctx):
         axes,
         "fig5_5.png",
         "Pitch theta following a sine reference over u_ref (Fig 5.5)",
-        "Fig 5.5: theta over time and u_ref, coloured by |e_theta|; reference transparent; dive-planes only "
+        "Fig 5.5: theta over time and u_ref (clipped at +-30 deg), coloured by |e_theta|; reference transparent; "
+        "dive-planes only "
         "(top), combined (bottom)",
     )
 
