@@ -37,7 +37,7 @@ PLANT_NAMES = ("P_p,x", "P_p,y", "P_p,z", "P_v,x", "P_v,y", "P_v,z", "H_x", "H_y
 _PLANT_LABEL = dict(zip(PlantState._fields, PLANT_NAMES))
 # the heading loop's, actuator and sensor model states (None without them) are not part of the
 # linearised pitch/heave map
-CTRL_NAMES = tuple(n for n in ControllerState._fields if n not in ("heading", "act", "sens"))
+CTRL_NAMES = tuple(n for n in ControllerState._fields if n not in ("heading", "act", "sens", "man"))
 _KEEP = tuple(f for f in PlantState._fields if f not in ("x_n", "y_n", "psi"))
 
 
