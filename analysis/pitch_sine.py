@@ -52,6 +52,15 @@ def theta_max_eq5_1(values) -> float:
     return float(np.degrees(np.arctan(sigma * values["vehicle.r_max"] / values["vehicle.r_bg"][2])))
 
 
+def _pitch_panel(ax, title):
+    """The common frame of the pitch panels of Figs 5.6 and 5.8: +-30 deg, grid, legend."""
+    ax.set_ylim(-30, 30)
+    ax.set_ylabel("theta [deg]")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+
+
 def analyse(ctx):
     res = ctx.result
     by_act = {a: _runs(res, a) for a, _ in ACTS}
@@ -123,11 +132,7 @@ def analyse(ctx):
                 sgn * th_max, color="C3", ls="--", lw=1, label="+-theta_max (eq 5.1)" if sgn > 0 else None
             )
         ax.autoscale_view()
-        ax.set_ylim(-30, 30)
-        ax.set_ylabel("theta [deg]")
-        ax.set_title(f"{lab}: every u_ref", fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
+        _pitch_panel(ax, f"{lab}: every u_ref")
     axes[-1].set_xlabel("t [s]")
     finish(
         fig,
@@ -182,11 +187,7 @@ def analyse(ctx):
                 lw=1,
                 label=f"+-reference amplitude {amp:g} deg" if sgn > 0 else None,
             )
-        ax.set_ylim(-30, 30)
-        ax.set_ylabel("theta [deg]")
-        ax.set_title(lab, fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
+        _pitch_panel(ax, lab)
     axes[-1].set_xlabel("u_ref [m/s]")
     finish(
         fig,
