@@ -93,9 +93,10 @@ def _observe(carry: Carry, params: Params, consts: Consts, opts: Options,
     return t, m, u, cs_next, out
 
 
-def step(carry: Carry, params: Params, consts: Consts, opts: Options):
+def step(carry: Carry, params: Params, consts: Consts, opts: Options, record=None):
     """Advance one dt; returns (carry, Observation at the pre-step time; `sample` of it gives
-    the trace channels).
+    the trace channels). With `record(obs, diverged) -> (kept, flag)` it returns (carry, kept)
+    and freezes the diverged runs by `flag` (equal to `diverged`): `_time_loop` uses it.
 
     The step is cut into `stage`s (`stages.make_stage`), with the step index as the
     (unbatched, always true) predicate: measurement, controller parts, right-hand side, state
@@ -131,20 +132,24 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options):
     # neither counts in the metrics nor flags divergence. Its state update is never read.
     counted = carry.k < opts.n_steps
     bad = ~(finite & speed_ok & rate_ok & pitch_ok) & counted
-    newly = bad & ~carry.diverged
     diverged = carry.diverged | bad
+    # from the flags, not `bad`: XLA fused the whole test into t_diverged's kernel, a reader
+    # of the pre-step state that is no ancestor of the new state (so each state was copied)
+    newly = diverged & ~carry.diverged
     live = ~diverged & counted
 
     # online metrics at t_k (counted while the run is alive)
     acc = metrics.accumulate(carry.acc, live, t, x, m, u, out, c, k, sp, dt, params.vehicle,
                              carry.cs.delta_prev, opts)
-    keep = lambda new, old: jnp.where(diverged, old, new)  # noqa: E731
+    obs = Observation(t, x, m, carry.cs, out, u)
+    kept, frozen = (obs, diverged) if record is None else record(obs, diverged)
+    keep = lambda new, old: jnp.where(frozen, old, new)  # noqa: E731
     x_next = jax.tree_util.tree_map(keep, x_new, x)
     cs_next = jax.tree_util.tree_map(keep, cs_next, carry.cs)
     new_carry = Carry(carry.k + 1, x_next, cs_next, acc, diverged,
                       jnp.where(newly, t, carry.t_diverged),
                       None if env_next is None else jax.tree_util.tree_map(keep, env_next, carry.env))
-    return new_carry, Observation(t, x, m, carry.cs, out, u)
+    return new_carry, kept
 
 
 def _time_loop(params: Params, consts: Consts, carry: Carry, opts: Options, stacked=False):
@@ -185,9 +190,17 @@ def _time_loop(params: Params, consts: Consts, carry: Carry, opts: Options, stac
         n_steps = jnp.where(j == n_samples, 1, inner)
 
         def one_step(i, state):
-            c, obs = step(state[0], params, consts, opts)
-            # the channels are computed in the branch: once per sample, not per step
-            return c, jax.lax.cond(i == 0, lambda: channels(obs), lambda: state[1])
+            def record(obs, diverged):
+                # The channels are computed in the branch: once per sample, not per step. The
+                # branch also passes the divergence flag on, and the new state is frozen by that
+                # output: so XLA orders the branch (a reader of the pre-step state) before the
+                # state's buffers are overwritten. Without it, XLA copied every state and
+                # controller array once per step to keep the old values. The branches pass the
+                # flag by different expressions (equal: t >= 0), or XLA forwards it around the cond.
+                return jax.lax.cond(i == 0, lambda: (channels(obs), diverged | (obs.t < 0)),
+                                    lambda: (state[1], diverged & (obs.t >= 0)))
+
+            return step(state[0], params, consts, opts, record)
 
         return jax.lax.fori_loop(0, n_steps, one_step, (cr, no_sample))
 

@@ -76,3 +76,18 @@ def step_loop_counts(text: str) -> collections.Counter:
 
 def transcendentals(c: collections.Counter) -> dict:
     return {k: c[k] for k in TRANSCENDENTAL if c[k]}
+
+
+def step_loop_carry_copies(text: str) -> int:
+    """Copies of loop-carried arrays per iteration of the time-step loop (`step_loop_counts`'s
+    loop): XLA inserts one where an old value is still read after the new one is written."""
+    comps = computations(text)
+    bodies = {m.group(1) for lines in comps.values() for line in lines if " while(" in line
+              for m in [re.search(r"body=%?([\w.\-]+)", line)] if m}
+    body = max((b for b in bodies if not counts(comps, b)["while"]),
+               key=lambda b: counts(comps, b)["multiply"])
+    carried = {m.group(1) for line in comps[body]
+               for m in [re.match(r"\s*(%[\w.\-]+) = .* get-tuple-element\(%[\w.\-]+\), index=", line)]
+               if m and "arg_tuple" in line.split("get-tuple-element(")[1].split(")")[0]}
+    return sum(1 for line in comps[body]
+               for m in [re.search(r"\scopy\((%[\w.\-]+)\)", line)] if m and m.group(1) in carried)
