@@ -52,6 +52,12 @@ def theta_max_eq5_1(values) -> float:
     return float(np.degrees(np.arctan(sigma * values["vehicle.r_max"] / values["vehicle.r_bg"][2])))
 
 
+def _plus_minus(ax, value, label, **style):
+    """Horizontal lines at +-value (deg), the label on the upper one."""
+    for sgn in (1, -1):
+        ax.axhline(sgn * value, lw=1, label=label if sgn > 0 else None, **style)
+
+
 def _pitch_panel(ax, title):
     """The common frame of the pitch panels of Figs 5.6 and 5.8: +-30 deg, grid, legend."""
     ax.set_ylim(-30, 30)
@@ -170,23 +176,9 @@ def analyse(ctx):
     for ax, (act, lab) in zip(axes, ACTS):
         for u, t, th, thd in by_act[act]:
             ax.scatter(np.full_like(th, u), th, c=np.abs(th - thd), cmap=CMAP, norm=norm, s=4, lw=0)
-        for sgn in (1, -1):
-            ax.axhline(
-                sgn * th_max,
-                color="C3",
-                ls="--",
-                lw=1,
-                label=f"+-theta_max = {th_max:.1f} deg (eq 5.1)" if sgn > 0 else None,
-            )
+        _plus_minus(ax, th_max, f"+-theta_max = {th_max:.1f} deg (eq 5.1)", color="C3", ls="--")
         amp = float(ctx.cfg.resolved()["scenario.pitch_amp_deg"])
-        for sgn in (1, -1):
-            ax.axhline(
-                sgn * amp,
-                color="k",
-                ls=":",
-                lw=1,
-                label=f"+-reference amplitude {amp:g} deg" if sgn > 0 else None,
-            )
+        _plus_minus(ax, amp, f"+-reference amplitude {amp:g} deg", color="k", ls=":")
         _pitch_panel(ax, lab)
     axes[-1].set_xlabel("u_ref [m/s]")
     finish(
