@@ -56,22 +56,19 @@ def module_counts(text: str) -> collections.Counter:
     return total
 
 
+def _step_loop_body(comps: dict) -> str | None:
+    """Name of the time-step loop's body: the innermost while body with the most multiplies."""
+    bodies = {m.group(1) for lines in comps.values() for line in lines if " while(" in line
+              for m in [re.search(r"body=%?([\w.\-]+)", line)] if m}
+    inner = [b for b in bodies if not counts(comps, b)["while"]]
+    return max(inner, key=lambda b: counts(comps, b)["multiply"], default=None)
+
+
 def step_loop_counts(text: str) -> collections.Counter:
     """Op counts of the time-step loop: the innermost while body with the most multiplies."""
     comps = computations(text)
-    bodies = set()
-    for lines in comps.values():
-        for line in lines:
-            if " while(" in line:
-                m = re.search(r"body=%?([\w.\-]+)", line)
-                if m:
-                    bodies.add(m.group(1))
-    best = collections.Counter()
-    for b in bodies:
-        c = counts(comps, b)
-        if not c["while"] and c["multiply"] > best["multiply"]:
-            best = c
-    return best
+    body = _step_loop_body(comps)
+    return collections.Counter() if body is None else counts(comps, body)
 
 
 def transcendentals(c: collections.Counter) -> dict:
@@ -82,12 +79,10 @@ def step_loop_carry_copies(text: str) -> int:
     """Copies of loop-carried arrays per iteration of the time-step loop (`step_loop_counts`'s
     loop): XLA inserts one where an old value is still read after the new one is written."""
     comps = computations(text)
-    bodies = {m.group(1) for lines in comps.values() for line in lines if " while(" in line
-              for m in [re.search(r"body=%?([\w.\-]+)", line)] if m}
-    body = max((b for b in bodies if not counts(comps, b)["while"]),
-               key=lambda b: counts(comps, b)["multiply"])
-    carried = {m.group(1) for line in comps[body]
-               for m in [re.match(r"\s*(%[\w.\-]+) = .* get-tuple-element\(%[\w.\-]+\), index=", line)]
-               if m and "arg_tuple" in line.split("get-tuple-element(")[1].split(")")[0]}
-    return sum(1 for line in comps[body]
+    lines = comps[_step_loop_body(comps)]
+    param = next(re.match(r"\s*(%[\w.\-]+) = ", line).group(1) for line in lines if " parameter(0)" in line)
+    carried = {m.group(1) for line in lines
+               for m in [re.match(r"\s*(%[\w.\-]+) = .* get-tuple-element\((%[\w.\-]+)\)", line)]
+               if m and m.group(2) == param}
+    return sum(1 for line in lines
                for m in [re.search(r"\scopy\((%[\w.\-]+)\)", line)] if m and m.group(1) in carried)
