@@ -93,6 +93,18 @@ def _observe(carry: Carry, params: Params, consts: Consts, opts: Options,
     return t, m, u, cs_next, out
 
 
+def with_current(carry: Carry, params: Params, consts: Consts, opts: Options):
+    """(consts with the current of the carry's step, the Gauss-Markov state after it): the
+    current every force of the step sees (model/currents.py); (consts, None) without
+    `Options.current_gm`. `step` and the tuning objective (tune/objective.py) both use it."""
+    if not opts.current_gm:
+        return consts, None
+    c = consts.plant
+    cur, env_next = currents.gauss_markov_step(params.environment, params.sensors.seed, carry.env,
+                                               carry.k, opts.dt, c.current_ned, opts.jnp_dtype)
+    return consts._replace(plant=c._replace(current_ned=cur)), env_next
+
+
 def step(carry: Carry, params: Params, consts: Consts, opts: Options, record=None):
     """Advance one dt; returns (carry, Observation at the pre-step time; `sample` of it gives
     the trace channels). With `record(obs, diverged) -> (kept, flag)` it returns (carry, kept)
@@ -103,16 +115,11 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options, record=Non
     update. Each is computed once and read by its consumers; without the cuts XLA:CPU
     recomputed shared values (the trig above all) in every fused consumer, several times over.
     """
+    consts, env_next = with_current(carry, params, consts, opts)
     c, k = consts.plant, consts.gains
     sp = params.scenario
     dt = opts.dt
     stage = make_stage(carry.k >= 0)
-    env_next = None
-    if opts.current_gm:  # the current of this step, seen by every force (model/currents.py)
-        cur, env_next = currents.gauss_markov_step(params.environment, params.sensors.seed, carry.env, carry.k,
-                                                   dt, c.current_ned, opts.jnp_dtype)
-        c = c._replace(current_ned=cur)
-        consts = consts._replace(plant=c)
     t, m, u, cs_next, out = _observe(carry, params, consts, opts, stage)
     x = carry.x
     x_new = integrate(c, x, u, m, opts, stage)

@@ -65,6 +65,7 @@ def _safe_sqrt(x, tiny=1e-12):
 
 def step_terms(carry: rollout.Carry, params: Params, consts: rollout.Consts, opts: Options):
     """The five objective integrands at the carry's time t_k, times dt (a tuple of scalars)."""
+    consts, _ = rollout.with_current(carry, params, consts, opts)  # the step's own current
     c, k = consts.plant, consts.gains
     sp = params.scenario
     dt = opts.dt

@@ -314,3 +314,38 @@ def test_tuning_lowers_the_held_out_objective(cli_tuned):
     tuned = load_config([TINY, cli_tuned / "tuned.toml"])
     ise = [run_single(tuned.with_values(sc))[1]["ise_e_z"] for sc in summary["holdout"]]
     assert np.mean(ise) == pytest.approx(held["tuned"]["ise"], rel=1e-9)
+
+
+def test_loss_terms_see_the_steps_gauss_markov_current():
+    """With a Gauss-Markov current the objective's terms are those of the step's own current:
+    the dive-plane drag energy equals sum q_dp delta^2 U_r dt over the step's observations (U_r
+    relative to the seeded current, not to the configured constant one)."""
+    import jax
+    import jax.numpy as jnp
+
+    from mmauv_jax.config.options import default_options
+    from mmauv_jax.config.params import default_params, replace
+    from mmauv_jax.sim import rollout
+    from mmauv_jax.tune.objective import rollout_terms
+
+    opts = default_options(t_end=10.0, actuation="combined", current_gm=True)
+    p = replace(default_params(), **{
+        "environment.current_ned": np.array([0.3, 0.0, 0.0]), "environment.current_speed_sigma": 0.3,
+        "environment.current_dir_sigma_deg": 60.0, "environment.current_time_constant": 2.0,
+        "sensors.seed": 4})
+    terms, diverged, _ = jax.jit(lambda p: rollout_terms(p, opts))(p)
+
+    def drag_energy(p):
+        consts = rollout.prepare(p, opts)
+
+        def body(cr, _):
+            nxt, obs = rollout.step(cr, p, consts, opts)
+            power = obs.out.q_dp * obs.u.delta**2 * jnp.sqrt(obs.m.flow.U2)
+            return nxt, jnp.where(cr.diverged, 0.0, power * opts.dt)
+
+        _, e = jax.lax.scan(body, rollout.initial_carry(p, consts, opts), None, length=opts.n_steps)
+        return jnp.sum(e)
+
+    want = float(jax.jit(drag_energy)(p))
+    assert not bool(diverged) and want > 0.0
+    np.testing.assert_allclose(float(terms[TERMS.index("dp_drag")]), want, rtol=1e-12)
