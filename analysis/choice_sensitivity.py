@@ -26,13 +26,33 @@ STATIC = [("scenario.damping_rows = vehicle", "scenario.damping_rows", "vehicle"
           ("scenario.integrator = rk4", "scenario.integrator", "rk4")]
 
 
-def _checked_values(ctx, settings):
+def _checked_values(settings):
     """An extra choice's settings ("key=value" strings, as --set) validated by load_config (a
     ConfigError names a bad key or value): the changed values."""
     from mmauv_jax.config.loading import load_config
 
     changed = load_config(None, list(settings)).values
     return {s.split("=", 1)[0].strip(): changed[s.split("=", 1)[0].strip()] for s in settings}
+
+
+def validate_study(study, source):
+    """[study] extra_choices, checked before any compute (`studies.report.validate`): a list of
+    { label, folder, set = ["key=value", ...] } tables whose settings load_config accepts."""
+    from mmauv_jax.config.loading import ConfigError
+
+    choices = study.get("extra_choices", [])
+    shape = "a list of { label, folder, set = [\"key=value\", ...] } tables"
+    if not isinstance(choices, list):
+        raise ConfigError(f"{source}: [study] extra_choices must be {shape}")
+    for i, c in enumerate(choices):
+        if not (isinstance(c, dict) and set(c) == {"label", "folder", "set"} and isinstance(c["set"], list)
+                and all(isinstance(v, str) for v in c["set"])):
+            raise ConfigError(f"{source}: [study] extra_choices[{i}] must be {{ label, folder, set }} "
+                              f"({shape})")
+        try:
+            _checked_values(c["set"])
+        except ConfigError as e:
+            raise ConfigError(f"{source}: [study] extra_choices[{i}] ({c['label']}): {e}") from None
 
 
 def _label(r):
@@ -76,7 +96,7 @@ def analyse(ctx):
     # the static choices and the study's extra_choices (one compile each): combined, with the
     # Munk moments, a few speeds
     speeds = [5.0] if ctx.quick else [2.0, 3.0, 5.0, 10.0]
-    extra = [(c["label"], _checked_values(ctx, c["set"]), "extra_" + c["folder"])
+    extra = [(c["label"], _checked_values(c["set"]), "extra_" + c["folder"])
              for c in ctx.study.get("extra_choices", [])]
     static = [(label, {key: val}, f"static_{key.split('.')[1]}") for label, key, val in STATIC]
     for label, changes, folder in extra[:1] if ctx.quick else static + extra:

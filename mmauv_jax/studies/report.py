@@ -81,11 +81,17 @@ def load_study(path: Path, quick: bool = False):
     return st, cfg
 
 
-def validate(path: Path, quick: bool = False):
-    """load_config + build the sweep plan (no compute); returns the plan or None."""
+def validate(path: Path, quick: bool = False, analysis_dir: Path | None = None):
+    """load_config + build the sweep plan (no compute); returns the plan or None. With
+    `analysis_dir`, a study's analysis module that defines `validate_study(study, source)` checks
+    the [study] keys of its own (ConfigError) too."""
     from mmauv_jax.sweep.grid import build_plan
 
     st, cfg = load_study(path, quick)
+    if analysis_dir is not None and st.get("analysis"):
+        check = getattr(load_analysis(Path(analysis_dir), st["analysis"]), "validate_study", None)
+        if check is not None:
+            check(st, path.name)
     for k in ("title", "thesis_figures", "varies", "claim", "section"):
         if k not in st:
             raise ConfigError(f"{path.name}: [study] needs {k} = ...")
@@ -387,7 +393,7 @@ def run_report(sweeps: str | Path, analysis_dir: str | Path, out: str | Path,
             raise ConfigError(f"--only {bad[0]}: no such study (have: {', '.join(names)})")
         names = list(only)
     for n in names:  # validate everything before any compute
-        validate(studies[n], quick)
+        validate(studies[n], quick, analysis_dir)
     t0 = time.perf_counter()
     results = []
     wall = 0.0

@@ -1,6 +1,7 @@
 """Study checks as data (mmauv_jax.studies.checks): validation before any compute (exit 2 naming
 the bad key) and verdicts computed both ways on synthetic summaries."""
 import math
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -99,3 +100,21 @@ def test_validation_names_the_problem(bad, word):
     chk = dict(claim="fig5_2_divergence_time", metric="t_diverged", value=75.0, **bad)
     with pytest.raises(ConfigError, match=word):
         checks.validate_check(chk, "x.toml [[study.checks]] 1")
+
+
+@pytest.mark.parametrize("old, new, named", [
+    ('set = ["vehicle.K_pdot=0.148"]', 'set = ["vehicle.K_pdott=0.148"]', "vehicle.K_pdott"),
+    ('set = ["vehicle.K_pdot=0.148"]', 'set = "vehicle.K_pdot=0.148"', "label, folder, set"),
+])
+def test_a_bad_extra_choice_exits_2_before_compute(tmp_path, capsys, old, new, named):
+    """choice_sensitivity's [study] extra_choices are checked with every config, before any study
+    runs (the analysis's validate_study), not when the analysis reaches them."""
+    root = Path(__file__).resolve().parents[2]
+    raw = (root / "sweeps" / "choice_sensitivity.toml").read_text()
+    assert old in raw
+    (tmp_path / "choice_sensitivity.toml").write_text(raw.replace(old, new))
+    rc = main(["report", "--quick", "--out", str(tmp_path / "out"), "--sweeps", str(tmp_path),
+               "--analysis", str(root / "analysis")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "choice_sensitivity.toml" in err and "extra_choices[0]" in err and named in err
+    assert not (tmp_path / "out" / "choice_sensitivity").exists()  # nothing ran

@@ -19,7 +19,7 @@ def test_studies_found():
 @pytest.mark.parametrize("name", sorted(STUDIES))
 @pytest.mark.parametrize("quick", [False, True])
 def test_study_validates(name, quick):
-    plan = report.validate(STUDIES[name], quick=quick)
+    plan = report.validate(STUDIES[name], quick=quick, analysis_dir=ROOT / "analysis")
     if plan is not None and quick:
         assert plan.n_runs <= 16
 
