@@ -96,7 +96,7 @@ def _observe(carry: Carry, params: Params, consts: Consts, opts: Options,
 def with_current(carry: Carry, params: Params, consts: Consts, opts: Options):
     """(consts with the current of the carry's step, the Gauss-Markov state after it): the
     current every force of the step sees (model/currents.py); (consts, None) without
-    `Options.current_gm`. `step` and the tuning objective (tune/objective.py) both use it."""
+    `Options.current_gm`."""
     if not opts.current_gm:
         return consts, None
     c = consts.plant

@@ -20,9 +20,9 @@ Memory: the horizon is a two-level scan. The outer scan runs over `jax.checkpoin
 of `segment_steps` inner steps, so reverse mode stores one carry per segment and recomputes one
 segment at a time (DESIGN.md "Numerics and speed"; memory in benchmarks/RESULTS.md).
 
-The controls are evaluated a second time from the same carry for the loss terms (the step does
-not expose tau_p), staged like the step's own evaluation; the loss forward pass costs about what
-`simulate` does, since it skips the traces (benchmarks/RESULTS.md, "Tuning").
+The terms are computed from the step's own pre-step Observation (measurement, controls and
+controller outputs, under the step's current): nothing is evaluated twice. The loss forward pass
+costs about what `simulate` does, since it skips the traces (benchmarks/RESULTS.md, "Tuning").
 
 A diverged run (rollout.step freezes its state) stops accumulating terms; so that divergence is
 never rewarded it pays DIVERGENCE_PENALTY x sum(weights) x (lost fraction of the horizon).
@@ -40,12 +40,10 @@ import numpy as np
 
 from mmauv_jax.config.options import Options, Reference, unknown
 from mmauv_jax.config.params import Params
-from mmauv_jax.control import controller as ctl
-from mmauv_jax.model import dynamics as dyn
 from mmauv_jax.sim import rollout
 from mmauv_jax.sim.batch import device_mesh, pad_batch
+from mmauv_jax.sim.trace import Observation
 from mmauv_jax.xla.setup import check_dtype
-from mmauv_jax.xla.stages import make_stage
 
 N_TERMS = 5  # order of tune.spec.TERMS
 DIVERGENCE_PENALTY = 10.0  # per full horizon lost, times the sum of the weights
@@ -63,19 +61,14 @@ def _safe_sqrt(x, tiny=1e-12):
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0)
 
 
-def step_terms(carry: rollout.Carry, params: Params, consts: rollout.Consts, opts: Options):
-    """The five objective integrands at the carry's time t_k, times dt (a tuple of scalars)."""
-    consts, _ = rollout.with_current(carry, params, consts, opts)  # the step's own current
+def step_terms(carry: rollout.Carry, obs: Observation, params: Params, consts: rollout.Consts,
+               opts: Options):
+    """The five objective integrands at t_k, times dt (a tuple of scalars), from the
+    Observation that `rollout.step` returned for `carry` (the carry before that step)."""
     c, k = consts.plant, consts.gains
     sp = params.scenario
     dt = opts.dt
-    x = carry.x
-    t = carry.k.astype(opts.jnp_dtype) * dt
-    # the same staged evaluation as rollout.step's (stages.make_stage), so XLA can merge the
-    # two (identical conditionals on identical operands) and shares the trig within each
-    stage = make_stage(carry.k >= 0)
-    m = dyn.measure(c, x, opts.smooth, stage=stage)
-    u, _cs, out = ctl.control_step(t, x, m, carry.cs, params, c, k, opts, stage=stage)
+    t, x, m, u, out = obs.t, obs.x, obs.m, obs.u, obs.out
     z, r_x = x.z, x.r_px
     live = (~carry.diverged).astype(z.dtype) * dt
 
@@ -115,8 +108,8 @@ def rollout_terms(params: Params, opts: Options, segment_steps: int = 200):
     state = LossState(carry, (zero,) * N_TERMS)
 
     def one(st: LossState, _):
-        d = step_terms(st.carry, params, consts, opts)
-        cr, _sample = rollout.step(st.carry, params, consts, opts)
+        cr, obs = rollout.step(st.carry, params, consts, opts)
+        d = step_terms(st.carry, obs, params, consts, opts)
         return LossState(cr, tuple(a + b for a, b in zip(st.terms, d))), None
 
     def segment(st, _, length):
