@@ -2,19 +2,23 @@
 from __future__ import annotations
 
 import sys
+import textwrap
 from pathlib import Path
 
 
 def run_title(cfg, overrides=()) -> str:
     """The figure title of one run: actuation, depth law, u_ref and the --set overrides."""
-    o = cfg.options()
-    title = (f"{o.actuation} actuation, depth law {o.depth_law}, u_ref = "
-             f"{cfg.resolved()['control.u_ref']:g} m/s")
+    o, values = cfg.options(), cfg.resolved()
+    speed = (f"rpm = {values['control.rpm']:g}" if str(values["vehicle.preset"]).startswith("remus100")
+             else f"u_ref = {values['control.u_ref']:g} m/s")  # a REMUS's speed is its propeller's
+    title = f"{o.actuation} actuation, depth law {o.depth_law}, {speed}"
+    if o.heading_law.value != "none" or o.reference.value != "depth_steps":
+        title += f", heading law {o.heading_law.value}, reference {o.reference.value}"
     if cfg.source:
         title += f"  [{Path(cfg.source.split(' + ')[-1]).name}" + (
             " + ...]" if " + " in cfg.source else "]")
-    if overrides:
-        title += "\n--set " + ", ".join(overrides)
+    if overrides:  # wrapped: a long list of overrides would run off the figure
+        title += "\n" + "\n".join(textwrap.wrap("--set " + ", ".join(overrides), 120))
     return title
 
 
@@ -54,9 +58,12 @@ def cmd_simulate(args) -> int:
         flags.append(f"LOST DEPTH at t = {metrics['t_lost_depth']:.2f} s: max |e_z| = "
                      f"{metrics['max_abs_e_z']:.1f} m > "
                      f"scenario.max_depth_error = {cfg.resolved()['scenario.max_depth_error']:g} m")
+    values = cfg.resolved()
+    path = values["scenario.waypoints"] if o.heading_law.value in ("los", "ilos") else None
     plotting.time_series_panels({"run": trace}, out / "simulate.png", title=title,
+                                panels=plotting.simulate_panels(values),
                                 t_diverged=metrics["t_diverged"] if metrics["diverged"] else None,
-                                t_lost_depth=metrics.get("t_lost_depth"))
+                                t_lost_depth=metrics.get("t_lost_depth"), waypoints=path)
     print(f"simulated {o.t_end:g} s ({o.n_steps} steps, {o.integrator}) in {wall:.2f} s: "
           + ("; ".join(flags) if flags else "ok"))
     print(f"max |e_z| = {metrics['max_abs_e_z']:.3f} m, rms e_z = {metrics['rms_e_z']:.3f} m, "

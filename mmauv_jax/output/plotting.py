@@ -12,7 +12,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-# (title, [(column, label, style)], y label) of the `mmauv simulate` figure.
+# (title, [(column, label, style)], y label) of the `mmauv simulate` figure; a 4th element names
+# the x column of a panel that is not over time (the x-y track).
 SIMULATE_PANELS = (
     ("Depth", [("z", "z", "-"), ("z_d", "z_d (reference model)", "--"), ("z_ref", "z_ref", ":")],
      "depth z [m] (down)"),
@@ -23,7 +24,36 @@ SIMULATE_PANELS = (
     ("Thrust and plane drag", [("thrust_N", "thrust F_u", "-"), ("dp_drag_N", "plane drag", "--")],
      "force [N]"),
 )
+TRACK_PANEL = ("Track (north up)", [("x_n", "track", "-")], "north x [m]", "y_n")
+STEERING_PANELS = (
+    ("Heading", [("psi_deg", "psi", "-"), ("psi_d_deg", "psi_d (heading law)", "--")], "heading [deg]"),
+    ("Rudder", [("delta_rudder_deg", "delta_r (> 0: tail to starboard)", "-")], "angle [deg]"),
+)
+REMUS_PANELS = (
+    ("Stern planes", [("delta_dp_deg", "delta_s", "-")], "angle [deg]"),
+    ("Propeller thrust and plane drag", [("thrust_N", "propeller thrust (1 - t) T", "-"),
+                                         ("dp_drag_N", "plane drag", "--")], "force [N]"),
+    ("Propeller speed", [("rpm", "rpm", "-")], "rpm [1/min]"),
+)
 
+
+def simulate_panels(values: Mapping) -> tuple:
+    """The panels of `mmauv simulate`'s figure for a resolved config (`Config.resolved()`): the
+    thesis's five; with a rudder (a heading law or manoeuvre needs one) the x-y track, heading
+    and rudder; for a REMUS preset its stern planes, propeller thrust and rpm, and no moving-mass
+    panel while m_p is the preset's own negligible mass."""
+    from mmauv_jax.config.presets import preset_values
+
+    by_title = {p[0]: p for p in SIMULATE_PANELS}
+    panels = [by_title["Depth"], by_title["Pitch"]]
+    preset = str(values.get("vehicle.preset", "lovdal2021"))
+    remus = preset.startswith("remus100")
+    if not (remus and values.get("vehicle.m_p") == preset_values(preset).get("vehicle.m_p")):
+        panels.append(by_title["Moving mass"])
+    panels += list(REMUS_PANELS) if remus else [by_title["Dive-planes"], by_title["Thrust and plane drag"]]
+    if values.get("vehicle.rudder"):
+        panels = [TRACK_PANEL] + panels + list(STEERING_PANELS)
+    return tuple(panels)
 
 
 def save_png(fig, path: str | Path) -> Path:
@@ -37,41 +67,62 @@ def save_png(fig, path: str | Path) -> Path:
 
 def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, title: str = "",
                        panels: Sequence = SIMULATE_PANELS, invert_depth: bool = True,
-                       t_diverged: float | None = None, t_lost_depth: float | None = None) -> Path:
+                       t_diverged: float | None = None, t_lost_depth: float | None = None,
+                       waypoints: Sequence | None = None) -> Path:
     """One panel per quantity, one line style per channel, one colour per labelled trace.
+
+    `panels` as SIMULATE_PANELS (`simulate_panels` picks them for a config); a panel with an x
+    column (the track) is drawn over that column, with `waypoints` ([x, y, ...] points) on it.
 
     `t_diverged` (s): the run diverged then; the time after it is shaded on every panel (the
     trace is frozen there, not a real state) and the title says so. `t_lost_depth` (s): the run
     lost its depth then (|e_z| > scenario.max_depth_error): a dashed line and the title say so.
     """
-    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 2.3 * len(panels) + 0.6), sharex=True)
+    height = 2.3 if len(panels) <= 6 else 1.9
+    ratios = [2.5 if len(p) > 3 else 1.0 for p in panels]  # the track needs room for its shape
+    fig, axes = plt.subplots(len(panels), 1, figsize=(10, height * sum(ratios) + 0.6),
+                             height_ratios=ratios)
     axes = np.atleast_1d(axes)
+    timed = [ax for ax, p in zip(axes, panels) if len(p) < 4]
+    for ax in timed[:-1]:
+        ax.sharex(timed[-1])
+        ax.tick_params(labelbottom=False)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ax, (ptitle, lines, ylabel) in zip(axes, panels):
+    for ax, panel in zip(axes, panels):
+        ptitle, lines, ylabel = panel[:3]
+        xcol = panel[3] if len(panel) > 3 else "t"
         for i, (name, df) in enumerate(traces.items()):
             for j, (col, label, style) in enumerate(lines):
                 # with several traces, reference lines are drawn for the first one only
-                if col not in df or (i > 0 and j > 0):
+                if col not in df or xcol not in df or (i > 0 and j > 0):
                     continue
                 lab = label if len(traces) == 1 else f"{name}: {label}"
-                ax.plot(df["t"], df[col], style, color=colours[i % len(colours)], lw=1.2,
+                ax.plot(df[xcol], df[col], style, color=colours[i % len(colours)], lw=1.2,
                         label=lab)
+        ax.set_title(ptitle, fontsize=10)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        if xcol != "t":  # the track: east to the right, north up, true shape
+            if waypoints is not None:
+                ax.plot([p[1] for p in waypoints], [p[0] for p in waypoints], "k:", lw=1, marker="o",
+                        ms=3, label="waypoints")
+            ax.set_xlabel("east y [m]")
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.legend(fontsize=7, loc="best")
+            continue
         if t_diverged is not None and np.isfinite(t_diverged):
             ax.axvspan(t_diverged, max(float(df["t"].max()) for df in traces.values()),
                        color="red", alpha=0.12, lw=0,
                        label=(f"diverged (t >= {t_diverged:.2f} s): frozen, not a state"
-                              if ax is axes[0] else None))
+                              if ax is timed[0] else None))
             ax.axvline(t_diverged, color="red", lw=1)
         if t_lost_depth is not None and np.isfinite(t_lost_depth):
             ax.axvline(t_lost_depth, color="darkorange", lw=1.2, ls="--",
-                       label=f"lost depth (t = {t_lost_depth:.1f} s)" if ax is axes[0] else None)
-        ax.set_title(ptitle, fontsize=10)
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
+                       label=f"lost depth (t = {t_lost_depth:.1f} s)" if ax is timed[0] else None)
         ax.legend(fontsize=7, loc="best", ncol=2)
         if ptitle == "Depth" and invert_depth:
             ax.invert_yaxis()
-    axes[-1].set_xlabel("time t [s]")
+    timed[-1].set_xlabel("time t [s]")
     if t_diverged is not None and np.isfinite(t_diverged):
         title = (title + "\n" if title else "") + f"DIVERGED at t = {t_diverged:.2f} s (shaded after)"
     if t_lost_depth is not None and np.isfinite(t_lost_depth):

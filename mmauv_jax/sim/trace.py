@@ -14,6 +14,7 @@ import jax.numpy as jnp
 
 from mmauv_jax.control import diveplane
 from mmauv_jax.control.controller import ControllerState, ControlOutput
+from mmauv_jax.model import remus100
 from mmauv_jax.model.dynamics import Controls, Measurement, Plant
 from mmauv_jax.model.state import PlantState
 
@@ -58,7 +59,7 @@ class Sample(NamedTuple):
     v_px: jax.Array  # m/s, mass velocity along the rail
     r_d: jax.Array  # m, mass position reference
     delta_dp_deg: jax.Array  # deg, dive-plane angle
-    thrust_N: jax.Array  # N
+    thrust_N: jax.Array  # N, thruster force F_u (REMUS: the propeller's (1 - t) T from rpm and speed)
     dp_drag_N: jax.Array  # N, dive-plane drag
     z_int: jax.Array  # depth integrator (control/depth.py)
     delta_rudder_deg: jax.Array  # deg, rudder angle (> 0: tail to starboard; 0 without rudder)
@@ -101,8 +102,11 @@ def sample(obs: Observation, c: Plant) -> Sample:
         rpm=0.0 if cs.remus is None else cs.remus.n,
     )
     if cs.remus is not None:  # the REMUS actuator STATES (PVS's u_actual; applied: clipped)
+        speed = jnp.sqrt(nu1[0] * nu1[0] + nu1[1] * nu1[1] + nu1[2] * nu1[2])  # as the plant's
+        thrust, _ = remus100.propeller(c.remus, u.rpm, speed)  # from the applied rpm
         s = s._replace(delta_dp_deg=-cs.remus.delta_s * RAD2DEG,
-                       delta_rudder_deg=-cs.remus.delta_r * RAD2DEG)
+                       delta_rudder_deg=-cs.remus.delta_r * RAD2DEG,
+                       thrust_N=c.remus.thrust_factor * thrust)
     return s
 
 
