@@ -52,7 +52,10 @@ def simulate_panels(values: Mapping) -> tuple:
         panels.append(by_title["Moving mass"])
     panels += list(REMUS_PANELS) if remus else [by_title["Dive-planes"], by_title["Thrust and plane drag"]]
     if values.get("vehicle.rudder"):
-        panels = [TRACK_PANEL] + panels + list(STEERING_PANELS)
+        heading, rudder = STEERING_PANELS
+        if values.get("control.heading_law", "none") == "none":  # no psi_d without a law
+            heading = (heading[0], heading[1][:1], heading[2])
+        panels = [TRACK_PANEL] + panels + [heading, rudder]
     return tuple(panels)
 
 

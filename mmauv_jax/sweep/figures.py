@@ -8,13 +8,19 @@ then sweep-2.png, ...; `title` is optional):
   (thesis Figs 5.3/5.4). Keys: `axis` (required), `channel` (default "e_z"), `abs` (default
   true), `vmax` (colour limit, e.g. 10), `metrics` (a line plot of these metrics over the axis
   next to the heatmaps, default ["rms_e_z", "max_abs_e_z"]; [] for none), `where` (values of
-  the other axes, default their first value). Samples after a run diverged are blank (grey).
+  the other axes, default their first value). Samples after a run diverged are blank (grey);
+  a run that lost its depth is marked at `t_lost_depth`.
 * ``heatmap``: a metric over two numeric axes, one panel per variant. Keys: `x`, `y`,
-  `metric` (default "rms_e_z"), `vmax`, `where`. Diverged runs are marked x.
+  `metric` (default "rms_e_z"), `vmax`, `where`. Diverged runs are marked x, runs that lost
+  their depth with an open square.
 * ``lines``: metrics over one axis, one line per variant. Keys: `x`, `metrics`, `where`.
 * ``auto`` (the default when nothing is declared): one numeric axis -> time_heatmap of |e_z|
   with the metric lines; two -> heatmap of rms_e_z; none -> rms_e_z per variant; otherwise
   (zip, random, more axes) scatter plots of rms_e_z over each numeric axis.
+
+An axis given as a range with `log = true` is drawn log-scaled. In metric panels each variant
+keeps its colour and line style, its diverged runs an x and its lost-depth runs an open square
+in that colour, so variants stay apart where many runs diverge.
 """
 from __future__ import annotations
 
@@ -30,6 +36,13 @@ import numpy as np
 
 from mmauv_jax.config import schema
 from mmauv_jax.config.loading import ConfigError
+from mmauv_jax.sweep.grid import _flatten_axes
+
+# markers of the runs that left their bounds (metric panels, heatmaps, scatter plots)
+DIVERGED = dict(marker="x", ls="none", ms=7, mew=1.6)
+LOST_DEPTH = dict(marker="s", ls="none", ms=7, mfc="none", mew=1.4)
+FLAGGED = (("diverged", DIVERGED, "diverged (metric up to t_diverged)"),
+           ("lost_depth", LOST_DEPTH, "lost depth (|e_z| > scenario.max_depth_error)"))
 
 METRIC_UNITS = {
     "max_abs_e_z": "m", "mean_abs_e_z": "m", "rms_e_z": "m", "ise_e_z": "m^2 s", "final_e_z": "m",
@@ -85,6 +98,44 @@ def numeric_axis_columns(result) -> list[str]:
 
 def _variants(result) -> list[dict]:
     return result.meta["sweep"]["variants"]
+
+
+def log_axes(result) -> set[str]:
+    """Axis keys swept as a range with `log = true` (from the sweep's resolved config)."""
+    axes = result.meta.get("config", {}).get("sweep", {}).get("axes", {})
+    return {k for k, spec in _flatten_axes(axes).items() if isinstance(spec, Mapping) and spec.get("log") is True}
+
+
+def _flags(rows, name: str) -> np.ndarray:
+    """The bool column `name` (diverged, lost_depth) of `rows`; all False when absent."""
+    return rows[name].to_numpy(bool) if name in rows else np.zeros(len(rows), bool)
+
+
+def cell_edges(values, log: bool) -> np.ndarray:
+    """Edges of the cells centred on sorted `values` (midpoints; geometric ones on a log axis),
+    the outer ones mirrored: what pcolormesh's "nearest" shading draws, in the axis's scale."""
+    v = np.asarray(values, float)
+    if log:
+        return np.exp(cell_edges(np.log(v), False))
+    if v.size == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = (v[1:] + v[:-1]) / 2.0
+    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
+
+def _mark_flagged(ax, x, y, rows, colour) -> None:
+    """Diverged runs an x, lost-depth runs an open square, in the variant's `colour`."""
+    for flag, style, _ in FLAGGED:
+        mask = _flags(rows, flag)
+        if mask.any():
+            ax.plot(np.asarray(x)[mask], np.asarray(y)[mask], color=colour, **style)
+
+
+def _flag_legend(ax, rows) -> None:
+    """One neutral legend entry per kind of flagged run in `rows`, whatever the variants' colours."""
+    for flag, style, label in FLAGGED:
+        if _flags(rows, flag).any():
+            ax.plot([], [], color="0.25", label=label, **style)
 
 
 def _select(result, df, keep: Sequence[str], where: Mapping[str, Any] | None):
@@ -206,15 +257,25 @@ def _time_heatmap(result, spec, path: Path) -> None:
     cmap = cmap.with_extremes(bad="0.8", over=cmap(1.0))
     heat_axes = []
     mesh = None
+    log = axis in log_axes(result)
     for i, (v, rows, t, c) in enumerate(data):
         ax = fig.add_subplot(gs[i, 0])
         heat_axes.append(ax)
-        mesh = ax.pcolormesh(t, rows[axis].to_numpy(float), np.ma.masked_invalid(c),
-                             shading="nearest", cmap=cmap, vmin=vmin, vmax=vmax)
+        ys = rows[axis].to_numpy(float)
+        mesh = ax.pcolormesh(cell_edges(t, False), cell_edges(ys, log), np.ma.masked_invalid(c),
+                             shading="flat", cmap=cmap, vmin=vmin, vmax=vmax)
+        if log:
+            ax.set_yscale("log")
         ax.set_ylabel(axis_label(axis))
         title = v["label"] if n > 1 or v["label"] != "all" else ""
         if rows["diverged"].any():
             title += ("; " if title else "") + "grey: after divergence"
+        lost = _flags(rows, "lost_depth")
+        if lost.any():  # where |e_z| first passed the bound
+            ax.plot(rows["t_lost_depth"].to_numpy(float)[lost], ys[lost], ">", color="red", ms=6,
+                    mec="white", ls="none", label="lost depth (at t_lost_depth)")
+            ax.legend(fontsize=7, loc="upper right")
+            title += ("; " if title else "") + "red >: lost its depth"
         ax.set_title(title, fontsize=10)
         if i == n - 1:
             ax.set_xlabel("time t [s]")
@@ -226,27 +287,26 @@ def _time_heatmap(result, spec, path: Path) -> None:
     if metrics:  # one quantity per axis: a panel per metric, stacked beside the heatmaps
         sub = gs[:, 1].subgridspec(len(metrics), 1)
         for k, m in enumerate(metrics):
-            _metric_lines(fig.add_subplot(sub[k, 0]), summary, axis, [m], variants, legend=k == 0)
+            _metric_lines(fig.add_subplot(sub[k, 0]), summary, axis, [m], variants, legend=k == 0, log=log)
     _save(fig, path, spec.get("title", f"{channel_label(channel, absolute)} over time and {axis}"))
 
 
-def _metric_lines(ax, summary, x, metrics, variants, legend: bool = True) -> None:
+def _metric_lines(ax, summary, x, metrics, variants, legend: bool = True, log: bool = False) -> None:
     styles = ["-", "--", ":", "-."]
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    marked = False
     for j, v in enumerate(variants):
         rows = summary[summary["variant"] == v["index"]].sort_values(x)
+        colour = colours[j % len(colours)]
         for k, m in enumerate(metrics):
             y = rows[m].to_numpy(float)
             xs = rows[x].to_numpy(float)
             lab = m if len(variants) == 1 else f"{v['label']}: {m}"
-            ax.plot(xs, y, styles[k % len(styles)], color=colours[j % len(colours)], lw=1.4,
-                    marker="." if len(xs) < 60 else None, label=lab)
-            div = rows["diverged"].to_numpy(bool)
-            if div.any():
-                ax.plot(xs[div], y[div], "x", color="red", ms=7,
-                        label=None if marked else "diverged (metric up to t_diverged)")
-                marked = True
+            style = styles[(k if len(metrics) > 1 else j) % len(styles)]  # variants apart in grey too
+            ax.plot(xs, y, style, color=colour, lw=1.4, marker="." if len(xs) < 60 else None, label=lab)
+            _mark_flagged(ax, xs, y, rows, colour)
+    _flag_legend(ax, summary)
+    if log:
+        ax.set_xscale("log")
     units = {METRIC_UNITS.get(m) for m in metrics}
     ax.set_ylabel(metric_label(metrics[0]) if len(metrics) == 1 else
                   ("metric" + (f" [{units.pop()}]" if len(units) == 1 and None not in units else "")))
@@ -294,15 +354,21 @@ def _heatmap(result, spec, path: Path) -> None:
     vmin = spec.get("vmin", float(np.nanmin(vals)) if np.isfinite(vals).any() else 0.0)
     vmin = min(vmin, vmax)
     mesh = None
+    logs = log_axes(result)
     for ax, v in zip(axes.flat, variants):
         rows = summary[summary["variant"] == v["index"]]
         piv = rows.pivot_table(index=y, columns=x, values=metric, aggfunc="first", dropna=False)
-        mesh = ax.pcolormesh(piv.columns.to_numpy(float), piv.index.to_numpy(float),
-                             np.ma.masked_invalid(piv.to_numpy(float)), shading="nearest",
+        mesh = ax.pcolormesh(cell_edges(piv.columns.to_numpy(float), x in logs),
+                             cell_edges(piv.index.to_numpy(float), y in logs),
+                             np.ma.masked_invalid(piv.to_numpy(float)), shading="flat",
                              cmap=spec.get("cmap", "viridis"), vmin=vmin, vmax=vmax)
-        div = rows[rows["diverged"]]
-        if len(div):
-            ax.plot(div[x], div[y], "x", color="red", ms=6, label="diverged")
+        if x in logs:
+            ax.set_xscale("log")
+        if y in logs:
+            ax.set_yscale("log")
+        if _flags(rows, "diverged").any() or _flags(rows, "lost_depth").any():
+            _mark_flagged(ax, rows[x].to_numpy(float), rows[y].to_numpy(float), rows, "red")
+            _flag_legend(ax, rows)
             ax.legend(fontsize=7, loc="best")
         ax.set_xlabel(axis_label(x))
         ax.set_ylabel(axis_label(y))
@@ -325,7 +391,7 @@ def _lines(result, spec, path: Path) -> None:
     fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 1.0 + 2.8 * len(metrics)), sharex=True,
                              layout="constrained", squeeze=False)
     for ax, m in zip(axes[:, 0], metrics):  # one quantity per axis
-        _metric_lines(ax, summary, x, [m], variants)
+        _metric_lines(ax, summary, x, [m], variants, log=x in log_axes(result))
     _save(fig, path, spec.get("title", f"{', '.join(metrics)} over {x}"))
 
 
@@ -338,17 +404,17 @@ def _scatter(result, spec, path: Path) -> None:
                              layout="constrained")
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     ms = 6 if len(s) < 500 else 3
+    logs = log_axes(result)
     for ax, c in zip(axes[0], cols):
-        marked = False
         for j, v in enumerate(variants):
             rows = s[s["variant"] == v["index"]]
-            ok = ~rows["diverged"].to_numpy(bool)
+            ok = ~(_flags(rows, "diverged") | _flags(rows, "lost_depth"))
             ax.plot(rows[c][ok], rows[metric][ok], ".", ms=ms, alpha=0.6, color=colours[j % 10],
                     label=v["label"] if len(variants) > 1 else "runs")
-            if (~ok).any():
-                ax.plot(rows[c][~ok], rows[metric][~ok], "x", color="red", ms=5,
-                        label=None if marked else "diverged (metric up to t_diverged)")
-                marked = True
+            _mark_flagged(ax, rows[c].to_numpy(float), rows[metric].to_numpy(float), rows, colours[j % 10])
+        _flag_legend(ax, s)
+        if c in logs:
+            ax.set_xscale("log")
         ax.set_xlabel(axis_label(c))
         ax.set_ylabel(metric_label(metric))
         ax.grid(True, alpha=0.3)

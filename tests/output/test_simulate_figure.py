@@ -25,6 +25,9 @@ def test_the_thesis_run_keeps_its_five_panels():
                                   ["vehicle.rudder=true", "scenario.reference=zigzag"]])
 def test_a_steering_run_adds_track_heading_and_rudder(sets):
     assert _titles(sets) == ["Track (north up)"] + THESIS + ["Heading", "Rudder"]
+    heading = plotting.simulate_panels(mm.load_config(None, sets).resolved())[-2]
+    drawn = [c for c, _, _ in heading[1]]  # the heading law's demand only where there is a law
+    assert drawn == (["psi_deg", "psi_d_deg"] if "control.heading_law=pid" in sets else ["psi_deg"])
 
 
 def test_the_remus_shows_rpm_and_propeller_thrust_and_hides_its_negligible_mass():

@@ -71,3 +71,81 @@ def test_heatmap_of_a_metric_without_values(tmp_path):
     (path,) = make_figures(res, [{"kind": "heatmap", "x": "control.u_ref", "y": "vehicle.m_p",
                                   "metric": "t_diverged"}])
     assert path.stat().st_size > 10_000
+
+
+def _drawn(monkeypatch, res, spec):
+    """The matplotlib figure make_figures draws for `spec` (captured before it is written)."""
+    from mmauv_jax.sweep import figures
+
+    got = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path, title: got.append(fig))
+    figures.make_figures(res, [spec])
+    return got[0]
+
+
+def _with_log_axis(res, key, values):
+    res.meta["config"] = {"sweep": {"axes": {key: {"start": values[0], "stop": values[-1],
+                                                   "num": len(values), "log": True}}}}
+    return res
+
+
+def test_a_log_axis_is_drawn_log_scaled_in_every_kind(tmp_path, monkeypatch):
+    k = np.geomspace(0.1, 10.0, 5)
+    res = _with_log_axis(fake(tmp_path, {"control.K_pz": k, "vehicle.m_p": [1.0, 2.0]}), "control.K_pz", k)
+    fig = _drawn(monkeypatch, res, {"kind": "heatmap", "x": "control.K_pz", "y": "vehicle.m_p"})
+    heat = [a for a in fig.axes if a.get_xlabel().startswith("control.K_pz")]
+    assert len(heat) == 2 and all(a.get_xscale() == "log" and a.get_yscale() == "linear" for a in heat)
+    mesh = heat[0].collections[0]  # cells centred on the values in the log scale: geometric edges
+    xs = mesh.get_coordinates()[0, :, 0]
+    np.testing.assert_allclose(np.sqrt(xs[:-1] * xs[1:]), k, rtol=1e-12)
+    fig = _drawn(monkeypatch, res, {"kind": "heatmap", "x": "vehicle.m_p", "y": "control.K_pz"})
+    assert {a.get_yscale() for a in fig.axes if a.get_xlabel().startswith("vehicle.m_p")} == {"log"}
+    res1 = _with_log_axis(fake(tmp_path, {"control.K_pz": k}), "control.K_pz", k)
+    fig = _drawn(monkeypatch, res1, {"kind": "time_heatmap", "axis": "control.K_pz"})
+    heat = [a for a in fig.axes if a.get_xlabel() == "time t [s]" or a.get_ylabel().startswith("control.K_pz")]
+    assert {a.get_yscale() for a in heat if a.get_ylabel().startswith("control.K_pz")} == {"log"}
+    assert {a.get_xscale() for a in fig.axes if a.get_xlabel().startswith("control.K_pz")} == {"log"}
+    fig = _drawn(monkeypatch, res1, {"kind": "lines", "x": "control.K_pz"})
+    assert {a.get_xscale() for a in fig.axes} == {"log"}
+    lin = fake(tmp_path, {"control.u_ref": np.linspace(0, 8, 5), "vehicle.m_p": [1.0, 2.0]})
+    fig = _drawn(monkeypatch, lin, {"kind": "heatmap", "x": "control.u_ref", "y": "vehicle.m_p"})
+    assert {a.get_xscale() for a in fig.axes if a.get_xlabel().startswith("control.u_ref")} == {"linear"}
+
+
+def _markers(ax, marker):
+    return [ln for ln in ax.get_lines() if ln.get_marker() == marker and len(ln.get_xdata())]
+
+
+def test_lost_depth_and_diverged_runs_are_marked_apart_in_each_variants_colour(tmp_path, monkeypatch):
+    u = np.linspace(0, 8, 9)
+    res = fake(tmp_path, {"control.u_ref": u})
+    s = res.summary
+    s["diverged"] = s["control.u_ref"] >= 4.0  # most of the fast runs, in both variants
+    s["t_diverged"] = np.where(s["diverged"], 30.0, np.nan)
+    s["lost_depth"] = s["control.u_ref"] == 0.0
+    s["t_lost_depth"] = np.where(s["lost_depth"], 45.0, np.nan)
+    fig = _drawn(monkeypatch, res, {"kind": "time_heatmap", "axis": "control.u_ref"})
+    panels = [a for a in fig.axes if a.get_xlabel().startswith("control.u_ref")]
+    assert len(panels) == 2
+    for ax in panels:
+        xs = _markers(ax, "x")
+        assert len(xs) == 2 and sum(len(ln.get_xdata()) for ln in xs) == 10  # 5 fast runs x 2 variants
+        assert len({ln.get_color() for ln in xs}) == 2  # dp and combined: each its own colour ...
+        lines = [ln for ln in ax.get_lines() if ln.get_marker() == "." and len(ln.get_xdata()) == 9]
+        assert {ln.get_color() for ln in lines} == {ln.get_color() for ln in xs}
+        assert len({ln.get_linestyle() for ln in lines}) == 2  # ... and its own line style
+        sq = _markers(ax, "s")
+        assert len(sq) == 2 and all(ln.get_markerfacecolor() == "none" for ln in sq)
+        np.testing.assert_array_equal(np.concatenate([ln.get_xdata() for ln in sq]), [0.0, 0.0])
+    heat = [a for a in fig.axes if a.get_xlabel() == "time t [s]" or a.get_title().startswith("actuation")]
+    lost = [ln for a in heat for ln in _markers(a, ">")]
+    assert len(lost) == 2 and all(list(ln.get_xdata()) == [45.0] for ln in lost)  # at t_lost_depth
+    assert all("lost its depth" in a.get_title() for a in heat if a.get_title())
+
+    res2 = fake(tmp_path, {"control.u_ref": u[:3], "vehicle.m_p": [1.0, 2.0]})
+    res2.summary["lost_depth"] = res2.summary["control.u_ref"] == 0.0
+    fig = _drawn(monkeypatch, res2, {"kind": "heatmap", "x": "control.u_ref", "y": "vehicle.m_p"})
+    for ax in [a for a in fig.axes if a.get_xlabel().startswith("control.u_ref")]:
+        assert len(_markers(ax, "s")[0].get_xdata()) == 2 and _markers(ax, "x")
+        labels = ax.get_legend_handles_labels()[1]
+        assert any(lb.startswith("lost depth") for lb in labels) and any(lb.startswith("diverged") for lb in labels)
