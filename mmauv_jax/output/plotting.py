@@ -59,9 +59,10 @@ def simulate_panels(values: Mapping) -> tuple:
     return tuple(panels)
 
 
-def save_png(fig, path: str | Path) -> Path:
-    """Lay out `fig`, write it as PNG at `path` (folders made), close it; returns the path."""
-    fig.tight_layout()
+def save_png(fig, path: str | Path, top: float = 1.0) -> Path:
+    """Lay out `fig` below `top` (a fraction of its height: room for a suptitle), write it as
+    PNG at `path` (folders made), close it; returns the path."""
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, top))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -131,9 +132,11 @@ def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, tit
     if t_lost_depth is not None and np.isfinite(t_lost_depth):
         title = (title + "\n" if title else "") + (f"LOST DEPTH at t = {t_lost_depth:.1f} s (|e_z| beyond "
                                                    "scenario.max_depth_error; dashed line)")
+    top = 1.0
     if title:
         fig.suptitle(title, fontsize=10)
-    return save_png(fig, path)
+        top = 1.0 - (0.2 * (title.count("\n") + 1) + 0.1) / fig.get_figheight()  # inches of text
+    return save_png(fig, path, top)
 
 
 def heatmap(x, y, c, path: str | Path, xlabel: str, ylabel: str, clabel: str, title: str = "",

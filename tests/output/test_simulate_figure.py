@@ -45,7 +45,7 @@ def test_the_remus_shows_rpm_and_propeller_thrust_and_hides_its_negligible_mass(
 def _drawn(monkeypatch, trace, **kw):
     """The figure time_series_panels draws (captured before it is written)."""
     got = {}
-    monkeypatch.setattr(plotting, "save_png", lambda fig, path: got.setdefault("fig", fig))
+    monkeypatch.setattr(plotting, "save_png", lambda fig, path, top=1.0: got.setdefault("fig", fig))
     plotting.time_series_panels({"run": trace}, "unused.png", **kw)
     return got["fig"]
 
