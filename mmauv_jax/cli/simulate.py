@@ -59,11 +59,11 @@ def cmd_simulate(args) -> int:
                      f"{metrics['max_abs_e_z']:.1f} m > "
                      f"scenario.max_depth_error = {cfg.resolved()['scenario.max_depth_error']:g} m")
     values = cfg.resolved()
-    path = values["scenario.waypoints"] if o.heading_law.value in ("los", "ilos") else None
+    waypoints = values["scenario.waypoints"] if o.heading_law.value in ("los", "ilos") else None
     plotting.time_series_panels({"run": trace}, out / "simulate.png", title=title,
                                 panels=plotting.simulate_panels(values),
                                 t_diverged=metrics["t_diverged"] if metrics["diverged"] else None,
-                                t_lost_depth=metrics.get("t_lost_depth"), waypoints=path)
+                                t_lost_depth=metrics.get("t_lost_depth"), waypoints=waypoints)
     print(f"simulated {o.t_end:g} s ({o.n_steps} steps, {o.integrator}) in {wall:.2f} s: "
           + ("; ".join(flags) if flags else "ok"))
     print(f"max |e_z| = {metrics['max_abs_e_z']:.3f} m, rms e_z = {metrics['rms_e_z']:.3f} m, "

@@ -101,9 +101,12 @@ def _variants(result) -> list[dict]:
 
 
 def log_axes(result) -> set[str]:
-    """Axis keys swept as a range with `log = true` (from the sweep's resolved config)."""
+    """Axis keys swept as a range with `log = true` (from the sweep's resolved config) whose
+    values are positive (a log range may also run over negative values: drawn linear)."""
     axes = result.meta.get("config", {}).get("sweep", {}).get("axes", {})
-    return {k for k, spec in _flatten_axes(axes).items() if isinstance(spec, Mapping) and spec.get("log") is True}
+    s = result.summary
+    return {k for k, spec in _flatten_axes(axes).items() if isinstance(spec, Mapping)
+            and spec.get("log") is True and k in s and bool((s[k].to_numpy(float) > 0).all())}
 
 
 def _flags(rows, name: str) -> np.ndarray:
