@@ -2,7 +2,7 @@
 
 measured = true + bias + Gauss-Markov drift + white noise, sampled at the controller rate (every
 step dt); the plant stays true. The noise of step k is drawn from jax.random with the key
-fold_in(key(sensors.seed), k): the same seed gives the same bits, alone or in any batch, and runs
+fold_in(key(sensors.seed), k) (model/random_streams.py, where every stream's key is written): the same seed gives the same bits, alone or in any batch, and runs
 with different seeds get independent streams (runs of a batch that share a seed share the noise:
 common random numbers). Static switch `Options.sensor_noise`: off, nothing here is traced.
 
@@ -10,8 +10,8 @@ First-order Gauss-Markov drift (Fossen 2021 s13.1, eq 13.9 discretised exactly o
 b_k+1 = exp(-dt/T_c) b_k + sigma_b sqrt(1 - exp(-2 dt/T_c)) w_k, w_k ~ N(0, 1); stationary
 sigma sigma_b, autocorrelation exp(-|tau|/T_c). The pitch-rate and surge-speed sensors have the
 same bias model (the standard IMU / DVL bias drift), static switch `Options.imu_drift`: on, the
-state carries their drifts and their drives are drawn from a second key, fold_in(step key, 1),
-so the draws of the other sensors (and the results of runs without it) stay bit for bit.
+state carries their drifts and their drives are drawn from a key of their own,
+fold_in(step key, random_streams.IMU_DRIFT), so the draws of the other sensors (and the results of runs without it) stay bit for bit.
 """
 from __future__ import annotations
 
@@ -19,6 +19,8 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+
+from mmauv_jax.model import random_streams
 
 N_DRAWS = 6  # per step: white noise of depth, pitch, q, u; drift drives of depth and pitch
 
@@ -48,33 +50,16 @@ def initial_state(zero, imu_drift: bool = False) -> SensorState:
 
 
 def standard_normals(seed, k, dtype):
-    """N_DRAWS standard normals of step k for each run: a tuple of arrays shaped like `seed`.
-
-    seed is () per run ((B,) in a batch: every op of the step is elementwise, so the draw is a
-    vmap over the flattened runs); k is the step index (an integer, the same for the batch)."""
-    shape = jnp.shape(seed)
-    flat = jnp.ravel(seed).astype(jnp.uint32)
-
-    def one(s):
-        key = jax.random.fold_in(jax.random.key(s), k)
-        return jax.random.normal(key, (N_DRAWS,), dtype)
-
-    draws = jax.vmap(one)(flat)
-    return tuple(draws[:, j].reshape(shape) for j in range(N_DRAWS))
+    """N_DRAWS standard normals of step k for each run (a tuple of arrays shaped like `seed`),
+    from the sensors' stream (`random_streams.SENSORS`: the step key itself)."""
+    return random_streams.normals(seed, k, N_DRAWS, random_streams.SENSORS, dtype)
 
 
 def imu_drift_normals(seed, k, dtype):
     """The 2 standard normals that drive the pitch-rate and surge-speed drifts at step k, from
-    fold_in(fold_in(key(seed), k), 1): independent of `standard_normals`, which stay as they are."""
-    shape = jnp.shape(seed)
-    flat = jnp.ravel(seed).astype(jnp.uint32)
-
-    def one(s):
-        key = jax.random.fold_in(jax.random.fold_in(jax.random.key(s), k), 1)
-        return jax.random.normal(key, (2,), dtype)
-
-    draws = jax.vmap(one)(flat)
-    return draws[:, 0].reshape(shape), draws[:, 1].reshape(shape)
+    their own stream (`random_streams.IMU_DRIFT`): independent of `standard_normals` and of the
+    current's stream (`random_streams.CURRENT`)."""
+    return random_streams.normals(seed, k, 2, random_streams.IMU_DRIFT, dtype)
 
 
 def measure(sp, s: SensorState, k, dt, z, theta, q, u, dtype):

@@ -14,6 +14,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from mmauv_jax.model import random_streams
 from mmauv_jax.xla import vmath as vm
 
 
@@ -47,16 +48,9 @@ def initial_state(zero) -> CurrentState:
 
 
 def _normals(seed, k, dtype):
-    """Two standard normals of step k per run (shaped like `seed`), from the stream
-    fold_in(fold_in(key(seed), k), 1): independent of the sensors' fold_in(key(seed), k)."""
-    shape = jnp.shape(seed)
-
-    def one(s):
-        key = jax.random.fold_in(jax.random.fold_in(jax.random.key(s), k), 1)
-        return jax.random.normal(key, (2,), dtype)
-
-    draws = jax.vmap(one)(jnp.ravel(seed).astype(jnp.uint32))
-    return draws[:, 0].reshape(shape), draws[:, 1].reshape(shape)
+    """Two standard normals of step k per run (shaped like `seed`), from the current's own stream
+    (`random_streams.CURRENT`): independent of the sensors' streams."""
+    return random_streams.normals(seed, k, 2, random_streams.CURRENT, dtype)
 
 
 def gauss_markov_step(ep, seed, s: CurrentState, k, dt, current_ned: tuple, dtype):

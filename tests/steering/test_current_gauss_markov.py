@@ -12,7 +12,8 @@ from mmauv_jax.sim.rollout import simulate
 
 def test_gauss_markov_statistics():
     """Stationary sigma and autocorrelation exp(-tau/T) of the speed and direction deviations
-    (T = 2 s, 200 T sampled every 0.05 s); the current is the configured one with its speed and
+    (T = 2 s, 2000 T sampled every 0.05 s: the lag-T autocorrelation's sampling sd is ~0.017);
+    the current is the configured one with its speed and
     direction shifted by the deviations."""
     ep = replace(default_params(), **{"environment.current_speed_sigma": 0.1,
                                       "environment.current_dir_sigma_deg": 20.0,
@@ -23,7 +24,7 @@ def test_gauss_markov_statistics():
         cur, nxt = gauss_markov_step(ep, jnp.float64(3.0), s, k, 0.05, cur0, jnp.float64)
         return nxt, (s.speed, s.direction, cur[0], cur[1])
 
-    _, out = jax.lax.scan(body, initial_state(jnp.float64(0.0)), jnp.arange(8000))
+    _, out = jax.lax.scan(body, initial_state(jnp.float64(0.0)), jnp.arange(80000))
     sp, di, vn, ve = (np.asarray(a) for a in out)
     np.testing.assert_allclose(vn, (0.3 + sp) * np.cos(di), atol=1e-12)
     np.testing.assert_allclose(ve, (0.3 + sp) * np.sin(di), atol=1e-12)
