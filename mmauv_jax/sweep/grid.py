@@ -12,7 +12,7 @@ Config (TOML)::
 
     [sweep.axes]
     "control.actuation" = ["dp", "combined"]            # discrete: one compiled variant each
-    "control.u_ref" = { start = 0.0, stop = 8.0, num = 33 }          # linear
+    "control.u_ref" = { start = 0.0, stop = 8.0, num = 33 }          # linear (step's decimals)
     "control.K_pz" = { start = 0.1, stop = 10.0, num = 5, log = true }  # geometric
     "vehicle.sigma_p" = [0.0125, 0.025, 0.05]           # alias: m_p = sigma_p * m_v
     "environment.current_ned[0]" = [0.0, 0.05, 0.1]     # one component of a vec3 (index 0, 1, 2)
@@ -351,7 +351,21 @@ def _range_values(key: str, spec: Mapping[str, Any], vector: bool) -> np.ndarray
         if np.any(ends[0] * ends[1] <= 0):
             raise _axis_error(key, "log = true needs start and stop of the same sign, nonzero")
         return np.geomspace(ends[0], ends[1], num)
-    return np.linspace(ends[0], ends[1], num)
+    values = np.linspace(ends[0], ends[1], num)
+    d = _decimals(ends[0], ends[1], (ends[1] - ends[0]) / max(num - 1, 1))
+    return values if d is None else np.round(values, d)
+
+
+def _decimals(*xs, most: int = 12) -> int | None:
+    """The fewest decimals (<= most) that write every value of `xs` (arrays) to a few ulp of the
+    largest (linspace's rounding), or None: a linear range is rounded to them, so that its values are the decimal
+    numbers a user writes (0.6, not 0.6000000000000001, for 0 to 8 in steps of 0.2)."""
+    x = np.concatenate([np.ravel(np.asarray(v, float)) for v in xs])
+    tol = 64 * np.finfo(float).eps * max(float(np.max(np.abs(x))), 1e-300)
+    for d in range(most + 1):
+        if np.all(np.abs(np.round(x, d) - x) <= tol):
+            return d
+    return None
 
 
 def _check_dist(key: str, spec: Mapping[str, Any]) -> dict[str, Any]:

@@ -381,6 +381,21 @@ def test_output_options_summary_only_and_dropped_chunks(tmp_path, reference):
     assert list(t[t.run_id == 0]["t"]) == [0.0, 5.0, 10.0, 15.0, 20.0]
 
 
+def test_range_values_are_the_decimals_a_user_writes(tmp_path):
+    """A linear range is rounded to its step's decimals: {0.25, 0.95, num 8} stores 0.45 and
+    0.65 (linspace gives 0.44999999999999996 and 0.6499999999999999), so an equality lookup
+    finds them, and the sweep is the one over the written list, bit for bit."""
+    ranged = run_sweep(cfg_of({"control.u_ref": {"start": 0.25, "stop": 0.95, "num": 8}}),
+                       tmp_path / "r", chunk=8, devices=1, progress=False)
+    listed = run_sweep(cfg_of({"control.u_ref": U24[:8]}), tmp_path / "l", chunk=8, devices=1,
+                       progress=False)
+    assert ranged.complete and listed.complete
+    s = load_sweep(tmp_path / "r").summary
+    assert list(s["control.u_ref"]) == [0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95]
+    assert len(s[s["control.u_ref"] == 0.45]) == 1 and len(s[s["control.u_ref"] == 0.65]) == 1
+    pd.testing.assert_frame_equal(s, load_sweep(tmp_path / "l").summary)
+
+
 def test_parquet_dictionary_only_on_ids_labels_and_times(tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq

@@ -37,6 +37,19 @@ def test_log_range_and_nested_toml_keys():
     np.testing.assert_allclose(cols(p)["control.K_pz"], [0.1, 1.0, 10.0])
 
 
+def test_linear_range_rounded_to_the_step_decimals_log_range_not():
+    """0 to 8 in 41 values: 0.6, not 0.6000000000000001 (the step 0.2 has one decimal); a step
+    with no short decimal form (1/3) and a log range keep linspace's / geomspace's values."""
+    u = cols(plan_of({"control.u_ref": {"start": 0.0, "stop": 8.0, "num": 41}}))["control.u_ref"]
+    assert list(u) == [i / 5 for i in range(41)] and 0.6 in list(u) and 1.2 in list(u)
+    third = cols(plan_of({"control.u_ref": {"start": 0.0, "stop": 1.0, "num": 4}}))["control.u_ref"]
+    np.testing.assert_array_equal(third, np.linspace(0.0, 1.0, 4))
+    c = cols(plan_of({"environment.current_ned": {"start": [0.05, 0, 0], "stop": [0.4, 0, 0], "num": 8}}))
+    assert list(c["environment.current_ned[0]"]) == [0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4]
+    k = cols(plan_of({"control.K_pz": {"start": 0.1, "stop": 10.0, "num": 7, "log": True}}))["control.K_pz"]
+    np.testing.assert_array_equal(k, np.geomspace(0.1, 10.0, 7))
+
+
 def test_zip_pairs_axes():
     p = plan_of({"control.u_ref": [1.0, 2.0], "vehicle.m_p": [3.0, 4.0]}, {"mode": "zip"})
     c = cols(p)
