@@ -57,12 +57,17 @@ def _is_axis_spec(v) -> bool:
 
 
 def suggest_key(key: str) -> str:
+    """' (did you mean ...?)' for an unknown key: first the same name in another table
+    ('control.rudder' -> 'vehicle.rudder'), then the nearest key, then the nearest name."""
     import difflib
 
     names = list(schema.FIELD_BY_KEY) + list(schema.ALIASES)
+    leaf = key.rsplit(".", 1)[-1]
+    same = [n for n in names if n.split(".", 1)[1] == leaf]
+    if same:
+        return f" (did you mean {same[0]!r}?)"
     close = difflib.get_close_matches(key, names, n=1)
     if not close:  # the table left out or misspelt ('u_ref'): match the name after the dot
-        leaf = key.rsplit(".", 1)[-1]
         by_leaf = {n.split(".", 1)[1]: n for n in reversed(names)}
         close = [by_leaf[m] for m in difflib.get_close_matches(leaf, list(by_leaf), n=1)]
     return f" (did you mean {close[0]!r}?)" if close else ""

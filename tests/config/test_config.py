@@ -117,6 +117,11 @@ BAD_FILES = [
     ("[vehicles]\nm_v = 1\n", "unknown table [vehicles] (did you mean [vehicle]?): allowed [environment], [vehicle], [control]"),
     ("[vehicle]\nm_v = \n", "{path}: not valid TOML: Invalid value (at line 2, column 7)"),
     ("[vehicle]\nmv = 1\n", "unknown key 'vehicle.mv' (did you mean 'vehicle.m_v'?)"),
+    # the same name in another table comes first, before a near name in this one
+    ("[control]\nrudder = true\n", "unknown key 'control.rudder' (did you mean 'vehicle.rudder'?)"),
+    ("[scenario]\nrpm = 1000.0\n", "unknown key 'scenario.rpm' (did you mean 'control.rpm'?)"),
+    ("[control]\nmma_force_max = 5.0\n", "unknown key 'control.mma_force_max' (did you mean 'vehicle.mma_force_max'?)"),
+    ("[control]\ndepth_cmd = 5.0\n", "unknown key 'control.depth_cmd' (did you mean 'scenario.depth_cmd'?)"),
     ("[vehicle]\nr_max = 3.0\n", "vehicle.r_max = 3.0 m is longer than the hull allows: allowed [0, l/2]"),
     (None, "config file '{path}' not found"),
 ]
