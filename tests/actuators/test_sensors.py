@@ -39,6 +39,27 @@ def test_depth_noise_mean_and_sigma_and_the_plant_stays_true():
     np.testing.assert_array_equal(np.asarray(tr["e_z"]), np.asarray(tr["z_d"] - tr["z"]))
 
 
+def test_pitch_rate_and_speed_readings_have_their_bias_and_noise():
+    """Each reading is true + bias + white noise of its own sigma: the mean offset and the
+    spread of theta, q and u over 20,000 steps (true values nonzero, drifts off)."""
+    n = 20_000
+    sp = types.SimpleNamespace(seed=jnp.asarray(9.0), drift_time_constant=1.0, depth_drift_sigma=0.0,
+                               pitch_drift_sigma_deg=0.0, depth_bias=0.0, depth_sigma=0.0,
+                               pitch_bias_deg=2.0, pitch_sigma_deg=0.5, q_sigma_deg=3.0, u_sigma=0.04)
+    true = (1.0, 0.1, -0.02, 1.5)  # z m, theta rad, q rad/s, u m/s
+
+    def body(s, k):
+        meas, nxt = sensors.measure(sp, s, k, 0.01, *true, jnp.float64)
+        return nxt, (meas.theta, meas.q, meas.u)
+
+    out = jax.jit(lambda: jax.lax.scan(body, sensors.initial_state(jnp.zeros(())), jnp.arange(n)))()[1]
+    th, q, u = (np.asarray(a) for a in out)
+    for x, t, bias, sig in ((np.rad2deg(th), np.rad2deg(true[1]), 2.0, 0.5),
+                            (np.rad2deg(q), np.rad2deg(true[2]), 0.0, 3.0), (u, true[3], 0.0, 0.04)):
+        assert abs((x - t).mean() - bias) < 4 * sig / np.sqrt(n)
+        assert abs((x - t).std() / sig - 1) < 4 / np.sqrt(2 * n)
+
+
 def test_gauss_markov_drift_sigma_and_autocorrelation():
     dt, tc, sig, n = 0.01, 0.1, 0.5, 200_000
     sp = types.SimpleNamespace(seed=jnp.asarray(5.0), drift_time_constant=tc, depth_drift_sigma=sig,

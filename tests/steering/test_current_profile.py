@@ -38,3 +38,18 @@ def test_bad_profile_exits_2(tmp_path, capsys, value):
     cfg.write_text(f"[environment]\ncurrent_profile = {value}\n")
     assert main(["simulate", str(cfg), "--out", str(tmp_path / "o")]) == 2
     assert "environment.current_profile" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("z", [-5.0, 4.0, 20.0, 80.0])
+def test_the_flow_reads_the_profile_at_the_vehicle_depth(z):
+    """At rest and level at depth z, the velocity relative to the water is -f(z) v_c, with f the
+    profile's factor at that depth (0.8 at 4 m, 0.25 at 20 m, 0 below 30 m, 1 above 0 m)."""
+    from mmauv_jax.model.dynamics import measure, zero_state
+    from mmauv_jax.sim.rollout import prepare
+
+    cur = np.array([0.2, -0.3, 0.05])
+    p = replace(default_params(), **{"environment.current_ned": cur})
+    c = prepare(p, default_options(current_profile=PROFILE)).plant
+    m = measure(c, zero_state(c, np.float64(z), np.float64))
+    f = np.interp(z, [q[0] for q in PROFILE], [q[1] for q in PROFILE])
+    np.testing.assert_allclose(np.array([float(v) for v in m.nu_r1]), -f * cur, atol=1e-15)
