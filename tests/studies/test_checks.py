@@ -77,6 +77,16 @@ def test_verdict_comparison_with_other_runs_both_ways():
     assert _eval(**chk)["verdict"] == "Disagrees"
 
 
+def test_relative_to_makes_the_value_a_difference():
+    """relative_to subtracts a second set of runs' aggregate: rms at u = 2 minus at u = 1, dp
+    0.7 - 0.5 = 0.2 (without the subtraction ours would be 0.7)."""
+    chk = dict(claim="fig5_20_stroke", metric="rms_e_z", where={"control.actuation": "dp", "control.u_ref": 2.0},
+               relative_to={"control.actuation": "dp", "control.u_ref": 1.0}, op="~", value=0.2, tol=0.01)
+    r = _eval(**chk)
+    assert r["ours"] == "0.2" and r["verdict"] == "Agrees" and r["measure"].startswith("change of ")
+    assert _eval(**dict(chk, value=0.7))["verdict"] == "Disagrees"
+
+
 def test_boundary_aggregate_first_diverging_speed():
     chk = dict(claim="fig5_3_unstable_larger_u", metric="diverged", ok={"op": ">", "value": 0.5},
                agg="min_of", of="control.u_ref", op="~", value=6.5, tol=1.5, partly=3.0)
