@@ -69,6 +69,24 @@ def test_soft_clip_is_the_identity_below_the_limit_and_passes_a_gradient_beyond_
     assert float(soft_clip(3.0, inf)) == 3.0 and float(jax.grad(soft_clip)(3.0, inf)) == 1.0
 
 
+def test_the_tuning_model_clamps_the_rail_speed_with_the_soft_corner():
+    """With Options.smooth (the tuning model) the rail speed clamp is soft_clip: a mass driven
+    into a 0.01 m/s limit stays strictly below it (the corner's gap), where the exact model
+    holds it at the limit to rounding."""
+    from mmauv_jax.config import params as P
+    from mmauv_jax.config.options import default_options, model_switches
+    from mmauv_jax.sim.rollout import simulate
+
+    vals = {"vehicle.mma_speed_max": 0.01, "scenario.t_dive": 2.0, "scenario.z_step": 2.0}
+    opts = default_options(t_end=10.0, output_every_s=0.01, **model_switches(vals))
+    p = P.replace(P.default_params(), **vals)
+    v = {sm: np.abs(np.asarray(jax.jit(lambda p, o=dataclasses.replace(opts, smooth=sm): simulate(p, o)[0])(p)["v_px"]))
+         for sm in (False, True)}
+    assert np.sum(v[False] > 0.01 - 1e-12) >= 10 and v[False].max() <= 0.01 + 1e-15  # hard: at the limit
+    assert np.sum(v[True] > 0.0099) >= 10  # the smooth run saturates too ...
+    assert v[True].max() < 0.01 - 1e-8  # ... below the limit: the softplus corner, never the clip
+
+
 def test_smooth_servo_follows_the_hard_one_and_passes_a_gradient_when_rate_limited():
     step_max, d_max = np.deg2rad(20.0) * 0.01, np.deg2rad(45.0)  # 20 deg/s over dt = 0.01 s, no lag
     inf = jnp.inf
