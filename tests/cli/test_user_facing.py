@@ -180,7 +180,22 @@ def test_simulate_prints_and_draws_a_divergence(capsys, tmp_path):
     assert main(["simulate", "--set", "control.u_ref=3", "--set", "scenario.t_end=80",
                  "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "DIVERGED at t = 65.99 s" in text
+    import re
+
+    import pandas as pd
+
+    t_d = float(re.search(r"DIVERGED at t = ([0-9.]+) s", text).group(1))
+    # the time is the trace's own: before it every sample is within the divergence bounds
+    # (scenario.max_speed 50 m/s, max_rate 20 rad/s, max_pitch_deg 85), from the first sample
+    # after it the state is frozen at one that is beyond a bound
+    tr = pd.read_parquet(out / "trace.parquet")
+    beyond = ((tr[["u", "v", "w"]].abs() >= 50.0).any(axis=1) | (tr[["p", "q", "r"]].abs() >= 20.0).any(axis=1)
+              | (tr["theta_deg"].abs() >= 85.0) | ~np.isfinite(tr[["u", "q", "theta_deg"]]).all(axis=1))
+    before, after = tr[tr.t < t_d], tr[tr.t > t_d]
+    assert len(before) and len(after) and not beyond[tr.t < t_d].any() and beyond[tr.t > t_d].all()
+    state = ["x_n", "z", "theta_deg", "u", "w", "q", "r_px"]
+    assert (after[state].to_numpy() == after[state].to_numpy()[0]).all()  # frozen
+    assert after.t.iloc[0] - t_d <= 1.0  # the next sample (every 1 s) already shows it
     assert text.splitlines()[-1] == (f"simulate: wrote 81 trace rows and {len(METRICS)} metrics to {out}/ "
                                      "(trace.parquet, summary.json, simulate.png)")
     import matplotlib.image as mpimg
