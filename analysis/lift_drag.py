@@ -13,6 +13,10 @@ from mmauv_jax.model.dynamics import plant_constants  # noqa: E402
 from mmauv_jax.model.hydrodynamics import Flow, hull_lift_drag  # noqa: E402
 from mmauv_jax.studies.checks import row  # noqa: E402
 
+# The checks read the model's own breakpoints (Cl_max, alpha_stall, alpha_max) back through its
+# lift function: they hold by construction and test the implementation, not the thesis's data.
+KIND = "consistency"
+
 
 def coefficients(c, alpha):
     """(C_L, C_D) at alpha (rad) through hull_lift_drag at U_r = 1 m/s, divided by 1/2 rho A."""
@@ -65,14 +69,15 @@ def analyse(ctx):
             "towards 180 deg (reverse flow)."
         ],
         checks=[
-            row("figA4_lift_curve", "C_L(alpha_stall) (eq 2.54)", cl_stall, clmax, "~", 1e-6 * clmax),
-            row("figA4_lift_curve", "C_L(alpha_max) (eq 2.55)", cl_max_a, 0.0, "~", 1e-9),
+            row("figA4_lift_curve", "C_L(alpha_stall) (eq 2.54)", cl_stall, clmax, "~", 1e-6 * clmax, kind=KIND),
+            row("figA4_lift_curve", "C_L(alpha_max) (eq 2.55)", cl_max_a, 0.0, "~", 1e-9, kind=KIND),
             row(
                 "figA4_lift_curve",
                 "smallest step of C_L on [0, alpha_stall) (eq 2.56: > 0)",
                 slope_pre,
                 0.0,
                 ">",
+                kind=KIND,
             ),
             row(
                 "figA4_lift_curve",
@@ -80,6 +85,7 @@ def analyse(ctx):
                 slope_post,
                 0.0,
                 "<",
+                kind=KIND,
             ),
         ],
     )

@@ -218,7 +218,9 @@ def analyse(ctx):
             0.0,
             2.0,
             "deg",
-            "No flow, no plane force: 1 deg is our threshold for 'no pitching'.",
+            "No flow, no plane force: 1 deg is our threshold for 'no pitching'. True by construction "
+            "(the plane force is proportional to U_r^2).",
+            kind="consistency",
         ),
     ]
     return dict(figures=figs, sentences=sentences, checks=checks)

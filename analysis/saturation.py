@@ -43,6 +43,8 @@ def analyse(ctx):
                 tables=[("Values at x = x_lim and 2 x_lim", ["order", "sat(1)", "sat'(1)", "sat(2)"], rows)],
                 sentences=[f"sat(x_lim) goes from {rows[0][1]:.3f} (order 1) to {gap:.3f} (order 10; the hard "
                            f"clip is 1); the derivative's largest jump between samples 0.01 apart is {jump:.3f}."],
-                checks=[row("fig4_14_saturation", "sat(x_lim) at order 10", gap, 1.0, "~", 0.05, 0.2),
+                # eq 4.39's own formula evaluated: true by construction (kind "consistency")
+                checks=[row("fig4_14_saturation", "sat(x_lim) at order 10", gap, 1.0, "~", 0.05, 0.2,
+                            kind="consistency"),
                         row("fig4_14_saturation", "largest step of sat' over dx = 0.01 (continuous: small)",
-                            jump, 0.0, "~", 0.1, 0.5)])
+                            jump, 0.0, "~", 0.1, 0.5, kind="consistency")])

@@ -17,6 +17,11 @@ aggregated the same way, that the measured value is compared with (e.g. combined
 `relative_to = { ... }` makes the measured value a difference: the selected runs' aggregate minus
 that of a second set of runs (e.g. the thrust saved by a stroke of 0.25 m over none).
 For op "<" and ">", tol is a slack on the claimed side's bound; a negative tol demands a margin.
+`nonzero_reference = true`: the reference (`value` or `than`'s aggregate) must be nonzero, else
+the verdict is Untested (e.g. "fewer divergences than" runs that never diverge tests nothing).
+`kind = "consistency"` marks a check that holds by the model's construction (its own formula,
+breakpoints or a force that is zero by definition) rather than against a result the thesis
+prints; the report counts these apart (KINDS).
 `ok = { op = "<", value = 11.0 }` first turns the metric into a per-run yes/no; the aggregates
 `fraction`, `min_of`, `max_of` and `abs_extent_of` (with `of = "<axis key>"`) then read it.
 Every key is validated before any compute (ConfigError naming it).
@@ -132,9 +137,10 @@ AGGREGATES = ("mean", "median", "min", "max", "first", "fraction", "argmax", "ar
               "min_of", "max_of", "abs_extent_of")
 NEEDS_OF = ("argmax", "argmin", "min_of", "max_of", "abs_extent_of")
 OPS = ("~", "<", ">")
-VERDICTS = ("Agrees", "Partly", "Disagrees")
+VERDICTS = ("Agrees", "Partly", "Disagrees", "Untested")
+KINDS = ("claim", "consistency")  # against the thesis's printed results | true by construction
 _KEYS = {"claim", "metric", "where", "agg", "op", "value", "than", "relative_to", "tol", "partly", "ok", "of",
-         "abs", "unit", "note"}
+         "abs", "unit", "note", "kind", "nonzero_reference"}
 
 
 def _is_config_key(key: str) -> bool:
@@ -164,6 +170,10 @@ def validate_check(chk: Mapping[str, Any], where: str) -> None:
         raise ConfigError(f"{where}: agg = {agg!r} is not one of {', '.join(AGGREGATES)}")
     if agg in NEEDS_OF and not (isinstance(chk.get("of"), str) and _is_config_key(chk["of"])):
         raise ConfigError(f"{where}: agg = {agg!r} needs of = \"<axis key>\", got {chk.get('of')!r}")
+    if chk.get("kind", "claim") not in KINDS:
+        raise ConfigError(f"{where}: kind = {chk.get('kind')!r} is not one of {', '.join(KINDS)}")
+    if not isinstance(chk.get("nonzero_reference", False), bool):
+        raise ConfigError(f"{where}: nonzero_reference must be true or false, got {chk['nonzero_reference']!r}")
     if chk.get("op", "~") not in OPS:
         raise ConfigError(f"{where}: op = {chk.get('op')!r} is not one of {', '.join(OPS)}")
     if ("value" in chk) == ("than" in chk):
@@ -262,15 +272,19 @@ def verdict(measured: float, reference: float, op: str, tol: float = 0.0, partly
 
 
 def row(claim: str, measure: str, ours: float, reference: float, op: str, tol: float = 0.0,
-        partly: float | None = None, unit: str = "", note: str = "") -> dict:
-    """A check computed by an analysis (analysis/*.py) in the form of `evaluate`'s result."""
+        partly: float | None = None, unit: str = "", note: str = "", kind: str = "claim") -> dict:
+    """A check computed by an analysis (analysis/*.py) in the form of `evaluate`'s result;
+    kind = "consistency" for one that holds by the model's construction (KINDS)."""
     if claim not in CLAIMS:
         raise ConfigError(f"unknown claim key {claim!r} (known: {', '.join(CLAIMS)})")
+    if kind not in KINDS:
+        raise ConfigError(f"check kind {kind!r} is not one of {', '.join(KINDS)}")
     cl = CLAIMS[claim]
     u = f" {unit}" if unit else ""
     thesis = f"{op} {_fmt(reference)}{u}" + (f" (+-{tol:g})" if op == "~" and tol else "")
     return dict(claim=claim, section=cl.section, figure=cl.figure, quote=cl.quote, measure=measure,
-                thesis=thesis, ours=_fmt(ours) + u, verdict=verdict(ours, reference, op, tol, partly), note=note)
+                thesis=thesis, ours=_fmt(ours) + u, verdict=verdict(ours, reference, op, tol, partly), note=note,
+                kind=kind)
 
 
 def _fmt(v: float) -> str:
@@ -294,7 +308,11 @@ def evaluate(summary, chk: Mapping[str, Any]) -> dict:
         thesis = f"{op} {_fmt(ref)}{unit}" + (f" (+-{chk['tol']:g})" if op == "~" and chk.get("tol") else "")
     what = ("change of " if "relative_to" in chk else "") + chk["metric"] + (f" [{chk['agg']}" + (f" of {chk['of']}" if "of" in chk else "") + "]"
                             if chk.get("agg", "mean") != "mean" else "")
+    v = verdict(ours, ref, op, float(chk.get("tol", 0.0)), chk.get("partly"))
+    note = chk.get("note", "")
+    if chk.get("nonzero_reference") and ref == 0:
+        v = "Untested"
+        note = (note + " " if note else "") + "Untested here: the reference is 0, so the comparison tests nothing."
     return dict(claim=chk["claim"], section=cl.section, figure=cl.figure, quote=cl.quote,
-                measure=what, thesis=thesis, ours=_fmt(ours) + unit,
-                verdict=verdict(ours, ref, op, float(chk.get("tol", 0.0)), chk.get("partly")),
-                note=chk.get("note", ""))
+                measure=what, thesis=thesis, ours=_fmt(ours) + unit, verdict=v,
+                note=note, kind=chk.get("kind", "claim"))

@@ -90,16 +90,22 @@ def audit(studies: Mapping[str, Mapping], checks: Iterable[tuple[str, Mapping]] 
         for f in figs:
             (new if is_new else draws)[f].append(name)
     verdicts: dict[str, dict[str, int]] = {f: {v: 0 for v in VERDICTS} for f in THESIS_FIGURES}
+    consistency = {f: 0 for f in THESIS_FIGURES}  # checks true by construction: counted apart
     against: dict[str, list[str]] = {f: [] for f in THESIS_FIGURES}
     for name, c in checks:
         for f in parse_figures(CLAIMS[c["claim"]].figure)[0]:
-            verdicts[f][c["verdict"]] += 1
+            if c.get("kind", "claim") == "consistency":
+                consistency[f] += 1
+            else:
+                verdicts[f][c["verdict"]] += 1
             if c["verdict"] != "Agrees" and f"{c['claim']} ({name})" not in against[f]:
                 against[f].append(f"{c['claim']} ({name})")
     rows = []
     for f, cap in THESIS_FIGURES.items():
         v = verdicts[f]
         vtxt = ", ".join(f"{n} {k}" for k, n in v.items() if n) or "no claim checked"
+        if consistency[f]:
+            vtxt += f" ({consistency[f]} consistency)"
         rows.append(
             [
                 f"Fig {f}",

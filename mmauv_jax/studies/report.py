@@ -40,7 +40,7 @@ import time
 import traceback
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -296,6 +296,19 @@ def run_study(name: str, path: Path, out: Path, quick: bool, analysis_dir: Path,
     return res
 
 
+def is_consistency(c: Mapping) -> bool:
+    """A check that holds by construction (checks.KINDS), counted apart from the claims."""
+    return c.get("kind", "claim") == "consistency"
+
+
+def verdict_counts(checks) -> str:
+    """'n Agrees, n Partly, n Disagrees' (and Untested where there are any) of (study, check) pairs."""
+    from mmauv_jax.studies.checks import VERDICTS
+
+    counts = {v: sum(c["verdict"] == v for _, c in checks) for v in VERDICTS}
+    return ", ".join(f"{n} {v}" for v, n in counts.items() if n or v != "Untested")
+
+
 def section_md(res: dict, out: Path) -> str:
     st = res["study"]
     lines = [f"## {st.get('title', res['name'])}", "",
@@ -313,7 +326,7 @@ def section_md(res: dict, out: Path) -> str:
         lines += ["**Checks against the thesis**", "", md_table(
             ["claim", "§", "thesis (as printed)", "measured", "thesis value", "ours", "verdict"],
             [[c["claim"], c["section"], f"\"{c['quote']}\"", c["measure"], c["thesis"], c["ours"],
-              c["verdict"]] for c in res["checks"]]), ""]
+              c["verdict"] + (" (consistency)" if is_consistency(c) else "")] for c in res["checks"]]), ""]
         lines += [f"*{c['claim']}: {c['note']}*" for c in res["checks"] if c.get("note")] + [""]
     lines += ["**What it shows:** " + " ".join(res["sentences"]) + (" " + st["note"] if st.get("note") else ""), ""]
     return "\n".join(lines)
@@ -351,18 +364,26 @@ def write_report(out: Path, results: list, pending: Sequence[str], wall: float, 
             md_table(["study", "thesis figures", "time [s]", "status"],
                      [[r["name"], r["study"].get("thesis_figures", ""), r["seconds"],
                        "failed" if r["error"] else "ok"] for r in results]), ""]
-    claims = [(r["name"], c) for r in results for c in r["checks"]]
-    if claims:  # the report opens with every claim checked, its thesis value, ours and the verdict
-        counts = {v: sum(c["verdict"] == v for _, c in claims) for v in ("Agrees", "Partly", "Disagrees")}
+    every = [(r["name"], c) for r in results for c in r["checks"]]
+    if every:  # the report opens with every claim checked, its thesis value, ours and the verdict
+        claims = [(n, c) for n, c in every if not is_consistency(c)]
+        cons = [(n, c) for n, c in every if is_consistency(c)]
         deps = [[d["setting"], d["printed"], d["ours"], d["why"], r["name"]]
                  for r in results for d in r["study"].get("departures", [])]
+        table = lambda rows: md_table(  # noqa: E731
+            ["claim (thesis §, Fig)", "measured", "thesis value", "ours", "verdict", "study"],
+            [[f"{c['claim']} (§{c['section']}, Fig {c['figure']})", c["measure"], c["thesis"],
+              c["ours"], c["verdict"], n] for n, c in rows])
         head[4:4] = ["## Claims of the thesis, checked", "",
-                     f"{len(claims)} checks: " + ", ".join(f"{n} {v}" for v, n in counts.items()) + ".", "",
-                     md_table(["claim (thesis §, Fig)", "measured", "thesis value", "ours", "verdict", "study"],
-                              [[f"{c['claim']} (§{c['section']}, Fig {c['figure']})", c["measure"], c["thesis"],
-                                c["ours"], c["verdict"], n] for n, c in claims]),
+                     f"{len(claims)} checks against the thesis's results: {verdict_counts(claims)}; "
+                     f"{len(cons)} consistency checks (true by the model's construction, below the "
+                     f"claims): {verdict_counts(cons)}.", "",
+                     table(claims),
                      "", "Each study's section below quotes the claim as printed; the thesis values marked as "
                      "thresholds in a check's note are ours where the thesis prints no number.", ""] + ([
+                     "**Consistency checks** (they read back the model's own formula or breakpoints, or a "
+                     "force that is zero by definition: they test the implementation, not the thesis)", "",
+                     table(cons), ""] if cons else []) + ([
                      "## Departures from printed values", "",
                      md_table(["setting", "thesis prints", "ours", "why", "study"], deps), ""] if deps else [])
     if tables and not only:  # after the claims and departures, before the per-study timing table

@@ -87,6 +87,44 @@ def test_relative_to_makes_the_value_a_difference():
     assert _eval(**dict(chk, value=0.7))["verdict"] == "Disagrees"
 
 
+def test_fewer_than_runs_that_never_diverge_is_untested():
+    """'fewer divergences than' the reference is Untested where the reference fraction is 0
+    (0 < 0 + tol would Agree by construction); with a nonzero reference the verdict is computed."""
+    chk = dict(claim="s5_4_alloc_fewer_divergences", metric="diverged", agg="fraction", op="<", tol=0.001,
+               nonzero_reference=True, where={"control.actuation": "combined", "control.u_ref": 1.0},
+               than={"control.actuation": "dp", "control.u_ref": [1.0, 2.0]})
+    r = _eval(**chk)
+    assert r["verdict"] == "Untested" and "reference is 0" in r["note"]
+    assert _eval(**dict(chk, nonzero_reference=False))["verdict"] == "Agrees"  # what it said before
+    nonzero = dict(chk, than={"control.actuation": "dp"})  # dp: 1 of 3 diverge
+    assert _eval(**nonzero)["verdict"] == "Agrees"  # 0 < 1/3
+    assert _eval(**dict(nonzero, where={"control.actuation": "combined"}))["verdict"] == "Disagrees"  # 2/3
+
+
+def test_kind_labels_consistency_checks():
+    base = dict(claim="figA4_lift_curve", metric="rms_e_z", op="<", value=100.0)
+    assert _eval(**base)["kind"] == "claim" and _eval(**base, kind="consistency")["kind"] == "consistency"
+    assert checks.row("figA4_lift_curve", "m", 1.0, 1.0, "~", kind="consistency")["kind"] == "consistency"
+    with pytest.raises(ConfigError, match="kind"):
+        checks.validate_check(dict(base, kind="obvious"), "x.toml [[study.checks]] 1")
+
+
+def test_the_analyses_label_their_checks_that_hold_by_construction(tmp_path):
+    """Fig A.4 reads the model's own breakpoints, Fig 4.14 evaluates eq 4.39's own formula: both
+    analyses' checks are consistency checks (run on the spot: no sweep)."""
+    import importlib.util
+    import types
+
+    root = Path(__file__).resolve().parents[2]
+    for name, claim in (("lift_drag", "figA4_lift_curve"), ("saturation", "fig4_14_saturation")):
+        spec = importlib.util.spec_from_file_location(f"_analysis_{name}", root / "analysis" / f"{name}.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        res = mod.analyse(types.SimpleNamespace(out_dir=tmp_path, quick=True))
+        rows = [c for c in res["checks"] if c["claim"] == claim]
+        assert rows and all(c["kind"] == "consistency" for c in rows), name
+
+
 def test_boundary_aggregate_first_diverging_speed():
     chk = dict(claim="fig5_3_unstable_larger_u", metric="diverged", ok={"op": ">", "value": 0.5},
                agg="min_of", of="control.u_ref", op="~", value=6.5, tol=1.5, partly=3.0)

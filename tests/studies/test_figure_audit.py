@@ -44,3 +44,10 @@ def test_verdicts_counted_per_claim_figure():
     assert rows["Fig 5.7"][2:] == ["s", "–", "1 Agrees, 1 Disagrees", "fig5_5_combined_smaller (s)"]
     assert rows["Fig 5.2"][2:] == ["NONE", "–", "1 Partly", "fig5_2_divergence_time (t)"]
     assert rows["Fig 3.1"][4] == "no claim checked"
+
+
+def test_consistency_checks_are_counted_apart():
+    checks = [("a", {"claim": "figA4_lift_curve", "verdict": "Agrees", "kind": "consistency"}),
+              ("a", {"claim": "figA4_lift_curve", "verdict": "Agrees", "kind": "consistency"})]
+    rows = {r[0]: r for r in fa.audit({}, checks)}
+    assert rows["Fig A.4"][4] == "no claim checked (2 consistency)"

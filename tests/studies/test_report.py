@@ -111,3 +111,23 @@ def test_report_quick(tmp_path):
     assert rc == 0
     assert summary.stat().st_mtime_ns == stamp
     assert (out / "fig5_1_actuation" / "fig5_1.png").is_file()
+
+
+def test_claims_table_counts_consistency_checks_apart(tmp_path):
+    """The report's opening line counts the checks against the thesis's results apart from the
+    consistency checks, and lists the latter in a table of their own."""
+    from mmauv_jax.studies.checks import row
+
+    claim = row("fig5_2_divergence_time", "t", 70.0, 75.0, "~", 10.0)
+    cons = [row("figA4_lift_curve", "C_L", 1.0, 1.0, "~", 1e-6, kind="consistency"),
+            row("fig4_14_saturation", "sat", 0.97, 1.0, "~", 0.05, kind="consistency")]
+    res = [dict(name="s", study={"title": "s"}, figures=[], tables=[], sentences=[], checks=[claim] + cons,
+                error=None, seconds=1.0)]
+    report.write_report(tmp_path, res, [], 1.0, ["s"])
+    md = (tmp_path / "report.md").read_text()
+    assert ("1 checks against the thesis's results: 1 Agrees, 0 Partly, 0 Disagrees; 2 consistency "
+            "checks (true by the model's construction, below the claims): 2 Agrees, 0 Partly, 0 Disagrees.") in md
+    claims_table, rest = md.split("**Consistency checks**", 1)
+    assert "fig5_2_divergence_time" in claims_table and "figA4_lift_curve (§" not in claims_table
+    assert "figA4_lift_curve (§" in rest.split("## ", 1)[0]
+    assert "Agrees (consistency)" in md  # the study's own table marks them
