@@ -31,6 +31,13 @@ def _add_config_args(p: argparse.ArgumentParser, config_required: bool = False,
                    help="override a config value, e.g. --set control.u_ref=2 (repeatable)")
     p.add_argument("--check", action="store_true",
                    help=f"validate the config{plan} and exit: no compute, nothing written")
+    _add_strict(p)
+
+
+def _add_strict(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--strict", action="store_true",
+                   help="a key set that has no effect in this configuration is an error (exit 2), "
+                        "not a warning")
 
 
 def _lazy(module: str, func: str):
@@ -98,6 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", nargs="+", default=None, metavar="NAME",
                    help="studies to run: config names in --sweeps without .toml, e.g. i6_stability")
     p.add_argument("--quick", action="store_true", help="reduced grids and horizons (for tests)")
+    _add_strict(p)
     p.add_argument("--reuse", action="store_true",
                    help="keep each study's finished sweep in --out (summary.parquet) and redo only "
                         "its figures, tables and analysis; a study whose config changed needs its "

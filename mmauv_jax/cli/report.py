@@ -26,7 +26,8 @@ def cmd_report(args) -> int:
 
     check_folders(args.sweeps, args.analysis)
     request_cpu_devices()  # each study's sweep is sharded over one device per core
-    results = run_report(args.sweeps, args.analysis, args.out, args.only, args.quick, args.reuse)
+    results = run_report(args.sweeps, args.analysis, args.out, args.only, args.quick, args.reuse,
+                         strict=getattr(args, "strict", False))
     failed = [r["name"] for r in results if r["error"]]
     print(f"report: wrote {len(results)} stud{'y' if len(results) == 1 else 'ies'} to "
           f"{Path(args.out) / 'report.md'}" + (f"; FAILED: {', '.join(failed)}" if failed else ""))

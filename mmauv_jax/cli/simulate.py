@@ -21,12 +21,14 @@ def run_title(cfg, overrides=()) -> str:
 def cmd_simulate(args) -> int:
     import time
 
+    from mmauv_jax.cli.effects import warn_idle_keys
     from mmauv_jax.config.loading import load_config
     from mmauv_jax.output import io, plotting
     from mmauv_jax.sim.single import run_single
 
     cfg = load_config(args.config, args.overrides)
     o = cfg.options()
+    warn_idle_keys("simulate", cfg, args)
     unused = [f"[{t}]" for t in ("sweep", "tune") if t in cfg.tables]
     if unused:  # a study config is fine here, but say that only its base run is simulated
         print(f"simulate: note: {' and '.join(unused)} not used: this is one run of the config's "

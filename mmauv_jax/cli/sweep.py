@@ -19,12 +19,14 @@ from mmauv_jax.xla.host_devices import request_cpu_devices
 
 
 def cmd_sweep(args) -> int:
+    from mmauv_jax.cli.effects import warn_idle_keys
     from mmauv_jax.config.loading import load_config
     from mmauv_jax.sweep.grid import build_plan
     from mmauv_jax.sweep.run import run_sweep
 
     cfg = load_config(args.config, args.overrides)
     plan = build_plan(cfg, yes=args.yes)  # every axis checked before anything starts
+    warn_idle_keys("sweep", cfg, args, plan)
     if getattr(args, "check", False):
         print(f"sweep: config OK: {plan.n_runs} runs in {len(plan.variants)} variant(s) "
               f"({', '.join(v.label for v in plan.variants)}); nothing written (--check)")

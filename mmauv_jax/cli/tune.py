@@ -152,12 +152,14 @@ def _before_after(ax_g, ax_t, result, keys) -> None:
 
 
 def cmd_tune(args) -> int:
+    from mmauv_jax.cli.effects import warn_idle_keys
     from mmauv_jax.output import io
-    from mmauv_jax.tune.optimise import held_out_traces, run_tune
+    from mmauv_jax.tune.optimise import held_out_traces, run_tune, tune_options
     from mmauv_jax.tune.spec import TERMS, parse_tune
 
     cfg = load_config(args.config, args.overrides)
     spec = parse_tune(cfg, method=getattr(args, "method", None))
+    warn_idle_keys("tune", cfg, args, options=tune_options(cfg, spec))
     if getattr(args, "check", False):
         print(f"tune: config OK: {', '.join(spec.keys)} ({spec.method}, {spec.iterations} iterations); "
               "nothing written (--check)")

@@ -44,6 +44,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from mmauv_jax.config import effects
 from mmauv_jax.config.loading import ConfigError, load_config
 from mmauv_jax.studies.checks import evaluate, validate_checks
 from mmauv_jax.sweep.figures import CHANNEL_UNITS, METRIC_UNITS
@@ -396,8 +397,10 @@ def write_report(out: Path, results: list, pending: Sequence[str], wall: float, 
 
 
 def run_report(sweeps: str | Path, analysis_dir: str | Path, out: str | Path,
-               only: Sequence[str] | None = None, quick: bool = False, reuse: bool = False) -> list:
+               only: Sequence[str] | None = None, quick: bool = False, reuse: bool = False,
+               strict: bool = False) -> list:
     """Run the studies of `sweeps` (all, or `only`), writing figures and out/report.md after each.
+    A key a study sets without effect is a warning (`strict`: a ConfigError).
 
     Every study config is validated before any compute (ConfigError naming it). Returns the list of
     per-study results (dicts with "name", "seconds", "error", ...).
@@ -414,7 +417,15 @@ def run_report(sweeps: str | Path, analysis_dir: str | Path, out: str | Path,
             raise ConfigError(f"--only {bad[0]}: no such study (have: {', '.join(names)})")
         names = list(only)
     for n in names:  # validate everything before any compute
-        validate(studies[n], quick, analysis_dir)
+        plan = validate(studies[n], quick, analysis_dir)
+        if plan is not None:  # keys a study sets that do nothing (config/effects.py)
+            swept = {a.base for a in plan.axes}
+            try:
+                effects.check(effects.plan_keys(plan), effects.plan_cases(plan),
+                              {k: v for k, v in plan.config.values.items() if k not in swept}, strict,
+                              lambda line, n=n: print(f"report: warning: {n}: {line}", file=sys.stderr))
+            except ConfigError as exc:
+                raise ConfigError(f"{studies[n].name}: {exc}") from None
     t0 = time.perf_counter()
     results = []
     wall = 0.0
