@@ -4,7 +4,9 @@ The study's sweep changes one parameter choice at a time (zipped rows) at each u
 without the Munk moments; here the static choices (damping rows, MMA gain mass, theta_max form,
 RK4) and the study config's `extra_choices` (label, folder, settings as --set strings) are
 simulated at a few speeds, and the closed loop is linearised (studies/stability.py)
-with and without the Munk moments. Everything in the tables is computed from these runs.
+with and without the Munk moments (with them it is study i6_stability's map); where the
+linearisation without them is unstable, the simulated holds' pitch and saturation say why they
+do not diverge. Everything in the tables is computed from these runs.
 """
 import dataclasses
 import shutil
@@ -75,6 +77,48 @@ def _t_at(d, u):
     return float(x.iloc[0]) if len(x) else np.nan
 
 
+def _linear_vs_simulated(s, st, theta_cap):
+    """Rows [u, max Re, 1/max Re, mode, max |theta|, MMA / planes saturated s, diverged] where the
+    linearised combined loop without the Munk moments is unstable and the sweep held that speed
+    (Table 4 row), and the sentences that say what the simulated holds do there."""
+    if st is None:
+        return [], []
+    sim = s[(s["choice"] == "Table 4 (default)") & ~s["vehicle.munk_moment"].astype(bool)
+            & (s["control.actuation"] == "combined")]
+    rows = []
+    for _, r in st[st["max_real"] > 0].iterrows():
+        h = sim[np.isclose(sim["control.u_ref"], r["u_ref"])]
+        if len(h):
+            h = h.iloc[0]
+            rows.append([r["u_ref"], r["max_real"], 1.0 / r["max_real"], r["mode"], float(h["max_abs_theta_deg"]),
+                         float(h["mma_saturated_s"]), float(h["dp_saturated_s"]), bool(h["diverged"])])
+    on = s[(s["choice"] == "Table 4 (default)") & s["vehicle.munk_moment"].astype(bool)
+           & (s["control.actuation"] == "combined")]
+    if not rows:
+        return rows, []
+    held = [r for r in rows if not r[7]]
+    u = ", ".join(f"{r[0]:g}" for r in rows)
+    text = (f"Without the Munk moments the linearised combined loop is unstable at u_ref = {u} m/s (largest "
+            f"exponent {rows[0][1]:.3g} to {rows[-1][1]:.3g} 1/s, e-folding {rows[-1][2]:.3g} to {rows[0][2]:.3g} s, "
+            f"mode {rows[0][3]}: the coupled heave-pitch oscillation)")
+    if len(held) == len(rows):
+        th = [r[4] for r in rows]
+        text += (f", yet none of the simulated holds at these speeds diverges: the oscillation grows from the "
+                 f"trim and stays bounded, max |theta| {min(th):.3g} to {max(th):.3g} deg against the theta_max "
+                 f"cap of {theta_cap:g} deg. The depth law's output is bounded (pi_sat: |theta_d| < theta_max, "
+                 "capped), so the loop's gain falls as the amplitude grows and the oscillation settles into a "
+                 "limit cycle; the divergence test (|theta| > scenario.max_pitch_deg, rates or speeds beyond "
+                 "their bounds) flags only unbounded runs, so these holds count as held although they oscillate "
+                 "(the MMA saturated for up to "
+                 f"{max(r[5] for r in rows):.3g} s of the hold).")
+    else:
+        text += f"; {len(rows) - len(held)} of the {len(rows)} simulated holds at these speeds diverge."
+    div_on = sorted(float(u) for u in on[on["diverged"].astype(bool)]["control.u_ref"])
+    text += (" With the Munk moments (same row) the simulated holds diverge at u_ref = "
+             + (", ".join(f"{u:g}" for u in div_on) + " m/s." if div_on else "none of the speeds."))
+    return rows, [text]
+
+
 def analyse(ctx):
     from mmauv_jax.sweep.run import load_sweep, run_sweep
 
@@ -112,7 +156,7 @@ def analyse(ctx):
     # linearised boundary with and without the Munk moments (combined)
     us_lin = [1.0] if ctx.quick else [1.0, 1.125, 1.25, 1.5, 2.0, 3.0, 5.0, 7.5, 10.0]
     lin = {}
-    for munk in (False,):  # with the Munk moments (the default): study i6_stability
+    for munk in (True, False):  # with them (the default) it is study i6_stability's map
         values = dict(ctx.cfg.values, **{"vehicle.munk_moment": munk})
         cfg = dataclasses.replace(ctx.cfg, values=values)
         st = stability_map(cfg, us_lin, ("combined",), settle_s=30.0 if ctx.quick else 150.0)
@@ -138,8 +182,8 @@ def analyse(ctx):
     a2.set_yscale("symlog", linthresh=0.01)
     a2.set_xlabel("control.u_ref [m/s]")
     a2.set_ylabel("longitudinal max Re(sigma) [1/s] (symlog)")
-    a2.set_title("Linearised at the trim, combined, Munk moments off\n"
-                 "(with them: study i6_stability)", fontsize=10)
+    a2.set_title("Linearised at the trim, combined, with and without the Munk moments\n"
+                 "(with them: the map of study i6_stability)", fontsize=10)
     a2.legend(fontsize=8)
     a2.grid(alpha=0.3)
     path = ctx.out_dir / "choices.png"
@@ -160,6 +204,8 @@ def analyse(ctx):
                 "5.2): " + (", ".join(repro) or "none") + ".")
     sent.append("Linearised (combined): first unstable u_ref " + ", ".join(
         f"{r[1]:g} m/s with the Munk moments {r[0]}" for r in lin_rows) + ".")
+    growth_rows, why = _linear_vs_simulated(s, lin.get(False), float(ctx.cfg.resolved()["control.theta_cap_deg"]))
+    sent += why
     return dict(figures=[(path, "first diverging u_ref per choice (left) and the linearised largest exponent "
                                 "with and without the Munk moments (right)")],
                 tables=[("Stability boundary per choice (simulated hold, 300 s; t_diverged '–': held)",
@@ -167,5 +213,9 @@ def analyse(ctx):
                           "t_diverged at 5 m/s, dp [s]", "combined [s]", "t_diverged at 10 m/s, dp [s]",
                           "combined [s]", "reproduces the thesis"], rows),
                         ("Linearised boundary (combined)", ["Munk moments", "first unstable u_ref [m/s]",
-                                                            "largest max Re [1/s]"], lin_rows)],
+                                                            "largest max Re [1/s]"], lin_rows),
+                        ("Without the Munk moments: the linearised growth against the simulated hold "
+                         "(combined, Table 4 row)",
+                         ["u_ref [m/s]", "max Re [1/s]", "e-folding time [s]", "mode", "simulated max |theta| [deg]",
+                          "MMA saturated [s]", "planes saturated [s]", "diverged"], growth_rows)],
                 sentences=sent, checks=checks)

@@ -1,0 +1,72 @@
+"""analysis/choice_sensitivity.py: the linearised boundary with AND without the Munk moments, and
+what the simulated holds do where the linearisation without them is unstable (synthetic data:
+the stability map and the sweeps are stubbed, the analysis's own logic runs)."""
+import importlib.util
+import types
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("_cs", ROOT / "analysis" / "choice_sensitivity.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _summary(theta):
+    """The zipped hold sweep's Table 4 rows: dp and combined, Munk on and off, at 1, 2, 3 m/s."""
+    rows = []
+    for munk in (True, False):
+        for act in ("dp", "combined"):
+            for u in (1.0, 2.0, 3.0):
+                div = munk and u > 1.5
+                rows.append({"vehicle.munk_moment": munk, "control.actuation": act, "control.u_ref": u,
+                             "vehicle.zeta_pitch": 0.6, "vehicle.Cl_max": 1.0, "control.theta_cap_deg": 45.0,
+                             "control.v_ref_max": 0.5, "control.K_pz": 1.0, "diverged": div,
+                             "t_diverged": 50.0 if div else np.nan, "max_abs_theta_deg": theta[u],
+                             "mma_saturated_s": 12.0 * (u > 1.5), "dp_saturated_s": 0.0})
+    return pd.DataFrame(rows)
+
+
+def _map(munk):
+    growth = (0.08, 0.17) if munk else (0.03, 0.11)
+    return pd.DataFrame({"actuation": "combined", "u_ref": [1.0, 2.0, 3.0], "trim_found": True,
+                         "max_real": [-0.035, *growth], "frequency": [0.0, 0.8, 0.9],
+                         "mode": ["P_v,x, u_int, H_y", "H_y, P_v,z, P_v,x", "H_y, P_v,z, P_v,x"]})
+
+
+def test_both_linearisations_and_why_the_unstable_holds_do_not_diverge(tmp_path, monkeypatch):
+    mod = _module()
+    calls = []
+
+    def fake_map(cfg, us, acts, settle_s):
+        munk = bool(cfg.values["vehicle.munk_moment"])
+        calls.append(munk)
+        return _map(munk)
+
+    monkeypatch.setattr(mod, "stability_map", fake_map)
+    import mmauv_jax.sweep.run as run
+
+    monkeypatch.setattr(run, "run_sweep", lambda *a, **k: None)
+    monkeypatch.setattr(run, "load_sweep", lambda *a, **k: types.SimpleNamespace(summary=_summary({1.0: 1.0, 2.0: 10.0, 3.0: 30.0})))
+    from mmauv_jax.config.loading import load_config
+
+    cfg = load_config(ROOT / "sweeps" / "choice_sensitivity.toml")
+    ctx = types.SimpleNamespace(out_dir=tmp_path, quick=True, cfg=cfg, study={"extra_choices": []},
+                                result=types.SimpleNamespace(summary=_summary({1.0: 1.0, 2.0: 10.0, 3.0: 30.0})))
+    res = mod.analyse(ctx)
+    assert sorted(calls) == [False, True]  # with and without the Munk moments
+    lin = dict((t, rows) for t, _h, rows in res["tables"])["Linearised boundary (combined)"]
+    assert [(r[0], r[1]) for r in lin] == [("on", 2.0), ("off", 2.0)]
+    growth = [rows for t, _h, rows in res["tables"] if t.startswith("Without the Munk moments")][0]
+    assert [r[0] for r in growth] == [2.0, 3.0] and growth[1][4] == 30.0 and not any(r[7] for r in growth)
+    text = " ".join(res["sentences"])
+    assert "none of the simulated holds at these speeds diverges" in text
+    assert "max |theta| 10 to 30 deg against the theta_max cap of 45 deg" in text
+    assert "With the Munk moments (same row) the simulated holds diverge at u_ref = 2, 3 m/s." in text
+    assert len([c for c in res["checks"] if c["claim"] == "s5_2_stability_boundary"]) == 2
