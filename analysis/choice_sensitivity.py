@@ -104,10 +104,11 @@ def _linear_vs_simulated(s, st, theta_cap):
     if len(held) == len(rows):
         th = [r[4] for r in rows]
         text += (f", yet none of the simulated holds at these speeds diverges: the oscillation grows from the "
-                 f"trim and stays bounded, max |theta| {min(th):.3g} to {max(th):.3g} deg against the theta_max "
+                 f"trim but stays bounded, max |theta| {min(th):.3g} to {max(th):.3g} deg, below the theta_max "
                  f"cap of {theta_cap:g} deg. The depth law's output is bounded (pi_sat: |theta_d| < theta_max, "
                  "capped), so the loop's gain falls as the amplitude grows and the oscillation settles into a "
-                 "limit cycle; the divergence test (|theta| > scenario.max_pitch_deg, rates or speeds beyond "
+                 "limit cycle where it has grown enough (where the growth is slowest the hold may end first); "
+                 "the divergence test (|theta| > scenario.max_pitch_deg, rates or speeds beyond "
                  "their bounds) flags only unbounded runs, so these holds count as held although they oscillate "
                  "(the MMA saturated for up to "
                  f"{max(r[5] for r in rows):.3g} s of the hold).")
