@@ -67,6 +67,6 @@ def test_both_linearisations_and_why_the_unstable_holds_do_not_diverge(tmp_path,
     assert [r[0] for r in growth] == [2.0, 3.0] and growth[1][4] == 30.0 and not any(r[7] for r in growth)
     text = " ".join(res["sentences"])
     assert "none of the simulated holds at these speeds diverges" in text
-    assert "max |theta| 10 to 30 deg against the theta_max cap of 45 deg" in text
+    assert "max |theta| 10 to 30 deg, below the theta_max cap of 45 deg" in text
     assert "With the Munk moments (same row) the simulated holds diverge at u_ref = 2, 3 m/s." in text
     assert len([c for c in res["checks"] if c["claim"] == "s5_2_stability_boundary"]) == 2
