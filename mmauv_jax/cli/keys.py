@@ -19,6 +19,10 @@ def cmd_keys(args) -> int:
     section = getattr(args, "section", None)
     print(describe_fields(section))
     n = sum(1 for f in schema.FIELDS if section in (None, f.section))
-    print(f"keys: {n} key(s){' in [' + section + ']' if section else ''}; set them in a TOML table "
-          "of that name or with --set section.key=value")
+    import shutil
+    import textwrap
+
+    print(textwrap.fill(f"keys: {n} key(s){' in [' + section + ']' if section else ''}; set them in "
+                        "a TOML table of that name or with --set section.key=value",
+                        shutil.get_terminal_size((100, 24)).columns, break_on_hyphens=False))
     return 0

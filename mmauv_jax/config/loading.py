@@ -14,6 +14,7 @@ prints it and exits with code 2.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import textwrap
 import tomllib
@@ -36,6 +37,9 @@ from mmauv_jax.config.params import Params, default_values, params_from_values, 
 
 EXTRA_TABLES = ("sweep", "tune", "study", "output")
 ALLOWED_WIDTH = 50  # `mmauv keys`: the widest "allowed" column before it wraps
+MIN_ALLOWED_WIDTH = 20  # ... and the narrowest (narrower, the allowed values go below the key)
+MIN_ALLOWED_INLINE = 24  # ... beside a "meaning" column, which is at least
+MIN_MEANING_WIDTH = 40  # this wide (else each meaning goes on lines below its key)
 # the key each derived default is computed from (params.resolve_derived), for messages
 DERIVED_FROM = {"vehicle.r_max": "vehicle.length", "vehicle.r_bdp": "vehicle.length",
                 "control.lookahead": "control.K_pz"}
@@ -420,8 +424,9 @@ def _set_nested(tables: dict, key: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
-def describe_fields(section: str | None = None) -> str:
-    """A table of every key (or one section's): key, default, unit, range, meaning (`mmauv keys`)."""
+def key_rows(section: str | None = None) -> list[tuple[str, str, str, str, str]]:
+    """(key, default, unit, allowed, meaning) of every key (or one section's), as `mmauv keys`
+    prints them; aliases last."""
     if section is not None and section not in schema.SECTIONS:
         import difflib
 
@@ -445,14 +450,53 @@ def describe_fields(section: str | None = None) -> str:
         rows.append((k, "-", schema.ALIAS_UNITS.get(k, "-"), schema.alias_range_text(k), doc))
     if section is not None:
         rows = [r for r in rows if r[0].split(".", 1)[0] == section]
+    return rows
+
+
+def describe_fields(section: str | None = None, width: int | None = None) -> str:
+    """A table of every key (or one section's): key, default, unit, allowed, meaning (`mmauv keys`),
+    wrapped to `width` columns (default: the terminal's, 100 when not a terminal).
+
+    Wide enough, the meaning is the fifth column; narrower, each key's meaning follows its row on
+    lines of its own, indented by four spaces; narrower still, so do its allowed values. The key,
+    default and unit never wrap."""
+    import shutil
+
+    if width is None:
+        width = shutil.get_terminal_size((100, 24)).columns
+    rows = key_rows(section)
     head = ("key", "default", "unit", "allowed", "meaning")
     widths = [max(len(r[i]) for r in rows + [head]) for i in range(4)]
-    widths[3] = min(widths[3], ALLOWED_WIDTH)  # a long list of choices wraps in its column
+    fixed = sum(widths[:3]) + 6  # where the allowed column starts
+    natural = min(widths[3], ALLOWED_WIDTH)
+    inline = width - fixed - 2 - MIN_MEANING_WIDTH >= MIN_ALLOWED_INLINE
+    room = width - fixed - (2 + MIN_MEANING_WIDTH if inline else 0)
+    below = room < MIN_ALLOWED_WIDTH  # the allowed values go below the key too
+    widths[3] = min(natural, room)
+    cols = 3 if below else 4
+
+    def wrap(text, w, indent=""):
+        return textwrap.wrap(text, w, break_on_hyphens=False, break_long_words=False,
+                             initial_indent=indent, subsequent_indent=indent) or [""]
+
     lines = []
     for r in [head] + rows:
-        allowed = textwrap.wrap(r[3], ALLOWED_WIDTH, break_on_hyphens=False) or [""]
-        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:3] + (allowed[0],), widths)) + "  " + r[4])
-        lines += [" " * (sum(widths[:3]) + 6) + more for more in allowed[1:]]
+        cells = list(r[:cols])
+        allowed = wrap(r[3], widths[3]) if not below else []
+        if not below:
+            cells[3] = allowed[0]
+        first = "  ".join(c.ljust(w) for c, w in zip(cells, widths))
+        if inline:
+            meaning = wrap(r[4], width - fixed - widths[3] - 2)
+            lines.append(first + "  " + meaning[0])
+            lines += [" " * fixed + a.ljust(widths[3]) + "  " + m
+                      for a, m in itertools.zip_longest(allowed[1:], meaning[1:], fillvalue="")]
+        else:
+            lines.append(first)
+            lines += [" " * fixed + a for a in allowed[1:]]
+            if below:
+                lines += wrap(("allowed: " if r is not head else "") + r[3], width - 4, "    ")
+            lines += wrap(r[4], width - 4, "    ")
         if r is head:
-            lines.append("  ".join("-" * w for w in widths) + "  " + "-" * 7)
+            lines.append("  ".join("-" * w for w in widths[:cols]) + ("  " + "-" * 7 if inline else ""))
     return "\n".join(line.rstrip() for line in lines)

@@ -84,7 +84,8 @@ def test_set_on_a_swept_key_is_an_error_that_says_what_to_do(capsys, tmp_path):
     assert rc == 0 and "2 runs in 2 variant(s)" in capsys.readouterr().out
 
 
-def test_keys_has_a_header_aligned_columns_and_a_section_filter(capsys):
+def test_keys_has_a_header_aligned_columns_and_a_section_filter(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "250")  # wide: the meaning is the fifth column
     assert main(["keys", "--section", "scenario"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split() == ["key", "default", "unit", "allowed", "meaning"]
@@ -116,7 +117,8 @@ def test_simulate_of_a_sweep_config_says_the_sweep_is_not_run(capsys):
         capsys.readouterr().err
 
 
-def test_keys_wraps_a_long_list_of_choices_in_its_column(capsys):
+def test_keys_wraps_a_long_list_of_choices_in_its_column(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "250")
     assert main(["keys", "--section", "control"]) == 0
     lines = capsys.readouterr().out.splitlines()
     col, meaning = lines[0].index("allowed"), lines[0].index("meaning")
