@@ -33,6 +33,12 @@ def _add_config_args(p: argparse.ArgumentParser, config_required: bool = False,
                    help=f"validate the config{plan} and exit: no compute, nothing written")
 
 
+def _add_force(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--force", action="store_true",
+                   help=f"write into an --out folder that is not empty, replacing {what} "
+                        "(without it an existing folder is refused)")
+
+
 def _lazy(module: str, func: str):
     def run(args):
         import importlib
@@ -53,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "mmauv simulate --set control.u_ref=2 --set scenario.t_end=120")
     _add_config_args(p)
     p.add_argument("--out", default="out/simulate", help="output folder (default out/simulate)")
+    _add_force(p, "trace.parquet, summary.json and simulate.png")
     p.set_defaults(func=_lazy("cli.simulate", "cmd_simulate"))
 
     p = sub.add_parser("sweep", help="a parameter sweep from the config's [sweep] table",
@@ -65,6 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chunk", type=int, default=None, metavar="N",
                    help="runs per compiled chunk (default: [sweep] chunk, else 1024)")
     p.add_argument("--resume", action="store_true", help="finish an interrupted sweep in --out")
+    _add_force(p, "the sweep's files (chunks/, summary and traces, config.toml, sweep.json, figures)")
     p.add_argument("--devices", type=int, default=None, metavar="K",
                    help="shard runs over K local devices (default: all, one per CPU core)")
     p.add_argument("--yes", action="store_true", help="allow sweeps over 10 million runs")
@@ -76,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "sweep from its chunk files (a multi-host sweep without a shared "
                                    "file system: docs/guide.md, 'A multi-host run').")
     p.add_argument("out", help="the sweep's --out folder, with every host's chunk files in out/chunks")
+    p.add_argument("--force", action="store_true",
+                   help="assemble again over a summary.parquet / traces.parquet already there")
     p.set_defaults(func=_lazy("cli.sweep", "cmd_merge"))
 
     p = sub.add_parser("tune", help="tune controller gains with jax.grad (or random search)",
@@ -85,6 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "tests/data/tune_tiny.toml --out runs/tune")
     _add_config_args(p, config_required=True, plan=" and the [tune] table")
     p.add_argument("--out", required=True, help="output folder")
+    _add_force(p, "history.parquet, tuned.toml, summary.json and tune.png")
     p.add_argument("--method", choices=("grad", "random"), default="grad",
                    help="grad: Adam on the gradient through the full horizon (default); random: "
                         "random search over the same gain bounds at the same budget (a baseline)")
@@ -95,6 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "table) and write their figures, tables and report.md, which "
                                    "compares each claim of the thesis with our value.")
     p.add_argument("--out", default="report", help="output folder (default ./report)")
+    _add_force(p, "report.md and the folders of the studies it runs")
     p.add_argument("--only", nargs="+", default=None, metavar="NAME",
                    help="studies to run: config names in --sweeps without .toml, e.g. i6_stability")
     p.add_argument("--quick", action="store_true", help="reduced grids and horizons (for tests)")

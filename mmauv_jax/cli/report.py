@@ -24,7 +24,14 @@ def cmd_report(args) -> int:
     from mmauv_jax.studies.report import run_report
     from mmauv_jax.xla.host_devices import request_cpu_devices
 
+    from mmauv_jax.cli.outdir import prepare_out_dir
+    from mmauv_jax.studies.report import discover
+
     check_folders(args.sweeps, args.analysis)
+    studies = discover(Path(args.sweeps))
+    runs = [n for n in args.only if n in studies] if args.only else list(studies)  # run_report checks --only
+    prepare_out_dir(args.out, getattr(args, "force", False), resume=args.reuse, command="report",
+                    owned=("report.md", "report.md.tmp", *runs), resume_flag="--reuse")
     request_cpu_devices()  # each study's sweep is sharded over one device per core
     results = run_report(args.sweeps, args.analysis, args.out, args.only, args.quick, args.reuse)
     failed = [r["name"] for r in results if r["error"]]

@@ -5,6 +5,9 @@ import sys
 from pathlib import Path
 
 
+SIMULATE_FILES = ("trace.parquet", "summary.json", "simulate.png")
+
+
 def run_title(cfg, overrides=()) -> str:
     """The figure title of one run: actuation, depth law, u_ref and the --set overrides."""
     o = cfg.options()
@@ -37,8 +40,10 @@ def cmd_simulate(args) -> int:
         print(f"simulate: config OK ({o.t_end:g} s, {o.n_steps} steps, {o.actuation} actuation); "
               "nothing written (--check)")
         return 0
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    from mmauv_jax.cli.outdir import prepare_out_dir
+
+    out = prepare_out_dir(args.out, getattr(args, "force", False), command="simulate",
+                          owned=SIMULATE_FILES)
     t0 = time.perf_counter()
     trace, metrics = run_single(cfg)
     wall = time.perf_counter() - t0

@@ -29,6 +29,7 @@ def cmd_sweep(args) -> int:
         print(f"sweep: config OK: {plan.n_runs} runs in {len(plan.variants)} variant(s) "
               f"({', '.join(v.label for v in plan.variants)}); nothing written (--check)")
         return 0
+    _prepare_out(args)
     # one device per core (xla/host_devices.py) before jax starts; the backend starts in
     # run_sweep, after it has joined jax.distributed for a multi-host sweep
     request_cpu_devices(start=False)
@@ -64,6 +65,27 @@ def cmd_sweep(args) -> int:
         written += [p.name for p in _figures(out)]
     print(f"sweep: wrote {rep.n_runs} runs to {out}/ ({', '.join(written)})")
     return 0
+
+
+# what `mmauv sweep` writes in --out (sweep/run.py; figures: [output] figures, default sweep.png)
+SWEEP_FILES = ("chunks", "config.toml", "summary.parquet", "traces.parquet", "sweep.json",
+               "sweep-*.json", ".summary.parquet.*", ".traces.parquet.*", "*.png")
+
+
+def _prepare_out(args) -> None:
+    """Refuse a non-empty --out without --resume / --force (`cli.outdir`). With several processes
+    (jax.distributed) the others join the folder process 0 made, so only --force is refused."""
+    from mmauv_jax.cli.outdir import prepare_out_dir
+    from mmauv_jax.sweep.run import distributed_requested
+
+    force = getattr(args, "force", False)
+    if distributed_requested():
+        if force:
+            raise ConfigError("--force with several processes (jax.distributed): each would remove "
+                              "the others' files; remove --out on one host first")
+        return
+    prepare_out_dir(args.out, force, resume=args.resume, command="sweep", owned=SWEEP_FILES,
+                    create=False)
 
 
 def _lost_depth_text(out: Path) -> str:
@@ -103,9 +125,13 @@ def _figures(out: Path):
 def cmd_merge(args) -> int:
     from mmauv_jax.sweep.run import merge_sweep, read_manifest
 
+    from mmauv_jax.cli.outdir import prepare_out_dir
+
     out = Path(args.out)
     if read_manifest(out) is None:
         raise ConfigError(f"{out} holds no sweep (no chunks/manifest.json)")
+    prepare_out_dir(out, getattr(args, "force", False), command="merge", owned=(),
+                    conflicts=("summary.parquet", "traces.parquet"))
     merge_sweep(out)
     print(f"merged the chunks of {out} into {out / 'summary.parquet'}"
           + (f" and {out / 'traces.parquet'}" if (out / "traces.parquet").is_file() else ""))

@@ -22,6 +22,9 @@ from mmauv_jax.config.loading import load_config
 from mmauv_jax.xla.host_devices import request_cpu_devices
 
 
+TUNE_FILES = ("history.parquet", "tuned.toml", "summary.json", "tune.png")
+
+
 def _set_devices(n: int) -> int:
     """tune.devices CPU devices if jax can still make them (`xla.host_devices`), else what exists."""
     if n <= 1:
@@ -167,8 +170,9 @@ def cmd_tune(args) -> int:
         import dataclasses
 
         spec = dataclasses.replace(spec, devices=devices)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    from mmauv_jax.cli.outdir import prepare_out_dir
+
+    out = prepare_out_dir(args.out, getattr(args, "force", False), command="tune", owned=TUNE_FILES)
     print(f"tuning {', '.join(spec.keys)} ({spec.method}, {spec.iterations} iterations) on "
           f"{len(spec.train)} training and {len(spec.holdout)} held-out scenarios, "
           f"{cfg.options().t_end:g} s horizon, smooth model while tuning: {spec.smooth}")

@@ -410,6 +410,12 @@ def peak_rss_mb() -> float | None:
     return kb / 1024 if sys.platform != "darwin" else kb / 2**20
 
 
+def distributed_requested() -> bool:
+    """The environment asks for several processes (what `init_distributed` acts on)."""
+    env = os.environ
+    return bool(env.get("JAX_COORDINATOR_ADDRESS")) or env.get("MMAUV_DISTRIBUTED", "") not in ("", "0")
+
+
 def init_distributed() -> tuple[int, int]:
     """Call `jax.distributed.initialize()` when the environment asks for several processes
     (JAX_COORDINATOR_ADDRESS with JAX_NUM_PROCESSES and JAX_PROCESS_ID, or MMAUV_DISTRIBUTED=1
@@ -478,7 +484,7 @@ def run_sweep(cfg: Config, out_dir: str | Path, chunk: int | None = None, resume
             state = ("complete" if final_done(out_dir, old["fingerprint"], old["traces"]) else
                      f"{n_all - len(missing_chunks(out_dir, old))} of {n_all} chunks done")
             raise ConfigError(f"{out_dir} already holds a sweep ({state}): pass --resume to finish "
-                              "it, or choose another --out")
+                              "it, --force to start it over, or choose another --out")
         _check_resume(old, manifest, out_dir)
         old_sizes = [v["chunk"] for v in old["sweep"]["variants"]]
         if chunk is not None and old_sizes != sizes:

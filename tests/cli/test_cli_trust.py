@@ -61,3 +61,143 @@ def test_keys_wraps_to_the_terminal_width(width, capsys, monkeypatch):
 def test_describe_fields_takes_a_width():
     assert max(map(len, describe_fields("control", width=100).splitlines())) <= 100
     assert max(map(len, describe_fields("control", width=300).splitlines())) > 100
+
+
+# --- an output folder is never overwritten silently --------------------------------------------
+
+@pytest.fixture
+def no_cache(monkeypatch):
+    monkeypatch.setenv("MMAUV_CACHE_DIR", "off")
+
+
+def _busy(path: Path, name: str = "notes.txt") -> Path:
+    path.mkdir(parents=True, exist_ok=True)
+    (path / name).write_text("mine")
+    return path
+
+
+def _refused(capsys, command: str, *flags: str) -> str:
+    err = capsys.readouterr().err
+    assert err.startswith(f"mmauv {command}: error: mmauv {command}: --out "), err
+    assert "already exists and is not empty (it holds notes.txt)" in err
+    for f in flags:
+        assert f in err, (f, err)
+    return err
+
+
+SHORT_SIM = ["--set", "scenario.t_end=2", "--set", "scenario.t_dive=1"]
+
+
+def test_simulate_refuses_a_folder_in_use_and_force_replaces_its_own_files(tmp_path, capsys, no_cache):
+    out = tmp_path / "o"
+    out.mkdir()  # an empty folder is fine
+    assert main(["simulate", *SHORT_SIM, "--out", str(out)]) == 0
+    before = (out / "summary.json").read_bytes()
+    capsys.readouterr()
+    assert main(["simulate", *SHORT_SIM, "--set", "control.u_ref=2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "already exists and is not empty (it holds simulate.png, summary.json, trace.parquet)" in err
+    assert "pass --force" in err and "--resume" not in err
+    assert (out / "summary.json").read_bytes() == before  # nothing touched
+    (out / "notes.txt").write_text("mine")
+    assert main(["simulate", *SHORT_SIM, "--set", "control.u_ref=2", "--out", str(out), "--force"]) == 0
+    assert (out / "summary.json").read_bytes() != before and (out / "notes.txt").read_text() == "mine"
+
+
+def test_tune_refuses_a_folder_in_use_before_any_compute(tmp_path, capsys, no_cache):
+    out = _busy(tmp_path / "o")
+    assert main(["tune", str(ROOT / "tests" / "data" / "tune_tiny.toml"), "--out", str(out)]) == 2
+    err = _refused(capsys, "tune", "--force")
+    assert "--resume" not in err and sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+
+
+TINY_SWEEP = """[scenario]
+t_end = 2.0
+t_dive = 1.0
+[sweep.axes]
+"control.u_ref" = [1.0, 1.5]
+[output]
+figure = false
+"""
+
+
+def test_sweep_refuses_a_folder_in_use_naming_resume_and_force(tmp_path, capsys, no_cache):
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(TINY_SWEEP)
+    out = _busy(tmp_path / "o")
+    assert main(["sweep", str(cfg), "--out", str(out)]) == 2
+    _refused(capsys, "sweep", "pass --resume to finish what is there, --force to replace")
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    assert main(["sweep", str(cfg), "--out", str(out), "--force", "--resume"]) == 2
+    assert "not both" in capsys.readouterr().err
+    # a finished sweep: --force starts it over and leaves no file of the old one behind
+    assert main(["sweep", str(cfg), "--out", str(out), "--force"]) == 0
+    assert (out / "traces.parquet").is_file() and (out / "notes.txt").is_file()
+    capsys.readouterr()
+    assert main(["sweep", str(cfg), "--out", str(out), "--set", "output.traces=false"]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main(["sweep", str(cfg), "--out", str(out), "--set", "output.traces=false", "--force"]) == 0
+    assert not (out / "traces.parquet").exists() and (out / "summary.parquet").is_file()
+    assert main(["sweep", str(cfg), "--out", str(out), "--set", "output.traces=false",
+                 "--resume"]) == 0  # finished: nothing to do
+    assert "nothing to run" in capsys.readouterr().out
+
+
+def test_merge_refuses_to_assemble_over_final_files_without_force(tmp_path, capsys, no_cache):
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(TINY_SWEEP)
+    out = tmp_path / "o"
+    assert main(["sweep", str(cfg), "--out", str(out)]) == 0
+    before = (out / "summary.parquet").read_bytes()
+    capsys.readouterr()
+    assert main(["merge", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "it holds summary.parquet, traces.parquet" in err and "--force" in err
+    assert main(["merge", str(out), "--force"]) == 0
+    assert (out / "summary.parquet").read_bytes() == before
+
+
+STUDY = """[study]
+title = "t"
+thesis_figures = "5.2"
+varies = "u_ref"
+section = "5.2"
+claim = "c"
+quick = ["scenario.t_end=1"]
+[sweep.axes]
+"control.u_ref" = [1.0]
+[output]
+figure = false
+"""
+
+
+def test_report_refuses_a_folder_in_use_naming_reuse_and_force(tmp_path, capsys, no_cache):
+    (tmp_path / "s.toml").write_text(STUDY)
+    out = _busy(tmp_path / "out")
+    argv = ["report", "--quick", "--out", str(out), "--sweeps", str(tmp_path), "--analysis", str(tmp_path)]
+    assert main(argv) == 2
+    _refused(capsys, "report", "pass --reuse to reuse what is there, --force to replace")
+    assert not (out / "s").exists()
+    assert main(argv + ["--force"]) == 0 and (out / "report.md").is_file()
+    assert main(argv + ["--reuse"]) == 0 and (out / "notes.txt").read_text() == "mine"
+
+
+def test_prepare_out_dir_removes_only_what_the_command_owns(tmp_path):
+    from mmauv_jax.cli.outdir import prepare_out_dir
+    from mmauv_jax.config.errors import ConfigError
+
+    out = _busy(tmp_path / "o")
+    (out / "chunks").mkdir()
+    (out / "chunks" / "v0-c0.summary.parquet").write_text("x")
+    (out / "sweep.png").write_text("x")
+    (out / "sweep-2.json").write_text("x")
+    with pytest.raises(ConfigError, match=r"it holds chunks, notes.txt, sweep-2.json, sweep.png\)"):
+        prepare_out_dir(out, command="sweep", owned=("chunks", "*.png"))
+    assert prepare_out_dir(out, True, command="sweep", owned=("chunks", "*.png", "sweep-*.json")) == out
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    assert prepare_out_dir(out, resume=True, command="sweep") == out  # kept as it is
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(ConfigError, match="exists and is not a folder"):
+        prepare_out_dir(tmp_path / "f", True, command="simulate")
+    new = prepare_out_dir(tmp_path / "a" / "b", command="simulate")
+    assert new.is_dir() and not any(new.iterdir())
