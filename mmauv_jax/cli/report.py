@@ -21,11 +21,9 @@ def check_folders(sweeps: str, analysis: str) -> None:
 
 
 def cmd_report(args) -> int:
-    from mmauv_jax.studies.report import run_report
-    from mmauv_jax.xla.host_devices import request_cpu_devices
-
     from mmauv_jax.cli.outdir import prepare_out_dir
-    from mmauv_jax.studies.report import discover
+    from mmauv_jax.studies.report import discover, run_report
+    from mmauv_jax.xla.host_devices import request_cpu_devices
 
     check_folders(args.sweeps, args.analysis)
     studies = discover(Path(args.sweeps))

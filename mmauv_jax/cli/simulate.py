@@ -4,7 +4,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-
 SIMULATE_FILES = ("trace.parquet", "summary.json", "simulate.png")
 
 

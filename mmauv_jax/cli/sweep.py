@@ -21,7 +21,7 @@ from mmauv_jax.xla.host_devices import request_cpu_devices
 def cmd_sweep(args) -> int:
     from mmauv_jax.config.loading import load_config
     from mmauv_jax.sweep.grid import build_plan
-    from mmauv_jax.sweep.run import run_sweep
+    from mmauv_jax.sweep.run import SweepInterrupted, run_sweep
 
     cfg = load_config(args.config, args.overrides)
     plan = build_plan(cfg, yes=args.yes)  # every axis checked before anything starts
@@ -35,8 +35,13 @@ def cmd_sweep(args) -> int:
     request_cpu_devices(start=False)
     print(f"sweep: {plan.n_runs} runs in {len(plan.variants)} variant(s) "
           f"({', '.join(v.label for v in plan.variants)}), mode {plan.mode}", file=sys.stderr)
-    rep = run_sweep(cfg, args.out, chunk=args.chunk, resume=args.resume, devices=args.devices,
-                    yes=args.yes, progress=True)
+    try:
+        rep = run_sweep(cfg, args.out, chunk=args.chunk, resume=args.resume, devices=args.devices,
+                        yes=args.yes, progress=True)
+    except SweepInterrupted as exc:
+        print(f"mmauv sweep: interrupted: {exc.chunks_done} of {exc.chunks_todo} chunk(s) written "
+              f"to {args.out}; finish the sweep with\n  {resume_command(args)}", file=sys.stderr)
+        return 130
     out = Path(args.out)
     print(f"runs: {rep.n_runs} in {rep.n_variants} variant(s), {rep.n_chunks} chunk(s) of "
           f"{'/'.join(map(str, sorted(set(rep.chunk_sizes))))} on {rep.devices} device(s)")
@@ -88,6 +93,24 @@ def _prepare_out(args) -> None:
                     create=False)
 
 
+def resume_command(args) -> str:
+    """The command line that finishes an interrupted `mmauv sweep` (its configs, --set values,
+    --out and --devices as given, --resume; the chunk sizes come from the folder)."""
+    import shlex
+
+    words = ["mmauv", "sweep", *args.config]
+    for o in args.overrides:
+        words += ["--set", o]
+    words += ["--out", str(args.out), "--resume"]
+    if args.devices is not None:
+        words += ["--devices", str(args.devices)]
+    if args.yes:
+        words.append("--yes")
+    if args.no_figure:
+        words.append("--no-figure")
+    return shlex.join(words)
+
+
 def _lost_depth_text(out: Path) -> str:
     """', lost their depth (|e_z| > scenario.max_depth_error) without diverging: N' or ''."""
     import pyarrow.parquet as pq
@@ -123,9 +146,8 @@ def _figures(out: Path):
 
 
 def cmd_merge(args) -> int:
-    from mmauv_jax.sweep.run import merge_sweep, read_manifest
-
     from mmauv_jax.cli.outdir import prepare_out_dir
+    from mmauv_jax.sweep.run import merge_sweep, read_manifest
 
     out = Path(args.out)
     if read_manifest(out) is None:

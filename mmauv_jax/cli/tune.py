@@ -21,7 +21,6 @@ from pathlib import Path
 from mmauv_jax.config.loading import load_config
 from mmauv_jax.xla.host_devices import request_cpu_devices
 
-
 TUNE_FILES = ("history.parquet", "tuned.toml", "summary.json", "tune.png")
 
 

@@ -201,3 +201,58 @@ def test_prepare_out_dir_removes_only_what_the_command_owns(tmp_path):
         prepare_out_dir(tmp_path / "f", True, command="simulate")
     new = prepare_out_dir(tmp_path / "a" / "b", command="simulate")
     assert new.is_dir() and not any(new.iterdir())
+
+
+# --- Ctrl-C stops a sweep within a chunk and says how to resume it -----------------------------
+
+MANY_CHUNKS = """[scenario]
+t_end = 10.0
+t_dive = 5.0
+[sweep.axes]
+"control.u_ref" = { start = 0.5, stop = 1.5, num = 60 }
+[output]
+traces = false
+figure = false
+"""
+
+
+def _chunks(out: Path) -> int:
+    return len(list((out / "chunks").glob("*.summary.parquet"))) if (out / "chunks").is_dir() else 0
+
+
+def test_ctrl_c_stops_a_sweep_exits_130_and_prints_the_resume_command(tmp_path):
+    """A real SIGINT, five times, at several moments after a chunk is written (while the next is
+    computed, fetched or written): each time the sweep stops within a chunk, exits 130 and prints
+    the --resume command; the next attempt runs that command, the last one lets it finish."""
+    import signal
+    import time
+
+    cfg = tmp_path / "many.toml"
+    cfg.write_text(MANY_CHUNKS)
+    out = tmp_path / "o"
+    env = dict(os.environ, MMAUV_HOST_DEVICES="1", MMAUV_CACHE_DIR=str(tmp_path / "cache"),
+               PYTHONPATH=os.pathsep.join([str(ROOT)] + [p for p in os.environ.get(
+                   "PYTHONPATH", "").split(os.pathsep) if p]))
+    argv = _mmauv() + ["sweep", str(cfg), "--out", str(out), "--chunk", "1"]
+    resume = f"mmauv sweep {cfg} --out {out} --resume"
+    for attempt, delay in enumerate((0.0, 0.013, 0.031, 0.057, 0.11)):
+        before = _chunks(out)
+        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env=env, cwd=tmp_path)
+        t0 = time.monotonic()
+        while _chunks(out) == before and proc.poll() is None and time.monotonic() - t0 < 120:
+            time.sleep(0.002)
+        time.sleep(delay)
+        n_at_signal = _chunks(out)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+        assert proc.returncode == 130, (attempt, stdout, stderr[-2000:])
+        done = _chunks(out)
+        assert before < n_at_signal and done <= n_at_signal + 2 < 60, (attempt, n_at_signal, done)
+        assert not (out / "summary.parquet").exists()
+        assert f"chunk(s) written to {out}; finish the sweep with\n  {resume}\n" in stderr, stderr
+        assert "Exception ignored" not in stderr
+        argv = _mmauv() + resume.split()[1:]
+    res = subprocess.run(argv, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert _chunks(out) == 60 and "sweep: wrote 60 runs" in res.stdout
