@@ -35,12 +35,27 @@ A Monte-Carlo study (random mode; each draw is validated against the field's ran
 Axis keys are the dotted keys of `--set` (TOML needs quotes around keys with `[i]`; the
 unquoted dotted form `control.u_ref = [...]` inside `[sweep.axes]` works too).
 
+One-at-a-time studies: `[[sweep.cases]]`, a list of tables of overrides (continuous keys, as in
+`[sweep.axes]`), each crossed with the axes; a case's value holds at every point of the axes, or
+a list gives one value per point (in run order). Each case key is a summary column (the run's
+own value, set by its case or not). Discrete choices stay axes (one compiled program each)::
+
+    [sweep.axes]
+    "control.u_ref" = [1.0, 2.0, 5.0]
+    [[sweep.cases]]                    # the config as it is
+    [[sweep.cases]]
+    "vehicle.zeta_pitch" = 1.5
+    [[sweep.cases]]
+    "control.K_pz" = [1.0, 0.25, 0.04]  # one per speed
+
 How axes combine (the run id is the row-major position in this order):
 * Discrete axes (`schema.STATIC_KEYS`: actuation, depth law, integrator, dt, dtype, ...)
   always form an outer full grid, one compiled variant per combination; the runs of a variant
   are one contiguous block of run ids.
 * `mode = "grid"`: the continuous axes form a full product, first axis slowest.
 * `mode = "zip"`: the continuous axes are paired element by element (equal lengths).
+* `[[sweep.cases]]`: the cases are the slowest of the continuous dimensions (case-major,
+  then the axes' own order as above), inside each variant.
 * `mode = "random"`: distribution axes are drawn `samples` times; list/range axes form a
   grid over the draws (the same draws at every grid point: common random numbers). Draws come
   from `numpy.random.default_rng([seed, crc32(axis key)])`, so adding an axis leaves the
@@ -86,7 +101,7 @@ MAX_RUNS_WITHOUT_YES = 10_000_000
 DEFAULT_CHUNK = 1024
 VALIDATE_BLOCK = 65536
 MODES = ("grid", "zip", "random")
-SWEEP_KEYS = ("mode", "samples", "seed", "chunk", "axes")
+SWEEP_KEYS = ("mode", "samples", "seed", "chunk", "axes", "cases")
 OUTPUT_KEYS = ("traces", "channels", "trace_every_s", "keep_chunks", "figure", "figures")
 FIGURE_KINDS = ("auto", "time_heatmap", "heatmap", "lines")
 _RANGE_KEYS = {"start", "stop", "num", "log"}
@@ -164,6 +179,15 @@ class SweepPlan:
     variants: list[Variant]
     output: OutputSpec
     draws: dict[str, np.ndarray]  # random mode: axis key -> (samples,) draws
+    # [[sweep.cases]]: per case, key -> value (shape () / (3,)) or one value per point of the axes
+    # ((n_axes,) / (n_axes, 3)); case_axes: one Axis (values None) per key any case sets
+    cases: tuple[dict[str, np.ndarray], ...] = ()
+    case_axes: tuple[Axis, ...] = ()
+
+    @property
+    def n_axes(self) -> int:
+        """Runs of the axes per case (per variant): n_cont = cases x n_axes."""
+        return self.n_cont // max(1, len(self.cases))
 
     @property
     def static_axes(self) -> tuple[Axis, ...]:
@@ -175,11 +199,11 @@ class SweepPlan:
 
     @property
     def column_names(self) -> list[str]:
-        return [c for a in self.axes for c in a.columns]
+        return [c for a in self.axes + self.case_axes for c in a.columns]
 
     @property
     def numeric_columns(self) -> list[str]:
-        return [c for a in self.axes if not a.static and not (
+        return [c for a in self.axes + self.case_axes if not a.static and not (
             schema.FIELD_BY_KEY.get(a.base) and schema.FIELD_BY_KEY[a.base].kind == "bool")
             for c in a.columns]
 
@@ -208,14 +232,25 @@ class SweepPlan:
     def chunk_values(self, variant: Variant, positions: np.ndarray) -> dict[str, Any]:
         """Resolved flat values of the runs at `positions` of `variant`: every continuous leaf
         with a leading run axis, static keys as scalars (ready for `params_from_values`)."""
-        return _resolve_runs(self.config, variant.static, self.continuous_axes,
-                             self.design(positions), len(positions))
+        positions = np.asarray(positions, dtype=np.int64)
+        if not self.cases:
+            return _resolve_runs(self.config, variant.static, self.continuous_axes,
+                                 self.design(positions), len(positions))
+        case, pos = np.divmod(positions, self.n_axes)
+        parts = []
+        for c in dict.fromkeys(case.tolist()):  # each case's runs resolved with its overrides
+            sel = np.flatnonzero(case == c)
+            parts.append((sel, _resolve_runs(self.config, variant.static, self.continuous_axes,
+                                             self.design(pos[sel]), len(sel),
+                                             _case_overrides(self.cases[c], self.case_axes, pos[sel]))))
+        return _join_runs(parts, len(positions))
 
     def axis_columns(self, run_ids: np.ndarray) -> dict[str, np.ndarray]:
-        """Summary columns of the swept values for the given run ids."""
+        """Summary columns of the swept values for the given run ids (the case keys' columns:
+        each run's own resolved value, set by its case or not)."""
         run_ids = np.asarray(run_ids, dtype=np.int64)
         vidx, pos = np.divmod(run_ids, self.n_cont)
-        des = self.design(pos)
+        des = self.design(pos % self.n_axes)
         out: dict[str, np.ndarray] = {}
         for a in self.axes:
             if a.static:
@@ -225,7 +260,30 @@ class SweepPlan:
                     out[name] = des[a.key][:, i]
             else:
                 out[a.key] = des[a.key]
+        if self.case_axes:
+            out.update(self._case_columns(vidx, pos))
         return out
+
+    def _case_columns(self, vidx: np.ndarray, pos: np.ndarray) -> dict[str, np.ndarray]:
+        cols = {c: np.empty(len(pos)) for a in self.case_axes for c in a.columns}
+        case = pos // self.n_axes
+        for vi in dict.fromkeys(vidx.tolist()):
+            sel = np.flatnonzero(vidx == vi)
+            values = self.chunk_values(self.variants[vi], pos[sel])
+            for a in self.case_axes:
+                for i, c in enumerate(a.columns):
+                    cols[c][sel] = _column_of(a, values, i if a.is_vector else None)
+                if a.base in schema.ALIASES:  # a set alias keeps its exact value (not m_p / m_v)
+                    for ci in dict.fromkeys(case[sel].tolist()):
+                        if a.key in self.cases[ci]:
+                            at = sel[case[sel] == ci]
+                            cols[a.key][at] = _case_overrides(
+                                self.cases[ci], (a,), pos[at] % self.n_axes)[a.key]
+        for a in self.case_axes:
+            f = schema.FIELD_BY_KEY.get(a.base)
+            if f is not None and f.kind == "bool":
+                cols[a.key] = cols[a.key].astype(bool)
+        return cols
 
     def config_dict(self) -> dict[str, Any]:
         """The resolved config as TOML tables, with `[sweep.axes]` as one flat table of the axes
@@ -238,11 +296,14 @@ class SweepPlan:
 
     def describe(self) -> dict[str, Any]:
         """What the sweep is, for the parquet metadata and the manifest."""
+        case_keys = {a.key for a in self.case_axes}
         return {
             "mode": self.mode, "n_runs": self.n_runs, "samples": self.samples, "seed": self.seed,
             "axes": {a.key: {"static": a.static, "columns": list(a.columns),
-                             "size": a.size, "dist": dict(a.dist) if a.dist else None}
-                     for a in self.axes},
+                             "size": a.size, "dist": dict(a.dist) if a.dist else None,
+                             **({"case": True} if a.key in case_keys else {})}
+                     for a in self.axes + self.case_axes},
+            "cases": [{k: v.tolist() for k, v in c.items()} for c in self.cases],
             "variants": [{"index": v.index, "label": v.label, "static": v.static,
                           "run_start": v.run_start, "n_runs": v.n_runs} for v in self.variants],
         }
@@ -438,6 +499,118 @@ def _parse_axis(key: str, spec: Any, mode: str) -> Axis:
     return Axis(key, base, comp, static, values)
 
 
+def _parse_cases(cfg: Config, raw: Any, axes: Sequence[Axis]
+                 ) -> tuple[tuple[dict[str, np.ndarray], ...], tuple[Axis, ...]]:
+    """`[[sweep.cases]]`: a list of tables of overrides (continuous keys, as in [sweep.axes]),
+    each a value for every point of the axes or a list of one value per point. Returns the
+    cases (key -> array) and one Axis per key any case sets, in order of first appearance."""
+    if raw is None:
+        return (), ()
+    if not isinstance(raw, list) or not all(isinstance(c, Mapping) for c in raw):
+        raise ConfigError("[sweep] cases must be a list of tables of key = value overrides: "
+                          '[[sweep.cases]] then e.g. "vehicle.zeta_pitch" = 1.0')
+    cases, case_axes = [], {}
+    for i, table in enumerate(raw):
+        where = f"[[sweep.cases]] {i + 1} of {len(raw)}"
+        parsed = {}
+        for key, v in _flatten_axes(table).items():
+            if not _known_axis_key(key):
+                raise ConfigError(f"{where}: unknown key {key!r}{suggest_key(key.split('[')[0])}")
+            base, comp, f = _parse_key(key)
+            if f is not None and f.is_static or base == "vehicle.preset":
+                raise ConfigError(f"{where}: {key} is a discrete choice, which a case cannot change "
+                                  "(each value compiles its own program): make it a [sweep.axes] "
+                                  "axis or run one sweep per value")
+            other = next((a for a in axes if a.base == base and (
+                a.component is None or comp is None or a.component == comp)), None)
+            if other is not None:
+                raise ConfigError(f"{where}: {key!r} is also a sweep axis ([sweep.axes] "
+                                  f"{other.key!r}): give it in one place")
+            if base in getattr(cfg, "set_keys", ()):
+                raise ConfigError(f"--set {base}=...: {base} is set by [[sweep.cases]] ({where}), "
+                                  "so the value would be ignored there: change the cases instead")
+            parsed[key] = _case_value(where, key, base, comp, f, v)
+            case_axes.setdefault(key, Axis(key, base, comp, False, None))
+        cases.append(parsed)
+    return tuple(cases), tuple(case_axes.values())
+
+
+def _case_value(where: str, key: str, base: str, comp: int | None, f, v) -> np.ndarray:
+    """A case's value of `key`, checked against the field's range: shape () or (3,) for one
+    value, (n,) or (n, 3) for one value per point of the axes."""
+    vector = f is not None and f.kind == "vec3" and comp is None
+    per_point = isinstance(v, (list, tuple)) and (not vector or any(isinstance(x, (list, tuple)) for x in v))
+    if isinstance(v, Mapping):
+        raise ConfigError(f"{where}: {key} = {show_value(v)}: a case gives a value, or a list of "
+                          "one value per point of the axes (ranges and draws go in [sweep.axes])")
+    if f is not None and f.kind == "bool":
+        items = list(v) if per_point else [v]
+        if not items or not all(isinstance(x, bool) for x in items):
+            raise ConfigError(f"{where}: {key} = {show_value(v)} must be true or false")
+        return np.asarray(v if per_point else v, dtype=bool)
+    items = list(v) if per_point else [v]
+    try:
+        arr = _numeric_list(key, items, vector)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    try:
+        check_value(base, arr if comp is None else _component_probe(base, comp, arr))
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    return arr if per_point else arr[0]
+
+
+def _check_case_lengths(cases, case_axes, n_axes: int) -> None:
+    """A case's list of one value per point has as many values as the axes have points."""
+    for i, case in enumerate(cases):
+        for a in case_axes:
+            v = case.get(a.key)
+            if v is not None and v.ndim > (1 if a.is_vector else 0) and len(v) != n_axes:
+                raise ConfigError(f"[[sweep.cases]] {i + 1} of {len(cases)}: {a.key} lists {len(v)} "
+                                  f"values, but a list gives one value per point of the axes: "
+                                  f"{n_axes} (or give one value for all of them)")
+
+
+def _case_overrides(case: Mapping[str, np.ndarray], case_axes: Sequence[Axis],
+                    pos: np.ndarray) -> dict[str, np.ndarray]:
+    """The case's values at the points `pos` of the axes, one row per run."""
+    out = {}
+    for a in case_axes:
+        if a.key not in case:
+            continue
+        v = case[a.key]
+        one = v.ndim == (1 if a.is_vector else 0)
+        out[a.key] = np.array(np.broadcast_to(v, (len(pos),) + v.shape)) if one else v[pos]
+    return out
+
+
+def _join_runs(parts, n: int) -> dict[str, Any]:
+    """The resolved values of several groups of runs (`(indices, values)`) as one set of n runs:
+    the continuous leaves interleaved back in run order, static values from the first group."""
+    out = dict(parts[0][1])
+    for key, v in out.items():
+        f = schema.FIELD_BY_KEY.get(key)
+        if f is None or f.is_static:
+            continue
+        joined = np.empty((n,) + np.shape(v)[1:], dtype=np.asarray(v).dtype)
+        for sel, values in parts:
+            joined[sel] = values[key]
+        out[key] = joined
+    return out
+
+
+def _column_of(a: Axis, values: Mapping[str, Any], i: int | None) -> np.ndarray:
+    """The summary column of case key `a` (component i of a whole vector) from resolved values."""
+    if a.base == "vehicle.sigma_p":
+        return values["vehicle.m_p"] / values["vehicle.m_v"]
+    if a.base in ("environment.current_speed", "environment.current_dir_deg"):
+        n, e = values["environment.current_ned"][:, 0], values["environment.current_ned"][:, 1]
+        return np.hypot(n, e) if a.base.endswith("speed") else np.degrees(np.arctan2(e, n))
+    v = values[a.base]
+    comp = a.component if a.component is not None else i
+    return v[:, comp] if comp is not None else v
+
+
 def _component_probe(base: str, comp: int, values: np.ndarray) -> np.ndarray:
     """Values of one component placed in otherwise in-range vectors, for check_value."""
     f = schema.FIELD_BY_KEY[base]
@@ -543,7 +716,8 @@ def _build_plan(cfg: Config, yes: bool) -> SweepPlan:
                           '"control.u_ref" = [0.5, 1.0, 2.0]')
     flat = _flatten_axes(raw_axes)
     axes = tuple(_parse_axis(k, v, mode) for k, v in flat.items())
-    _check_axis_set(cfg, axes)
+    cases, case_axes = _parse_cases(cfg, table.get("cases"), axes)
+    _check_axis_set(cfg, axes + case_axes)
     output = parse_output(cfg)
 
     static_axes = [a for a in axes if a.static]
@@ -574,11 +748,15 @@ def _build_plan(cfg: Config, yes: bool) -> SweepPlan:
         n_cont = list_axes[0].size if list_axes else 1
     else:
         n_cont = math.prod(a.size for a in list_axes) * samples
+    _check_case_lengths(cases, case_axes, n_cont)
+    n_cont *= max(1, len(cases))
     n_runs = n_static * n_cont
     if n_runs > MAX_RUNS_WITHOUT_YES and not yes:
         sizes = ", ".join(f"{a.key}: {a.size}" for a in axes if a.size is not None)
         if mode == "random":
             sizes += f", samples: {samples}"
+        if cases:
+            sizes += f", cases: {len(cases)}"
         raise ConfigError(f"the sweep has {n_runs:,} runs ({sizes}), more than "
                           f"{MAX_RUNS_WITHOUT_YES:,}: pass --yes to run it anyway")
 
@@ -594,12 +772,13 @@ def _build_plan(cfg: Config, yes: bool) -> SweepPlan:
         values = dict(cfg.values)
         values.update(static)
         try:
-            opts = options_from_values(_with_axis_values(values, list_axes, draws))
+            opts = options_from_values(_with_axis_values(values, list_axes, draws, cases))
         except ConfigError as exc:  # e.g. step counts of a static axis value
             label = Variant(vi, static, None, 0, 0).label
             raise ConfigError(f"sweep{f' (variant {label})' if static else ''}: {exc}") from None
         variants.append(Variant(vi, static, opts, vi * n_cont, n_cont))
-    plan = SweepPlan(cfg, mode, axes, samples, seed, chunk, n_runs, n_cont, variants, output, draws)
+    plan = SweepPlan(cfg, mode, axes, samples, seed, chunk, n_runs, n_cont, variants, output, draws,
+                     cases, case_axes)
     for v in variants:
         _trace_stride(output, v)
         # cross-field checks on every run, in blocks so memory stays bounded
@@ -614,10 +793,15 @@ def _build_plan(cfg: Config, yes: bool) -> SweepPlan:
     return plan
 
 
-def _with_axis_values(values: dict, list_axes, draws) -> dict:
-    """`values` with each continuous axis of an `Options` switch key (options.SWITCH_KEYS) joined
-    in, so that the switch is on when any run of the variant has its model on."""
+def _with_axis_values(values: dict, list_axes, draws, cases=()) -> dict:
+    """`values` with each continuous axis (and case value) of an `Options` switch key
+    (options.SWITCH_KEYS) joined in, so that the switch is on when any run of the variant has its
+    model on."""
     out = dict(values)
+    for case in cases:
+        for key, v in case.items():
+            if key in SWITCH_KEYS:
+                out[key] = np.append(np.ravel(np.asarray(out[key], float)), np.ravel(np.asarray(v, float)))
     for a in list_axes:
         if a.base in SWITCH_KEYS and a.component is None:
             out[a.base] = np.append(np.ravel(np.asarray(out[a.base], float)), np.asarray(a.values, float))
@@ -759,10 +943,17 @@ def _draw(cfg: Config, axis: Axis, samples: int, seed: int) -> np.ndarray:
 
 
 def _resolve_runs(cfg: Config, static: Mapping[str, Any], cont: Sequence[Axis],
-                  design: Mapping[str, np.ndarray], n: int) -> dict[str, Any]:
-    """Resolved flat values of n runs: every continuous leaf with a leading axis of n runs."""
+                  design: Mapping[str, np.ndarray], n: int,
+                  case: Mapping[str, np.ndarray] | None = None) -> dict[str, Any]:
+    """Resolved flat values of n runs: every continuous leaf with a leading axis of n runs.
+    `case`: a case's overrides at these runs (`_case_overrides`), applied like axes."""
     values = dict(cfg.values)
     values.update(static)
+    case = dict(case or {})
+    comp_case = {k: v for k, v in case.items() if _COMPONENT.match(k)}
+    for k, v in case.items():
+        if k not in comp_case:
+            values[k] = v
     for a in cont:
         if a.component is None:
             values[a.base] = design[a.key]
@@ -779,8 +970,12 @@ def _resolve_runs(cfg: Config, static: Mapping[str, Any], cont: Sequence[Axis],
     for a in cont:
         if a.component is not None:
             values[a.base][:, a.component] = design[a.key]
+    for k, v in comp_case.items():
+        m = _COMPONENT.match(k)
+        values[m.group("base")][:, int(m.group("i"))] = v
     # a component axis can push a derived or set vector out of range: check the whole field
-    for base in {a.base for a in cont if a.component is not None}:
+    for base in {a.base for a in cont if a.component is not None} | {
+            _COMPONENT.match(k).group("base") for k in comp_case}:
         try:
             check_value(base, values[base])
         except ConfigError as exc:

@@ -728,8 +728,8 @@ class SweepResult:
             import xarray  # noqa: F401
         except ImportError:
             raise ImportError("to_xarray needs xarray: pip install xarray") from None
-        if self.meta["sweep"]["mode"] != "grid":
-            raise ValueError("to_xarray needs a grid sweep (mode = \"grid\")")
+        if self.meta["sweep"]["mode"] != "grid" or self.meta["sweep"].get("cases"):
+            raise ValueError("to_xarray needs a grid sweep (mode = \"grid\", no [[sweep.cases]])")
         dims = []
         for key, a in self.axes.items():
             if len(a["columns"]) != 1:
