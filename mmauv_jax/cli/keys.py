@@ -14,6 +14,12 @@ def cmd_keys(args) -> int:
 
         name = check_choice("vehicle.preset", preset).value
         print(f"# vehicle.preset = {name!r}: copy into a config and edit (mmauv keys explains each key)")
+        if presets.AUTOPILOT[name]:
+            print("# [control] depth_law, heading_law: the preset's own autopilot (PVS's depth-heading\n"
+                  "# autopilot, stern planes and rudder to scenario.depth_cmd and heading_cmd_deg), the\n"
+                  "# default of a config that sets neither law and flies actuation \"dp\" on the\n"
+                  "# \"depth_steps\" reference. For the thesis's laws (e.g. with a moving mass) set\n"
+                  "# depth_law = \"pi_sat\" and heading_law = \"none\".")
         print(presets.preset_toml(name), end="")
         return 0
     section = getattr(args, "section", None)

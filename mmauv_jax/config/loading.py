@@ -404,6 +404,11 @@ def config_from_dict(raw: Mapping[str, Any], overrides: Iterable[str] = (),
     for key, v in presets.preset_values(values["vehicle.preset"]).items():
         if key not in explicit and not (key == "vehicle.m_p" and "vehicle.sigma_p" in values):
             values[key] = check_scalar_value(key, v)
+    # ... and its autopilot the laws, for a config that sets neither and flies what it flies
+    swept = set(_flatten(tables.get("sweep", {}).get("axes", {}) or {}))
+    if presets.autopilot_applies(values["vehicle.preset"], values, explicit, swept):
+        for key, v in presets.AUTOPILOT[values["vehicle.preset"]].items():
+            values[key] = check_scalar_value(key, v)
     for alias, field in schema.ALIAS_FIELD.items():
         if alias in values and field in explicit:
             raise ConfigError(f"{alias} and {field} are both set: give one of them")

@@ -433,6 +433,11 @@ def check_pvs_autopilot(opts) -> None:
     if heading_pvs and not depth_pvs:
         raise ConfigError(f"control.heading_law = 'pvs' is PVS's depthHeadingAutopilot: it needs "
                           f"control.depth_law = 'pvs' (got {opts.depth_law.value!r})")
+    if depth_pvs and opts.actuation != Actuation.DP:
+        raise ConfigError(f"control.depth_law = 'pvs' is PVS's stern-plane autopilot (the moving mass "
+                          f"is held at the centre): it needs control.actuation = 'dp' (got "
+                          f"{opts.actuation.value!r}); to pitch the REMUS with a moving mass, fly the "
+                          "thesis's laws: control.depth_law = 'pi_sat', control.heading_law = 'none'")
     if depth_pvs and opts.reference != Reference.DEPTH_STEPS:
         raise ConfigError(f"control.depth_law = 'pvs' follows scenario.depth_cmd: it needs "
                           f"scenario.reference = 'depth_steps' (got {opts.reference.value!r})")

@@ -9,6 +9,14 @@ k-factor values of L = 1.6 m, D = 0.19 m, rho = 1026 kg/m^3 (model/remus100.py c
 `spheroid_mass`, `lamb_added_mass`; tests/model/test_remus100.py checks these numbers).
 The REMUS-only keys (vehicle.C_rudder ... vehicle.fin_time_constant, control.rpm) keep their
 schema defaults, which are the REMUS values.
+
+A preset may also bring its vehicle's autopilot (`AUTOPILOT`): the REMUS presets fly PVS's
+depth-heading autopilot (control.depth_law = heading_law = "pvs", to scenario.depth_cmd and
+heading_cmd_deg), not the thesis's laws tuned for another hull. The two laws are one default:
+`config.loading` applies them only to a config that sets neither law and flies what that
+autopilot flies (stern planes: control.actuation = "dp", scenario.reference = "depth_steps",
+neither swept); a config that sets one law (e.g. depth_law = "pi_sat" with a moving mass) keeps
+the schema default of the other.
 """
 from __future__ import annotations
 
@@ -55,6 +63,26 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
+_PVS_AUTOPILOT = {"control.depth_law": "pvs", "control.heading_law": "pvs"}
+AUTOPILOT: dict[str, dict[str, Any]] = {
+    "lovdal2021": {},  # the schema defaults: the thesis's laws
+    "remus100": _PVS_AUTOPILOT,
+    "remus100_physical": _PVS_AUTOPILOT,
+}
+# what the autopilot defaults need, and the keys whose setting (or sweeping) turns them off
+AUTOPILOT_NEEDS = {"control.actuation": "dp", "scenario.reference": "depth_steps"}
+AUTOPILOT_KEYS = ("control.depth_law", "control.heading_law")
+
+
+def autopilot_applies(name: str, values: dict[str, Any], explicit: set[str], swept: set[str]) -> bool:
+    """Whether preset `name`'s autopilot sets the laws of a config with `values`, whose keys
+    `explicit` the user set and `swept` are sweep axes (see the module docstring)."""
+    if not AUTOPILOT[name] or (explicit | swept) & set(AUTOPILOT_KEYS):
+        return False
+    return all(key not in swept and getattr(values.get(key), "value", values.get(key)) == want
+               for key, want in AUTOPILOT_NEEDS.items())
+
+
 def preset_values(name: str) -> dict[str, Any]:
     """The table of preset `name` (key -> value); the caller has validated the name."""
     return dict(PRESETS[name])
@@ -67,7 +95,7 @@ def preset_toml(name: str) -> str:
 
     from mmauv_jax.config import schema
 
-    values: dict[str, Any] = {"vehicle.preset": name}
+    values: dict[str, Any] = {"vehicle.preset": name, **AUTOPILOT[name]}
     if name == "lovdal2021":
         values.update({f.key: f.default for f in schema.FIELDS if f.section == "vehicle" and
                        f.default is not None and not f.doc.startswith("REMUS") and f.key not in values})
