@@ -297,15 +297,16 @@ class SweepPlan:
     def describe(self) -> dict[str, Any]:
         """What the sweep is, for the parquet metadata and the manifest."""
         case_keys = {a.key for a in self.case_axes}
+        cases = {"cases": [{k: v.tolist() for k, v in c.items()} for c in self.cases]} if self.cases else {}
         return {
             "mode": self.mode, "n_runs": self.n_runs, "samples": self.samples, "seed": self.seed,
             "axes": {a.key: {"static": a.static, "columns": list(a.columns),
                              "size": a.size, "dist": dict(a.dist) if a.dist else None,
                              **({"case": True} if a.key in case_keys else {})}
                      for a in self.axes + self.case_axes},
-            "cases": [{k: v.tolist() for k, v in c.items()} for c in self.cases],
             "variants": [{"index": v.index, "label": v.label, "static": v.static,
                           "run_start": v.run_start, "n_runs": v.n_runs} for v in self.variants],
+            **cases,
         }
 
 
