@@ -22,7 +22,7 @@ def cmd_sweep(args) -> int:
     from mmauv_jax.cli.effects import warn_idle_keys
     from mmauv_jax.config.loading import load_config
     from mmauv_jax.sweep.grid import build_plan
-    from mmauv_jax.sweep.run import run_sweep
+    from mmauv_jax.sweep.run import SweepInterrupted, run_sweep
 
     cfg = load_config(args.config, args.overrides)
     plan = build_plan(cfg, yes=args.yes)  # every axis checked before anything starts
@@ -31,13 +31,19 @@ def cmd_sweep(args) -> int:
         print(f"sweep: config OK: {plan.n_runs} runs in {len(plan.variants)} variant(s) "
               f"({', '.join(v.label for v in plan.variants)}); nothing written (--check)")
         return 0
+    _prepare_out(args)
     # one device per core (xla/host_devices.py) before jax starts; the backend starts in
     # run_sweep, after it has joined jax.distributed for a multi-host sweep
     request_cpu_devices(start=False)
     print(f"sweep: {plan.n_runs} runs in {len(plan.variants)} variant(s) "
           f"({', '.join(v.label for v in plan.variants)}), mode {plan.mode}", file=sys.stderr)
-    rep = run_sweep(cfg, args.out, chunk=args.chunk, resume=args.resume, devices=args.devices,
-                    yes=args.yes, progress=True)
+    try:
+        rep = run_sweep(cfg, args.out, chunk=args.chunk, resume=args.resume, devices=args.devices,
+                        yes=args.yes, progress=True)
+    except SweepInterrupted as exc:
+        print(f"mmauv sweep: interrupted: {exc.chunks_done} of {exc.chunks_todo} chunk(s) written "
+              f"to {args.out}; finish the sweep with\n  {resume_command(args)}", file=sys.stderr)
+        return 130
     out = Path(args.out)
     print(f"runs: {rep.n_runs} in {rep.n_variants} variant(s), {rep.n_chunks} chunk(s) of "
           f"{'/'.join(map(str, sorted(set(rep.chunk_sizes))))} on {rep.devices} device(s)")
@@ -66,6 +72,45 @@ def cmd_sweep(args) -> int:
         written += [p.name for p in _figures(out)]
     print(f"sweep: wrote {rep.n_runs} runs to {out}/ ({', '.join(written)})")
     return 0
+
+
+# what `mmauv sweep` writes in --out (sweep/run.py; figures: [output] figures, default sweep.png)
+SWEEP_FILES = ("chunks", "config.toml", "summary.parquet", "traces.parquet", "sweep.json",
+               "sweep-*.json", ".summary.parquet.*", ".traces.parquet.*", "*.png")
+
+
+def _prepare_out(args) -> None:
+    """Refuse a non-empty --out without --resume / --force (`cli.outdir`). With several processes
+    (jax.distributed) the others join the folder process 0 made, so only --force is refused."""
+    from mmauv_jax.cli.outdir import prepare_out_dir
+    from mmauv_jax.sweep.run import distributed_requested
+
+    force = getattr(args, "force", False)
+    if distributed_requested():
+        if force:
+            raise ConfigError("--force with several processes (jax.distributed): each would remove "
+                              "the others' files; remove --out on one host first")
+        return
+    prepare_out_dir(args.out, force, resume=args.resume, command="sweep", owned=SWEEP_FILES,
+                    create=False)
+
+
+def resume_command(args) -> str:
+    """The command line that finishes an interrupted `mmauv sweep` (its configs, --set values,
+    --out and --devices as given, --resume; the chunk sizes come from the folder)."""
+    import shlex
+
+    words = ["mmauv", "sweep", *args.config]
+    for o in args.overrides:
+        words += ["--set", o]
+    words += ["--out", str(args.out), "--resume"]
+    if args.devices is not None:
+        words += ["--devices", str(args.devices)]
+    if args.yes:
+        words.append("--yes")
+    if args.no_figure:
+        words.append("--no-figure")
+    return shlex.join(words)
 
 
 def _lost_depth_text(out: Path) -> str:
@@ -103,11 +148,14 @@ def _figures(out: Path):
 
 
 def cmd_merge(args) -> int:
+    from mmauv_jax.cli.outdir import prepare_out_dir
     from mmauv_jax.sweep.run import merge_sweep, read_manifest
 
     out = Path(args.out)
     if read_manifest(out) is None:
         raise ConfigError(f"{out} holds no sweep (no chunks/manifest.json)")
+    prepare_out_dir(out, getattr(args, "force", False), command="merge", owned=(),
+                    conflicts=("summary.parquet", "traces.parquet"))
     merge_sweep(out)
     print(f"merged the chunks of {out} into {out / 'summary.parquet'}"
           + (f" and {out / 'traces.parquet'}" if (out / "traces.parquet").is_file() else ""))
