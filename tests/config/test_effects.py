@@ -45,7 +45,7 @@ CASES = [
     ("control.governor=true", [], ["failure.stuck_from_s=100"]),
     ("control.governor_margin=1.2", ["failure.stuck_from_s=100"], ["failure.stuck_from_s=100", "control.governor=true"]),
     ("vehicle.thrust_max=10", REMUS, []),
-    ("control.pvs_kp_z=0.2", REMUS, PVS),
+    ("control.pvs_kp_z=0.2", REMUS + ["control.depth_law=pi_sat", "control.heading_law=none"], PVS),
     ("manual.thrust=10", [], ["control.actuation=manual"]),
     ("control.dive_plane_law=pd", ["control.actuation=mma"], []),
     ("control.omega_theta=3", [], ["control.dive_plane_law=pd_ff"]),
