@@ -71,6 +71,7 @@ class Reference(enum.StrEnum):
     ZIGZAG = "zigzag"  # yaw rate +-scenario.turn_rate_deg_s reversed at +-zigzag_heading_deg
     SURVEY = "survey"  # los / ilos through scenario.waypoints, depth along each leg (yo-yo)
     STEP_INPUT = "step_input"  # PVS's remus100 stepInput: rudder, stern planes and rpm steps (REMUS)
+    GLIDE = "glide"  # the Seaglider dive cycle (control/glide.py; vehicle.preset = seaglider)
 
 
 class PlantIntegrator(enum.StrEnum):
@@ -107,6 +108,7 @@ class VehiclePreset(enum.StrEnum):
     LOVDAL2021 = "lovdal2021"  # the thesis vehicle (Tables 4.1-4.2)
     REMUS100 = "remus100"  # Fossen's REMUS 100 as PythonVehicleSimulator writes it (model/remus100.py)
     REMUS100_PHYSICAL = "remus100_physical"  # the same forces in the momentum-form Coriolis
+    SEAGLIDER = "seaglider"  # a Seaglider: flight model, buoyancy engine, rolling battery (model/glider.py)
 
 
 class Dtype(enum.StrEnum):
@@ -371,21 +373,27 @@ class Options:
             raise ConfigError("scenario.reference = 'step_input' steps the REMUS 100's rudder, stern "
                               "planes and propeller: it needs vehicle.preset = 'remus100' or "
                               "'remus100_physical'")
-        if self.preset != VehiclePreset.LOVDAL2021 and not self.rudder:
+        if self.remus_form is not None and not self.rudder:
             raise ConfigError(f"vehicle.preset = {self.preset.value!r} has a tail rudder: it needs "
                               "vehicle.rudder = true")
+        check_glider(self)
         check_pvs_autopilot(self)
 
     @property
     def remus_form(self) -> str | None:
         """The plant's REMUS flag (`Plant.remus_form`): None for the thesis vehicle."""
-        if self.preset == VehiclePreset.LOVDAL2021:
+        if self.preset in (VehiclePreset.LOVDAL2021, VehiclePreset.SEAGLIDER):
             return None
         if self.preset == VehiclePreset.REMUS100:
             return "pvs"
         if self.preset == VehiclePreset.REMUS100_PHYSICAL:
             return "physical"
         raise unknown("vehicle.preset", self.preset)
+
+    @property
+    def glider(self) -> bool:
+        """The plant's Seaglider switch (`dynamics.plant_constants(is_glider=...)`)."""
+        return self.preset == VehiclePreset.SEAGLIDER
 
     @property
     def n_steps(self) -> int:
@@ -436,6 +444,27 @@ def check_pvs_autopilot(opts) -> None:
     if depth_pvs and opts.reference != Reference.DEPTH_STEPS:
         raise ConfigError(f"control.depth_law = 'pvs' follows scenario.depth_cmd: it needs "
                           f"scenario.reference = 'depth_steps' (got {opts.reference.value!r})")
+
+
+def check_glider(opts) -> None:
+    """The Seaglider flies its own dive cycle: vehicle.preset = 'seaglider' and scenario.reference =
+    'glide' go together; it has no rudder, planes or propeller (so no heading law, no PVS laws).
+    ConfigError naming the key otherwise."""
+    glider = opts.preset == VehiclePreset.SEAGLIDER
+    if opts.reference == Reference.GLIDE and not glider:
+        raise ConfigError("scenario.reference = 'glide' is the Seaglider dive cycle (buoyancy engine, "
+                          f"battery): it needs vehicle.preset = 'seaglider' (got {opts.preset.value!r})")
+    if not glider:
+        return
+    if opts.reference != Reference.GLIDE:
+        raise ConfigError(f"vehicle.preset = 'seaglider' flies by buoyancy and battery: scenario.reference "
+                          f"= {opts.reference.value!r} is not allowed: 'glide'")
+    if opts.rudder:
+        raise ConfigError("vehicle.preset = 'seaglider' has no rudder (it turns by rolling its battery): "
+                          "vehicle.rudder = true is not allowed: false")
+    if opts.depth_law == DepthLaw.PVS:
+        raise ConfigError("vehicle.preset = 'seaglider' has no stern planes: control.depth_law = 'pvs' "
+                          "is not allowed (the glide cycle sets its battery and buoyancy)")
 
 
 # Options switch -> the (config key, "the model is on" test of a value array) pairs that set it

@@ -46,12 +46,66 @@ _REMUS100: dict[str, Any] = {
     "control.actuation": "dp",  # the (tiny) mass held at the centre
 }
 
+# Seaglider sg195 (logs of UWOceanTech/Student-Seaglider-Center, 2024_11_19_Tropics, p1950040.log:
+# $MASS 54002 g, $RHO 1.023, $HD_A/B/C, $PITCH_GAIN 24 deg/cm, $PITCH_CNV, $VBD_CNV, $ROLL_CNV and
+# the $GC motor times); the estimates are marked and argued in DESIGN.md "Underwater glider".
+SEAGLIDER_MASS = 54.002  # kg, $MASS
+SEAGLIDER_BATTERY = 10.0  # kg, estimated: the moving battery pack
+SEAGLIDER_LENGTH = 1.8  # m, the flight model's l (the basestation's glider_length)
+SEAGLIDER_RHO = 1023.0  # kg/m^3, $RHO
+_SEAGLIDER: dict[str, Any] = {
+    "vehicle.preset": "seaglider",
+    "environment.rho_w": SEAGLIDER_RHO,
+    "environment.g": 9.81,
+    "vehicle.m_v": SEAGLIDER_MASS - SEAGLIDER_BATTERY,
+    "vehicle.m_p": SEAGLIDER_BATTERY,
+    "vehicle.length": SEAGLIDER_LENGTH,
+    # the prolate spheroid of the glider's volume (m / rho) and length: D = sqrt(6 V / (pi l))
+    "vehicle.width": 0.23666364098197423,
+    "vehicle.height": 0.23666364098197423,
+    "vehicle.neutral_buoyancy": True,  # neutral at vbd_cc = 0 ($C_VBD)
+    # hull CG: (m_v z_g + m_p e) = m_p / PITCH_GAIN, the static pitch of 24 deg per cm of battery
+    "vehicle.r_bg": (0.0, 0.0, 0.0031528661114913646),
+    "vehicle.r_bb": (0.0, 0.0, 0.0),
+    "vehicle.r_bl": (-0.15, 0.0, 0.0),  # estimated: wings and tail aft of CO
+    "vehicle.battery_offset": 0.01,  # estimated
+    "vehicle.r_max": 0.05,  # symmetric rail: $PITCH_MIN/MAX give -3.2 ... +8.4 cm about $C_PITCH
+    "vehicle.mma_speed_max": 0.0082,  # m/s: 7.5 cm in 9.2 s ($GC pitch_secs)
+    # Lamb's k-factors of that spheroid (model/remus100.lamb_added_mass, roll ratio 0.3)
+    "vehicle.X_udot": 1.7066201424435161,
+    "vehicle.Y_vdot": 50.791671157868734,
+    "vehicle.Z_wdot": 50.791671157868734,
+    "vehicle.K_pdot": 0.09073904050054633,
+    "vehicle.M_qdot": 7.365386602177828,
+    "vehicle.N_rdot": 7.365386602177828,
+    # translation: the flight model's drag, lift and side force only (no linear damping)
+    "vehicle.T_surge": float("inf"),
+    "vehicle.T_sway": float("inf"),
+    "vehicle.T_heave": float("inf"),
+    "vehicle.T_yaw": 5.0,  # estimated
+    "vehicle.zeta_roll": 0.5,  # estimated
+    "vehicle.zeta_pitch": 0.5,  # estimated
+    "vehicle.A_dp": 0.0,  # no planes
+    "vehicle.hd_a": 0.0038000001,
+    "vehicle.hd_b": 0.0099999998,
+    "vehicle.hd_c": 9.8500004e-06,
+    "vehicle.vbd_min_cc": -307.0,  # ($VBD_MAX - $C_VBD) $VBD_CNV
+    "vehicle.vbd_max_cc": 541.0,  # ($VBD_MIN - $C_VBD) $VBD_CNV
+    "vehicle.vbd_pump_rate": 1.1,  # cc/s: 146.6 cc in 128-136 s at 1000 m
+    "vehicle.vbd_bleed_rate": 2.7,  # cc/s: 146.6 cc in 55 s
+    "vehicle.battery_roll_max_deg": 50.0,  # $ROLL_MIN/MAX: -56 ... +44 deg about $C_ROLL_DIVE
+    "vehicle.battery_roll_rate_deg": 18.0,  # 40 deg in 2.2 s ($GC roll_secs)
+    "scenario.reference": "glide",
+    "scenario.max_pitch_deg": 85.0,
+}
+
 PRESETS: dict[str, dict[str, Any]] = {
     "lovdal2021": {},
     "remus100": {**_REMUS100, "vehicle.preset": "remus100"},
     # the physical form: all Munk moments, the full propeller roll moment
     "remus100_physical": {**_REMUS100, "vehicle.preset": "remus100_physical",
                           "vehicle.prop_roll_scale": 1.0},
+    "seaglider": _SEAGLIDER,
 }
 
 
@@ -70,11 +124,13 @@ def preset_toml(name: str) -> str:
     values: dict[str, Any] = {"vehicle.preset": name}
     if name == "lovdal2021":
         values.update({f.key: f.default for f in schema.FIELDS if f.section == "vehicle" and
-                       f.default is not None and not f.doc.startswith("REMUS") and f.key not in values})
+                       f.default is not None and not f.doc.startswith(("REMUS", "glider"))
+                       and f.key not in values})
     else:
         values.update(PRESETS[name])
+        own = "glider" if name == "seaglider" else "REMUS"
         values.update({f.key: f.default for f in schema.FIELDS
-                       if f.doc.startswith("REMUS") and f.key not in values})
+                       if f.doc.startswith(own) and f.key not in values})
     tables: dict[str, dict[str, Any]] = {}
     for key, v in values.items():
         section, leaf = key.split(".", 1)

@@ -28,6 +28,7 @@ from mmauv_jax.control import (
     allocation,
     depth,
     diveplane,
+    glide,
     governor,
     heading,
     manoeuvres,
@@ -79,6 +80,7 @@ class Gains(NamedTuple):
     act: actuators.ActuatorLimits | None = None  # the actuator models' constants (None: all off)
     man: manoeuvres.ManoeuvreGains | None = None  # turning_circle / zigzag only (static)
     pvs: pvs_autopilot.PvsGains | None = None  # with control.depth_law = pvs only (static)
+    glide: glide.GlideGains | None = None  # the Seaglider's dive cycle only (static)
 
 
 class ControllerState(NamedTuple):
@@ -96,6 +98,7 @@ class ControllerState(NamedTuple):
     man: manoeuvres.ManoeuvreState | None = None  # turning_circle / zigzag only (static)
     remus: remus_inputs.RemusActState | None = None  # REMUS actuators (None: the thesis vehicle)
     pvs: pvs_autopilot.PvsState | None = None  # with control.depth_law = pvs only (static)
+    glide: glide.GlideState | None = None  # the Seaglider's dive cycle only (static)
 
 
 class ControlOutput(NamedTuple):
@@ -152,7 +155,8 @@ def gains(params, c: Plant, opts) -> Gains:
                  heading=heading.heading_gains(params, c.inertia[2]) if opts.rudder else None,
                  act=actuators.limits(vp, opts.dt) if actuators.any_on(opts) else None,
                  man=manoeuvres.manoeuvre_gains(params) if manoeuvres.has_state(opts.reference) else None,
-                 pvs=pvs_autopilot.pvs_gains(cp) if opts.depth_law == DepthLaw.PVS else None)
+                 pvs=pvs_autopilot.pvs_gains(cp) if opts.depth_law == DepthLaw.PVS else None,
+                 glide=glide.glide_gains(params, opts.dt) if opts.glider else None)
 
 
 def initial_controller_state(k: Gains, z0, opts=None):
@@ -173,6 +177,8 @@ def initial_controller_state(k: Gains, z0, opts=None):
         cs = cs._replace(remus=remus_inputs.initial_state(zero))
     if opts is not None and opts.depth_law == DepthLaw.PVS:
         cs = cs._replace(pvs=pvs_autopilot.initial_state(z0, zero))
+    if opts is not None and opts.glider:
+        cs = cs._replace(glide=glide.initial_state(zero))
     return cs
 
 
@@ -212,6 +218,8 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     theta = x.theta
     z = x.z
     zdot = -m.att.sth * nu1[0] + m.att.cth * m.att.sphi * nu1[1] + m.att.cth * m.att.cphi * nu1[2]
+    if opts.glider:  # the Seaglider's dive cycle replaces the laws below (control/glide.py)
+        return glide_control_step(t, x, m, cs, c, k)
     q_dp = dive_plane_pressure(c, m.flow.U2)
     sens_next = None
     if opts.sensor_noise:  # the laws read measured z, theta, q, u (control/sensors.py)
@@ -399,3 +407,14 @@ def pvs_control_step(t, x: PlantState, m: Measurement, z, theta, nu1, nu2, cs: C
     u, remus_next = remus_inputs.remus_controls(t, Controls(tau_p, zero, delta, delta_r), cs.remus, params,
                                                 k.delta_max, k.heading.rudder_max, opts)
     return u, cs_next._replace(remus=remus_next), out
+
+
+def glide_control_step(t, x: PlantState, m: Measurement, cs: ControllerState, c: Plant, k: Gains):
+    """control_step of the Seaglider (scenario.reference = glide, control/glide.py): the dive
+    cycle's battery position (through the mass PD, eq 3.19), VBD volume and battery roll; it
+    reads the true state (the sensor models are not applied)."""
+    r_d, vbd_cc, roll, z_ref, gs_next = glide.glide_step(x, cs.glide, k.glide)
+    u = glide.glider_controls(r_d, vbd_cc, roll, x, m, c, k.kp_mm, k.kd_mm)
+    zero = 0.0 * t
+    out = ControlOutput(z_ref, z_ref + zero, z_ref - x.z, zero, k.theta_cap + zero, r_d + zero, zero)
+    return u, cs._replace(glide=gs_next), out

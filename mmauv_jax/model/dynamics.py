@@ -20,13 +20,14 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mmauv_jax.model import mass, remus100
+from mmauv_jax.model import glider, mass, remus100
 from mmauv_jax.model import state as st
 from mmauv_jax.model.currents import current_at
 from mmauv_jax.model.hydrodynamics import (
     Flow,
     dive_plane_force,
     flow_to_body,
+    flow_to_body_lateral,
     hull_lift_drag,
     relative_flow,
     rudder_force,
@@ -105,6 +106,8 @@ class Plant(NamedTuple):
     # REMUS 100 (vehicle.preset, model/remus100.py): None for the thesis vehicle (static)
     remus_form: str | None = None  # Python flag: "pvs" | "physical" (Options.remus_form)
     remus: remus100.RemusConsts | None = None
+    # Seaglider (vehicle.preset = "seaglider", model/glider.py): None for the other vehicles (static)
+    glider: glider.GliderConsts | None = None
 
 
 def base_damping(vp, ep, inertia):
@@ -128,12 +131,13 @@ def _split(a):
 
 def plant_constants(params, damping_vehicle_rows_only: bool = False,
                     stage: Stage = direct, munk_moment: bool = True, current_profile: tuple = (),
-                    remus_form: str | None = None) -> Plant:
+                    remus_form: str | None = None, is_glider: bool = False) -> Plant:
     """Derived plant constants of one run (eq 2.25-2.27, 2.34, 2.93; call inside jit, outside the
     scan); `stage` is passed to `mass.vehicle_block_inverse`. `remus_form` (static): the REMUS 100
-    of model/remus100.py (spheroid inertia about CO) instead of the thesis vehicle."""
+    of model/remus100.py (spheroid inertia about CO) instead of the thesis vehicle; `is_glider`
+    (static): the Seaglider of model/glider.py (spheroid inertia, flight model, VBD, roll)."""
     vp, ep = params.vehicle, params.environment
-    if remus_form is None:
+    if remus_form is None and not is_glider:
         inertia = mass.box_inertia(vp.m_v, vp.length, vp.width, vp.height)
     else:  # spheroid about CG moved to CO (parallel axes; exact for r_bg on the z axis)
         i_cg = remus100.spheroid_inertia(vp.m_v, vp.length, vp.width)
@@ -147,6 +151,8 @@ def plant_constants(params, damping_vehicle_rows_only: bool = False,
                        vp.length * vp.width * vp.height)
     buoy = ep.rho_w * volume * ep.g
     d1, d2 = base_damping(vp, ep, inertia)
+    if is_glider:  # the pitch and roll springs include the battery's eccentric weight m_p g e
+        d2 = glider_rotational_damping(vp, ep, inertia)
     alpha_stall, alpha_max = jnp.deg2rad(vp.alpha_stall_deg), jnp.deg2rad(vp.alpha_max_deg)
     return Plant(
         m_v=vp.m_v, m_p=vp.m_p, g=ep.g, rho=ep.rho_w, buoy=buoy,
@@ -175,7 +181,17 @@ def plant_constants(params, damping_vehicle_rows_only: bool = False,
         remus_form=remus_form,
         remus=None if remus_form is None else remus100.remus_constants(
             vp, ep, r_bg, inertia, added1, added2, d1, d2),
+        glider=glider.glider_constants(vp, ep) if is_glider else None,
     )
+
+
+def glider_rotational_damping(vp, ep, inertia):
+    """D* of eq 2.93 on (p, q, r) for the glider: 2 zeta omega in roll and pitch with the spring
+    (r_bg,z m_v + e m_p) g of hull and eccentric battery, 1/T_yaw in yaw."""
+    spring = (vp.r_bg[2] * vp.m_v + vp.battery_offset * vp.m_p) * ep.g
+    w_roll = jnp.sqrt(jnp.maximum(spring / (inertia[0] + vp.K_pdot), 0.0))
+    w_pitch = jnp.sqrt(jnp.maximum(spring / (inertia[1] + vp.M_qdot), 0.0))
+    return (2.0 * vp.zeta_roll * w_roll, 2.0 * vp.zeta_pitch * w_pitch, 1.0 / vp.T_yaw)
 
 
 class Forces(NamedTuple):
@@ -206,6 +222,10 @@ class Controls(NamedTuple):
     # switch, vehicle.rudder: the rudderless program is the thesis's)
     delta_rudder: jax.Array | None = None
     rpm: jax.Array | None = None  # rpm: REMUS propeller speed (None: the thesis's thruster force)
+    # Seaglider (None for the other vehicles): the buoyancy engine's volume change (cc, > 0 more
+    # buoyant) and the battery's rotation about x_b (rad, > 0: its CG to starboard)
+    vbd_cc: jax.Array | None = None
+    battery_roll: jax.Array | None = None
 
 
 class Measurement(NamedTuple):
@@ -217,6 +237,7 @@ class Measurement(NamedTuple):
     flow: Flow
     hull_drag: jax.Array  # () per run, N
     hull_lift: jax.Array  # () per run, N
+    hull_side: jax.Array | None = None  # () per run, N: the glider's side force (None: no glider)
 
 
 def measure(c: Plant, x: PlantState, smooth: bool = False, stage: Stage = direct) -> Measurement:
@@ -232,6 +253,9 @@ def measure(c: Plant, x: PlantState, smooth: bool = False, stage: Stage = direct
         vel = mass.velocities(c, st.momenta(x), x.r_px)
         nu_r1 = sub(vel.nu1, ned_to_body(att, current_at(c.current_ned, x.z, c.current_profile)))
         flow = relative_flow(nu_r1)
+        if c.glider is not None:  # Seaglider flight model (model/glider.py)
+            drag, lift, side = glider.lift_drag(c.glider, flow.U2, flow.alpha, flow.sb)
+            return Measurement(vel, att, nu_r1, flow, drag, lift, side)
         hull_drag, hull_lift = hull_lift_drag(c, flow, smooth)
         return Measurement(vel, att, nu_r1, flow, hull_drag, hull_lift)
 
@@ -258,6 +282,10 @@ def forces(c: Plant, x: PlantState, m: Measurement, u: Controls) -> Forces:
     f_p = scale(c.m_p * c.g, down)
     f_v = scale(c.weight_net, down)  # f_p + f_g + f_b = ((m_v + m_p) g - buoy) down
     rest = f_p + f_v + add(cross_x(r_x, f_p), cross(c.r_weight, down))
+    if c.glider is not None:  # the VBD's buoyancy at CO, the battery's eccentric weight
+        f_vbd = scale(-glider.vbd_buoyancy(c.glider, u.vbd_cc), down)
+        arm = glider.roll_moment_arm(c.glider, u.battery_roll)
+        rest = rest[:3] + add(rest[3:6], f_vbd) + add(rest[6:9], cross(arm, down))
     # damping D nu_r with D = M(r_bp) D* (eq 2.93-2.95), on the velocity relative to the water
     a1 = tuple(d * n for d, n in zip(c.dstar1, m.nu_r1))
     a2 = tuple(d * n for d, n in zip(c.dstar2, nu2))
@@ -267,6 +295,8 @@ def forces(c: Plant, x: PlantState, m: Measurement, u: Controls) -> Forces:
     dmp = tuple(-d for d in dmp)
     # lift and drag (eq 2.48-2.53) and dive-planes (eq 2.101), all at the relative flow
     env = flow_to_body(m.flow, -m.hull_drag, -m.hull_lift)
+    if m.hull_side is not None:  # the glider's side force, along -y of the flow frame
+        env = add(env, flow_to_body_lateral(m.flow, 0.0, -m.hull_side))
     dp, dp_drag, dp_lift = dive_plane_force(c, m.flow, u.delta)
     thrust = (u.thrust, 0.0, 0.0)
     rudder = None if u.delta_rudder is None else rudder_force(c, m.flow, u.delta_rudder)

@@ -63,7 +63,7 @@ def prepare(params: Params, opts: Options, stage: Stage = direct) -> Consts:
     """Per-run constants (plant factorisation, gains): once per parameter set, outside the scan.
     `stage` is passed to `dyn.plant_constants` (`simulate_batch` uses it)."""
     c = dyn.plant_constants(params, opts.damping_vehicle_rows_only, stage, opts.munk_moment,
-                            opts.current_profile, opts.remus_form)
+                            opts.current_profile, opts.remus_form, opts.glider)
     return Consts(c, ctl.gains(params, c, opts))
 
 

@@ -68,6 +68,10 @@ class Sample(NamedTuple):
     z_meas: jax.Array  # m, depth the controllers read (control/sensors.py; = z with ideal sensors)
     phi_theta_deg: jax.Array  # deg, phase phi_theta of eq 3.24 (Fig 5.17)
     rpm: jax.Array  # rpm, REMUS propeller state (0 for the thesis vehicle)
+    # the Seaglider's actuators (0 for the other vehicles, whose mass position is r_px)
+    vbd_cc: jax.Array  # cc, buoyancy engine volume change applied (> 0: more buoyant)
+    battery_x_cm: jax.Array  # cm, battery position on the rail (> 0 forward: nose down), 100 r_px
+    battery_roll_deg: jax.Array  # deg, battery roll applied (> 0: its CG to starboard)
 
 
 TRACE_CHANNELS = Sample._fields
@@ -99,6 +103,9 @@ def sample(obs: Observation, c: Plant) -> Sample:
         # here, not in the controller: an atan2 per sample instead of per step
         phi_theta_deg=diveplane.phase(x.r_px, c.m_v, c.m_p, c.r_bg[2]) * RAD2DEG,
         rpm=0.0 if cs.remus is None else cs.remus.n,
+        vbd_cc=0.0 if u.vbd_cc is None else u.vbd_cc,
+        battery_x_cm=0.0 if u.vbd_cc is None else 100.0 * x.r_px,
+        battery_roll_deg=0.0 if u.battery_roll is None else u.battery_roll * RAD2DEG,
     )
     if cs.remus is not None:  # the REMUS actuator STATES (PVS's u_actual; applied: clipped)
         s = s._replace(delta_dp_deg=-cs.remus.delta_s * RAD2DEG,
