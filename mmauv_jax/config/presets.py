@@ -67,7 +67,8 @@ _SEAGLIDER: dict[str, Any] = {
     # hull CG: (m_v z_g + m_p e) = m_p / PITCH_GAIN, the static pitch of 24 deg per cm of battery
     "vehicle.r_bg": (0.0, 0.0, 0.0031528661114913646),
     "vehicle.r_bb": (0.0, 0.0, 0.0),
-    "vehicle.r_bl": (-0.15, 0.0, 0.0),  # estimated: wings and tail aft of CO
+    "vehicle.r_bl": (-0.2, 0.0, 0.0),  # estimated: the wings aft of CO
+    "vehicle.side_force_x": -0.6,  # estimated: the vertical tail fin
     "vehicle.battery_offset": 0.01,  # estimated
     "vehicle.r_max": 0.05,  # symmetric rail: $PITCH_MIN/MAX give -3.2 ... +8.4 cm about $C_PITCH
     "vehicle.mma_speed_max": 0.0082,  # m/s: 7.5 cm in 9.2 s ($GC pitch_secs)

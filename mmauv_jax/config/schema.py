@@ -212,6 +212,8 @@ FIELDS: tuple[Field, ...] = (
     F("vehicle.hd_b", 0.01, "float", "Pa^(1/4)",
       "glider: parasitic drag, D = q l^2 (hd_b q^(-1/4) + hd_c alpha^2)", 0.0, 10.0),
     F("vehicle.hd_c", 9.85e-6, "float", "1/deg^2", "glider: induced drag hd_c", 0.0, 1.0),
+    F("vehicle.side_force_x", -0.5, "float", "m",
+      "glider: x_b of the side force q l^2 hd_a beta (the vertical tail fin)", -100.0, 100.0),
     F("vehicle.battery_offset", 0.01, "float", "m",
       "glider: the battery's CG below the rail (its roll eccentricity e)", 0.0, 1.0),
     F("vehicle.battery_roll_max_deg", 50.0, "float", "deg", "glider: battery roll limit", 0.0, 180.0),

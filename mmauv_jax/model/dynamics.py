@@ -210,6 +210,7 @@ class Forces(NamedTuple):
     dp_drag: jax.Array  # () per run, N
     dp_lift: jax.Array  # () per run, N
     rudder: tuple | None = None  # 3 x () per run, N: rudder force, {b}; None: no rudder (static)
+    side: tuple | None = None  # 3 x () per run, N: the glider's side force, {b}; None: no glider
 
 
 class Controls(NamedTuple):
@@ -295,13 +296,14 @@ def forces(c: Plant, x: PlantState, m: Measurement, u: Controls) -> Forces:
     dmp = tuple(-d for d in dmp)
     # lift and drag (eq 2.48-2.53) and dive-planes (eq 2.101), all at the relative flow
     env = flow_to_body(m.flow, -m.hull_drag, -m.hull_lift)
-    if m.hull_side is not None:  # the glider's side force, along -y of the flow frame
-        env = add(env, flow_to_body_lateral(m.flow, 0.0, -m.hull_side))
+    side = None
+    if m.hull_side is not None:  # the glider's side force, along -y of the flow frame, at r_side
+        side = flow_to_body_lateral(m.flow, 0.0, -m.hull_side)
     dp, dp_drag, dp_lift = dive_plane_force(c, m.flow, u.delta)
     thrust = (u.thrust, 0.0, 0.0)
     rudder = None if u.delta_rudder is None else rudder_force(c, m.flow, u.delta_rudder)
     return Forces(cor, rest, dmp, env, dp, thrust, u.tau_p, m.hull_drag, m.hull_lift,
-                  dp_drag, dp_lift, rudder)
+                  dp_drag, dp_lift, rudder, side)
 
 
 def momentum_rates_free(c: Plant, x: PlantState, fr: Forces):
@@ -311,6 +313,9 @@ def momentum_rates_free(c: Plant, x: PlantState, fr: Forces):
                                                          cross(c.r_bdp, fr.dp))
     if fr.rudder is not None:  # the rudder acts at the planes' arm r_bdp (eq 2.101)
         ext = ext[:3] + add(ext[3:6], fr.rudder) + add(ext[6:9], cross(c.r_bdp, fr.rudder))
+    if fr.side is not None:  # the glider's side force acts at its own arm (model/glider.py)
+        arm = (c.glider.x_side, 0.0, 0.0)
+        ext = ext[:3] + add(ext[3:6], fr.side) + add(ext[6:9], cross(arm, fr.side))
     return tuple(a + b + d + e for a, b, d, e in zip(fr.coriolis, fr.restoring, fr.damping, ext))
 
 

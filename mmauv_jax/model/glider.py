@@ -6,7 +6,8 @@
 Flight model, with q = rho U^2 / 2, l the hull length and alpha, beta in DEGREES:
   lift  L = q l^2 hd_a alpha,   side force Y = q l^2 hd_a beta (the hull is axisymmetric),
   drag  D = q l^2 (hd_b q^(-1/4) + hd_c (alpha^2 + beta^2)).
-Lift and side force act at the centre of lift r_bl (the wings and tail), the drag with them.
+Lift and drag act at the centre of lift r_bl (the wings), the side force at x_b = side_force_x
+(the vertical tail fin and the hull).
 `steady_glide` solves the steady straight glide of the same plant in NumPy (for the studies
 and as the independent reference of the tests).
 
@@ -36,13 +37,15 @@ class GliderConsts(NamedTuple):
     hd_c: jax.Array  # 1/deg^2: induced drag
     vbd_weight: jax.Array  # N/cc: rho g 1e-6, the buoyancy of one cc of the VBD
     roll_arm: jax.Array  # N m: m_p g e, the battery's eccentric weight arm (e: vehicle.battery_offset)
+    x_side: jax.Array  # m: x_b of the side force (vehicle.side_force_x: the tail fin and hull)
 
 
 def glider_constants(vp, ep) -> GliderConsts:
     """Glider constants of one run from the vehicle and environment parameters (inside jit)."""
     return GliderConsts(
         area=vp.length * vp.length, half_rho=0.5 * ep.rho_w, hd_a=vp.hd_a, hd_b=vp.hd_b,
-        hd_c=vp.hd_c, vbd_weight=ep.rho_w * ep.g * CC, roll_arm=vp.m_p * ep.g * vp.battery_offset)
+        hd_c=vp.hd_c, vbd_weight=ep.rho_w * ep.g * CC, roll_arm=vp.m_p * ep.g * vp.battery_offset,
+        x_side=vp.side_force_x)
 
 
 def lift_drag(gc: GliderConsts, U2, alpha, sb):
