@@ -29,7 +29,11 @@ stops; compile times are `lower().compile()` of the same function, ahead of the 
 * "remus": the REMUS 100 (`vehicle.preset = "remus100"`) under PVS's depth-heading autopilot in
   a current, semi-implicit Euler at dt = 0.02 s, --batch-t-end horizon, the largest batch on all
   devices, against its own serial NumPy port (benchmarks/serial_numpy_remus.py, checked by
-  tests/sim/test_benchmark_port_remus.py): printed with its ratio to that port.
+  tests/sim/test_benchmark_port_remus.py): printed with its ratio to that port;
+* "glider": the Seaglider (`vehicle.preset = "seaglider"`) flying its dive cycle
+  (`scenario.reference = "glide"`, 30 m target depth, a heading command turned by battery roll),
+  dt = 0.05 s, --batch-t-end horizon, the largest batch on all devices; it has no serial port:
+  printed with its ratio to the thesis vehicle's "batched" row of the same batch and devices.
 
 The LAST line is the headline: best float64 and float32 sim-steps/s and their ratio to serial.
 Numbers depend on the load of the machine: check `uptime` (printed first).
@@ -77,6 +81,10 @@ REMUS_SETS = ["vehicle.preset=remus100", "control.depth_law=pvs", "control.headi
               "scenario.depth_cmd=30", "scenario.heading_cmd_deg=50", "control.rpm=1525",
               "environment.current_speed=0.5", "environment.current_dir_deg=170", "scenario.dt=0.02",
               "scenario.integrator=semi_implicit_euler"]
+
+# the "glider" row: the Seaglider's dive cycle with a heading command (issue 27)
+GLIDER_SETS = ["vehicle.preset=seaglider", "scenario.glide_depth=30", "scenario.heading_cmd_deg=60",
+               "scenario.dt=0.05"]
 
 CPU_TIMES = []  # process CPU seconds of the last median_time call, per rep
 
@@ -205,6 +213,7 @@ def main(argv=None):
     ap.add_argument("--serial-steps", type=int, default=3000)
     ap.add_argument("--no-accuracy", action="store_true")
     ap.add_argument("--no-remus", action="store_true", help="skip the REMUS 100 row")
+    ap.add_argument("--no-glider", action="store_true", help="skip the Seaglider row")
     args = ap.parse_args(argv)
     if args.quick:
         args.t_end, args.batch_t_end, args.batches, args.serial_steps = 60.0, 60.0, "64,1024", 500
@@ -323,6 +332,20 @@ def main(argv=None):
         print(f"remus: serial NumPy port {remus_serial:,.0f} steps/s; batched {rate / 1e6:.3f} M "
               f"sim-steps/s = {rate / remus_serial:,.0f}x")
 
+    # the Seaglider's dive cycle (no serial port: against the thesis vehicle's batched row)
+    if not args.no_glider:
+        cfg = mm.load_config(None, GLIDER_SETS + [f"scenario.t_end={args.batch_t_end:g}"])
+        pg, og = cfg.params(), cfg.options()
+        nd, b = max(devices), max(batches)
+        run, _, c_s = compile_batched(og, nd, batch_of(pg, b))
+        rate = row("glider", "float64", nd, b, args.batch_t_end, c_s,
+                   median_time(run, reps, warmup=b <= 4096), b * og.n_steps)
+        thesis = [r["rate"] for r in rows if r["kind"] == "batched" and r["dtype"] == "float64"
+                  and r["dev"] == nd and r["batch"] == b]
+        if thesis:
+            print(f"glider: {rate / 1e6:.3f} M sim-steps/s = {rate / thesis[0]:.2f}x the thesis "
+                  "vehicle's batched row")
+
     # accuracy (600 s baseline): float32 vs float64, Euler vs RK4
     acc = {}
     if not args.no_accuracy:
@@ -345,6 +368,11 @@ def main(argv=None):
           " | M per CPU-s | flops % peak |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
+        if r["kind"] == "glider":  # its own model, no serial port: flops not analysed
+            print(f"| glider | {r['dtype']} | {r['dev']} | {r['batch']} | {r['t_end']:.0f} | "
+                  f"{fmt_compile(r['compile_s'])} | {r['wall']:.3f} | {r['rate'] / 1e6:.3f} | - | "
+                  f"{r['cpu_rate'] / 1e6:.3f} | - |")
+            continue
         if r["kind"] == "remus":  # its own model: its own serial port, flops not analysed
             print(f"| remus | {r['dtype']} | {r['dev']} | {r['batch']} | {r['t_end']:.0f} | "
                   f"{fmt_compile(r['compile_s'])} | {r['wall']:.3f} | {r['rate'] / 1e6:.3f} | "
