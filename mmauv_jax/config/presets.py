@@ -98,6 +98,7 @@ _SEAGLIDER: dict[str, Any] = {
     "vehicle.battery_roll_rate_deg": 18.0,  # 40 deg in 2.2 s ($GC roll_secs)
     "scenario.reference": "glide",
     "scenario.max_pitch_deg": 85.0,
+    "scenario.max_depth_error": float("inf"),  # the cycle leaves its target depth by design
 }
 
 PRESETS: dict[str, dict[str, Any]] = {

@@ -255,7 +255,7 @@ def measure(c: Plant, x: PlantState, smooth: bool = False, stage: Stage = direct
         nu_r1 = sub(vel.nu1, ned_to_body(att, current_at(c.current_ned, x.z, c.current_profile)))
         flow = relative_flow(nu_r1)
         if c.glider is not None:  # Seaglider flight model (model/glider.py)
-            drag, lift, side = glider.lift_drag(c.glider, flow.U2, flow.alpha, flow.sb)
+            drag, lift, side = glider.lift_drag(c.glider, flow.U2, flow.alpha, flow.sb, flow.cb)
             return Measurement(vel, att, nu_r1, flow, drag, lift, side)
         hull_drag, hull_lift = hull_lift_drag(c, flow, smooth)
         return Measurement(vel, att, nu_r1, flow, hull_drag, hull_lift)

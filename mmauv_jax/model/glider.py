@@ -22,6 +22,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mmauv_jax.xla import vmath as vm
+
 RAD2DEG = 180.0 / math.pi
 CC = 1e-6  # m^3 per cc
 _TINY = 1e-12
@@ -48,15 +50,17 @@ def glider_constants(vp, ep) -> GliderConsts:
         x_side=vp.side_force_x)
 
 
-def lift_drag(gc: GliderConsts, U2, alpha, sb):
+def lift_drag(gc: GliderConsts, U2, alpha, sb, cb):
     """(drag, lift, side) magnitudes, N, of Eriksen et al. (2001) eq 1-2 at U_r^2, alpha (rad)
-    and sin(beta): q l^2 (b q^-1/4 + c (alpha^2 + beta^2)), q l^2 a alpha, q l^2 a beta."""
+    and beta (by its sine and cosine): q l^2 (b q^-1/4 + c (alpha^2 + beta^2)), q l^2 a alpha,
+    q l^2 a beta. Square roots and vmath polynomials only (no libm pow or asin in the step)."""
     q = gc.half_rho * U2
     ok = q > _TINY
     qs = jnp.where(ok, q, 1.0)  # q^(3/4) has an infinite slope at 0: guarded for gradients
-    q34 = jnp.where(ok, jnp.power(qs, 0.75), 0.0)
+    rq = jnp.sqrt(qs)
+    q34 = jnp.where(ok, rq * jnp.sqrt(rq), 0.0)  # q^(3/4) = q^(1/2) q^(1/4)
     a_deg = alpha * RAD2DEG
-    b_deg = jnp.arcsin(jnp.clip(sb, -1.0, 1.0)) * RAD2DEG
+    b_deg = vm.atan2(sb, cb) * RAD2DEG
     ql2 = q * gc.area
     drag = gc.area * gc.hd_b * q34 + ql2 * gc.hd_c * (a_deg * a_deg + b_deg * b_deg)
     return drag, ql2 * gc.hd_a * a_deg, ql2 * gc.hd_a * b_deg
@@ -71,7 +75,8 @@ def roll_moment_arm(gc: GliderConsts, roll):
     """The battery's eccentric weight m_p g e (0, sin roll, cos roll), N m (its moment about CO
     is this cross the down axis): rotating the battery by `roll` (rad, > 0: its CG to starboard)
     rolls the vehicle to starboard."""
-    return (0.0 * roll, gc.roll_arm * jnp.sin(roll), gc.roll_arm * jnp.cos(roll))
+    s, c = vm.sin_cos(roll)
+    return (0.0 * roll, gc.roll_arm * s, gc.roll_arm * c)
 
 
 # --- the steady straight glide, in NumPy (studies, tests) ----------------------------------------
