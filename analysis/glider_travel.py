@@ -66,7 +66,8 @@ def analyse(ctx):
     sent = [f"The simulated steady pitch agrees with the flight model's steady solution to {model_dev:.1e} deg "
             "over the runs.",
             f"In flight the battery must travel {min(ratio):.2f}-{max(ratio):.2f} times the static travel "
-            "(the lift aft of the centre of buoyancy and the Munk moment together resist the pitch); "
+            "(the lift aft of the centre of buoyancy, net of the Munk moment, turns the nose into the "
+            "flow: in a dive it adds nose-down pitch); "
             "a stroke of twice the travel gives the pitch range +-theta."]
     return {"figures": [(path, "steady pitch over battery position per mass; travel for a pitch over mass")],
             "tables": [("Battery travel for a nose-down pitch (in flight, interpolated / static balance)", head, rows)],

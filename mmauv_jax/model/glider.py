@@ -101,8 +101,13 @@ def flight_model_solve(w_net, pitch_deg, rho, length, hd_a, hd_b, hd_c, tol=1e-1
             return None
         return (hd_b * q**-0.25 + hd_c * alpha * alpha) / (hd_a * alpha) - math.tan(math.radians(gamma))
 
-    # alpha between 0 and -pitch (the glide is steeper than the pitch by alpha): sign-consistent
-    lo, hi = sign * 1e-9, -pitch_deg - sign * 1e-9
+    # the glide angle in (0, 90) deg (dive) or (-90, 0) (climb), alpha of the sign of the weight:
+    # D/L - tan(gamma) falls from +inf (alpha -> 0 or gamma -> 0) to -inf (gamma -> 90): one root
+    eps = 1e-9
+    if sign > 0:
+        lo, hi = max(0.0, pitch_deg) + eps, 90.0 + pitch_deg - eps
+    else:
+        lo, hi = min(0.0, pitch_deg) - eps, pitch_deg - 90.0 + eps
     rlo, rhi = resid(lo), resid(hi)
     if rlo is None or rhi is None or rlo * rhi > 0:
         raise ValueError(f"no steady glide for net weight {w_net:g} N at pitch {pitch_deg:g} deg")
