@@ -66,11 +66,11 @@ def repo_like(tmp_path_factory):
         os.chdir(old)
 
 
-def test_the_guide_examples_run(repo_like, monkeypatch, capsys):
-    monkeypatch.chdir(repo_like)
-    monkeypatch.setenv("MMAUV_CACHE_DIR", "off")
+def run_page(path: Path) -> dict:
+    """Run a page's blocks in order (toml `# file:` written, bash through the CLI, python
+    executed); the count of each kind run."""
     ran = {"toml": 0, "bash": 0, "python": 0}
-    for lang, body in blocks(ROOT / "docs" / "guide.md"):
+    for lang, body in blocks(path):
         if lang == "toml" and body.startswith("# file: "):
             name = body.split("\n", 1)[0][len("# file: "):].strip()
             Path(name).write_text(body)
@@ -79,12 +79,28 @@ def test_the_guide_examples_run(repo_like, monkeypatch, capsys):
                 if line.strip():
                     run_cli(line.strip())
         elif lang == "python":
-            run_python(body, "docs/guide.md")
+            run_python(body, str(path.relative_to(ROOT)))
         else:
             continue
         ran[lang] += 1
+    return ran
+
+
+def test_the_guide_examples_run(repo_like, monkeypatch, capsys):
+    monkeypatch.chdir(repo_like)
+    monkeypatch.setenv("MMAUV_CACHE_DIR", "off")
+    ran = run_page(ROOT / "docs" / "guide.md")
     assert ran["bash"] >= 5 and ran["python"] >= 4 and ran["toml"] >= 3, ran
     assert Path("runs/run5.png").is_file() and Path("runs/stuck/summary.parquet").is_file()
+
+
+def test_the_glider_page_examples_run(repo_like, monkeypatch, capsys):
+    monkeypatch.chdir(repo_like)
+    monkeypatch.setenv("MMAUV_CACHE_DIR", "off")
+    assert run_page(ROOT / "docs" / "glider.md") == {"toml": 1, "bash": 3, "python": 2}
+    assert Path("runs/glider/trace.parquet").is_file() and Path("runs/glider_hd_b/summary.parquet").is_file()
+    assert "glide angle" in capsys.readouterr().out
+    assert "(glider.md)" in (ROOT / "docs" / "guide.md").read_text()
 
 
 def test_the_readme_example_runs_after_the_first_command(repo_like, monkeypatch, capsys):
