@@ -130,6 +130,17 @@ def test_dive_cycle_turns_at_apogee_and_surface_within_the_actuator_rates():
     assert roll[5] > 0.0 and tr["phi_deg"][5] > 0.0  # dive: roll to starboard to turn to starboard
 
 
+def test_the_climb_turns_by_the_opposite_roll():
+    """In the climb the wings' lift points down: rolling the battery to port turns to starboard."""
+    cfg = load_config(None, ["vehicle.preset=seaglider", "scenario.dt=0.05", "scenario.t_end=1500",
+                             "scenario.output_every_s=1", "scenario.glide_depth=1000", "scenario.z0=3000",
+                             "scenario.heading_cmd_deg=60"])
+    trace, met = SIMULATE(cfg.params(), cfg.options())
+    psi, roll = np.asarray(trace["psi_deg"]), np.asarray(trace["battery_roll_deg"])
+    assert np.asarray(trace["zdot"])[100] < 0.0 and roll[30] < -30.0  # climbing, rolled to port
+    assert psi[60] > 15.0 and abs(psi[300] - 60.0) < 1.0 and abs(psi[-1] - 60.0) < 1e-3
+
+
 def test_preset_numbers():
     t = presets.PRESETS["seaglider"]
     m = t["vehicle.m_v"] + t["vehicle.m_p"]
