@@ -90,6 +90,9 @@ def resolve_derived(values: Mapping[str, Any]) -> dict[str, Any]:
     if out.get("vehicle.r_bdp") is None:
         zeros = np.zeros_like(length)
         out["vehicle.r_bdp"] = np.stack([-0.5 * length, zeros, zeros], axis=-1)
+    if out.get("vehicle.volume") is None:  # the glider's: neutral at vbd_cc = 0
+        out["vehicle.volume"] = (np.asarray(out["vehicle.m_v"], float) + np.asarray(out["vehicle.m_p"], float)) \
+            / np.asarray(out["environment.rho_w"], float)
     if out.get("control.lookahead") is None:
         kp = np.asarray(out["control.K_pz"], float)
         with np.errstate(divide="ignore", over="ignore"):  # a tiny K_pz: range-checked after

@@ -63,7 +63,7 @@ _SEAGLIDER: dict[str, Any] = {
     # the prolate spheroid of the glider's volume (m / rho) and length: D = sqrt(6 V / (pi l))
     "vehicle.width": 0.23666364098197423,
     "vehicle.height": 0.23666364098197423,
-    "vehicle.neutral_buoyancy": True,  # neutral at vbd_cc = 0 ($C_VBD)
+    "vehicle.neutral_buoyancy": True,  # neutral at vbd_cc = 0 ($C_VBD); vehicle.volume derived
     # hull CG: (m_v z_g + m_p e) = m_p / PITCH_GAIN, the static pitch of 24 deg per cm of battery
     "vehicle.r_bg": (0.0, 0.0, 0.0031528661114913646),
     "vehicle.r_bb": (0.0, 0.0, 0.0),
@@ -131,8 +131,8 @@ def preset_toml(name: str) -> str:
     else:
         values.update(PRESETS[name])
         own = "glider" if name == "seaglider" else "REMUS"
-        values.update({f.key: f.default for f in schema.FIELDS
-                       if f.doc.startswith(own) and f.key not in values})
+        values.update({f.key: f.default for f in schema.FIELDS  # derived keys (None) left out
+                       if f.doc.startswith(own) and f.key not in values and f.default is not None})
     tables: dict[str, dict[str, Any]] = {}
     for key, v in values.items():
         section, leaf = key.split(".", 1)

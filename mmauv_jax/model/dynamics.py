@@ -149,6 +149,8 @@ def plant_constants(params, damping_vehicle_rows_only: bool = False,
     kinv, bpoly = mass.velocity_solve_constants(vp.m_v, vp.m_p, r_bg, added1, added2, inertia, stage)
     volume = jnp.where(vp.neutral_buoyancy > 0.5, (vp.m_v + vp.m_p) / ep.rho_w,
                        vp.length * vp.width * vp.height)
+    if is_glider:  # its own volume key (default: neutral at vbd_cc = 0)
+        volume = vp.volume
     buoy = ep.rho_w * volume * ep.g
     d1, d2 = base_damping(vp, ep, inertia)
     if is_glider:  # the pitch and roll springs include the battery's eccentric weight m_p g e

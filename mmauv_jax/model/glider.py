@@ -142,7 +142,8 @@ def steady_glide(values, battery_x, vbd_cc, tol=1e-13):
     munk = values["vehicle.Z_wdot"] - values["vehicle.X_udot"]
     if not values.get("vehicle.munk_moment", True):
         munk = 0.0
-    w_net = -rho * g * vbd_cc * CC  # neutral at vbd = 0 (vehicle.neutral_buoyancy)
+    volume = values.get("vehicle.volume") or (m_v + m_p) / rho  # derived default: neutral
+    w_net = (m_v + m_p) * g - rho * g * (volume + vbd_cc * CC)
 
     def moment(pitch_deg):
         U, alpha, _ = flight_model_solve(w_net, pitch_deg, rho, length, a, b, c)

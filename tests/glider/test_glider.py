@@ -17,14 +17,14 @@ STEADY = ("scenario.dt=0.05", "scenario.t_end=1200", "scenario.output_every_s=10
           "control.glide_roll_gain=0")
 
 
-def steady_run(battery_cm, vbd_cc):
+def steady_run(battery_cm, vbd_cc, extra=()):
     """A glide with constant battery position and VBD (no apogee: the dive starts at the surface
     with the target at 10 km; the climb starts at 3 km below a 1 km target)."""
     dive = vbd_cc < 0
     sets = ["vehicle.preset=seaglider", *STEADY, f"control.battery_dive_cm={battery_cm}",
             f"control.battery_climb_cm={battery_cm}", f"control.vbd_dive_cc={vbd_cc}",
             f"control.vbd_climb_cc={vbd_cc}", f"scenario.glide_depth={1e4 if dive else 1e3}",
-            f"scenario.z0={0 if dive else 3e3}"]
+            f"scenario.z0={0 if dive else 3e3}", *extra]
     cfg = load_config(None, sets)
     trace, met = SIMULATE(cfg.params(), cfg.options())
     return cfg, {k: np.asarray(v) for k, v in trace.items()}, met
@@ -40,7 +40,7 @@ def independent_steady(values, battery_x, vbd_cc):
     l2 = values["vehicle.length"] ** 2
     a, b, c = values["vehicle.hd_a"], values["vehicle.hd_b"], values["vehicle.hd_c"]
     munk = values["vehicle.Z_wdot"] - values["vehicle.X_udot"]
-    w_net = -rho * g * vbd_cc * 1e-6
+    w_net = (m_v + m_p) * g - rho * g * (values["vehicle.volume"] + vbd_cc * 1e-6)
 
     def residual(s):
         u, w, th = s
@@ -90,11 +90,11 @@ def test_steady_glide_equals_the_flight_models_steady_solution(battery_cm, vbd_c
     assert float(tr["battery_x_cm"][-1]) == pytest.approx(battery_cm, abs=1e-9)
     assert float(tr["vbd_cc"][-1]) == vbd_cc
     # the full steady solution (pitch from the moment balance), independent of the plant code
-    ref = independent_steady(cfg.values, 0.01 * battery_cm, vbd_cc)
+    ref = independent_steady(cfg.resolved(), 0.01 * battery_cm, vbd_cc)
     assert (U, alpha, gamma, pitch) == pytest.approx(ref, rel=1e-6, abs=1e-8)
     # Eriksen's flight-model iteration at the simulated pitch and the VBD's buoyancy
     v = cfg.values
-    w_net = -v["environment.rho_w"] * v["environment.g"] * vbd_cc * 1e-6
+    w_net = -v["environment.rho_w"] * v["environment.g"] * vbd_cc * 1e-6  # neutral volume
     fm = glider.flight_model_solve(w_net, pitch, v["environment.rho_w"], v["vehicle.length"],
                                    v["vehicle.hd_a"], v["vehicle.hd_b"], v["vehicle.hd_c"])
     assert (U, alpha, gamma) == pytest.approx(fm, rel=1e-6)
@@ -139,6 +139,21 @@ def test_the_climb_turns_by_the_opposite_roll():
     psi, roll = np.asarray(trace["psi_deg"]), np.asarray(trace["battery_roll_deg"])
     assert np.asarray(trace["zdot"])[100] < 0.0 and roll[30] < -30.0  # climbing, rolled to port
     assert psi[60] > 15.0 and abs(psi[300] - 60.0) < 1.0 and abs(psi[-1] - 60.0) < 1e-3
+
+
+def test_volume_is_the_vbds_zero():
+    """vehicle.volume 100 cc above neutral with the VBD at -246.6 cc glides as neutral at -146.6 cc."""
+    cfg = load_config(None, ["vehicle.preset=seaglider"])
+    neutral = cfg.resolved()["vehicle.volume"]
+    assert neutral == pytest.approx(54.002 / 1023.0, rel=1e-15)
+    bigger = load_config(None, ["vehicle.preset=seaglider", f"vehicle.volume={neutral + 1e-4}"]).values
+    assert glider.steady_glide(bigger, 0.009, -246.6) == pytest.approx(
+        glider.steady_glide(cfg.values, 0.009, -146.6), rel=1e-9)
+    lighter = glider.steady_glide(bigger, 0.009, -146.6)
+    assert lighter[0] < glider.steady_glide(cfg.values, 0.009, -146.6)[0]  # less heavy: slower
+    # the plant reads the key: its steady glide is the lighter one
+    _, tr, _ = steady_run(0.9, -146.6, [f"vehicle.volume={neutral + 1e-4}"])
+    assert float(tr["U_r"][-1]) == pytest.approx(lighter[0], rel=1e-9)
 
 
 def test_preset_numbers():
