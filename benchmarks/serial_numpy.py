@@ -372,7 +372,8 @@ class Model:
                 0.0, 0.0, 0.0,  # delta_rudder_deg, psi_d_deg, e_y: the port has no rudder
                 tau_p[0], x[12],  # ideal sensors: z_meas = z
                 math.atan2(-self.m_p * x[9], self.m_v * self.v.r_bg[2]) * RAD2DEG,  # eq 3.24 phase
-                0.0)  # rpm: the thesis vehicle has no propeller model
+                0.0,  # rpm: the thesis vehicle has no propeller model
+                0.0, 0.0, 0.0)  # vbd_cc, battery_x_cm, battery_roll_deg: no glider
 
     def step(self, k, x, cs):
         """One dt from step index k: returns (x, cs, m, u, extras) with the pre-step m/u/extras."""
