@@ -49,7 +49,8 @@ CHANNEL_UNITS = {
     "psi_deg": "deg", "u": "m/s", "v": "m/s", "w": "m/s", "p": "rad/s", "q": "rad/s", "r": "rad/s",
     "U_r": "m/s", "r_px": "m", "v_px": "m/s", "r_d": "m", "delta_dp_deg": "deg", "thrust_N": "N",
     "dp_drag_N": "N", "z_int": "m s", "delta_rudder_deg": "deg", "psi_d_deg": "deg", "e_y": "m",
-    "tau_p_N": "N", "z_meas": "m", "phi_theta_deg": "deg",
+    "tau_p_N": "N", "z_meas": "m", "phi_theta_deg": "deg", "vbd_cc": "cc", "battery_x_cm": "cm",
+    "battery_roll_deg": "deg",
 }
 
 
