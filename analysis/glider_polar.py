@@ -82,13 +82,24 @@ def analyse(ctx):
             f"{np.nanmax(dev[:, 1]):.1e} deg, pitch within {np.nanmax(dev[:, 2]):.1e} deg."]
     i_flat = int(np.argmin(a[:, 3]))
     i_fast = int(np.argmax(a[:, 5]))
-    sent.append(f"Shallowest glide {a[i_flat, 3]:.1f} deg (battery {a[i_flat, 0]:g} cm, VBD {a[i_flat, 1]:g} cc, "
+    sent.append(f"Shallowest glide in the grid {a[i_flat, 3]:.1f} deg (battery {a[i_flat, 0]:g} cm, VBD {a[i_flat, 1]:g} cc, "
                 f"{a[i_flat, 5]:.3f} m/s horizontal); fastest horizontal speed {a[i_fast, 5]:.3f} m/s "
                 f"(battery {a[i_fast, 0]:g} cm, VBD {a[i_fast, 1]:g} cc, glide angle {a[i_fast, 3]:.1f} deg).")
-    head = ["VBD [cc]", "battery [cm]", "pitch [deg]", "glide angle [deg]", "U [m/s]", "horizontal [m/s]",
-            "dz/dt [m/s]", "model U [m/s]", "model glide angle [deg]", "model pitch [deg]"]
-    table = [[f"{x[1]:g}", f"{x[0]:g}", f"{x[2]:.3f}", f"{x[3]:.3f}", f"{x[4]:.4f}", f"{x[5]:.4f}",
-              f"{x[6]:.4f}", f"{x[7]:.4f}", f"{x[8]:.3f}", f"{x[9]:.3f}"] for x in sorted(rows, key=lambda r: (-r[1], r[0]))]
+    import pandas as pd
+
+    cols = ["battery_cm", "vbd_cc", "pitch_deg", "glide_angle_deg", "U", "horizontal", "zdot", "model_U",
+            "model_glide_angle_deg", "model_pitch_deg"]
+    csv = ctx.out_dir / "glider_polar_runs.csv"
+    pd.DataFrame(a, columns=cols).sort_values(["vbd_cc", "battery_cm"], ascending=[False, True]).to_csv(csv, index=False)
+    sent.append(f"Every run, simulated and the flight model's solution side by side: {csv.name}.")
+    head = ["VBD [cc]", "shallowest glide [deg] (battery cm, horizontal m/s)",
+            "fastest horizontal [m/s] (battery cm, glide angle deg)", "|sim - model| pitch [deg]"]
+    table = []
+    for v, dv in zip(vbds, [dev[a[:, 1] == v] for v in vbds]):
+        d = a[a[:, 1] == v]
+        i, j = int(np.argmin(d[:, 3])), int(np.argmax(d[:, 5]))
+        table.append([f"{v:g}", f"{d[i, 3]:.2f} ({d[i, 0]:g}, {d[i, 5]:.3f})",
+                      f"{d[j, 5]:.3f} ({d[j, 0]:g}, {d[j, 3]:.1f})", f"{np.nanmax(dv[:, 2]):.1e}"])
     return {"figures": [(path, "glide angle and horizontal speed over the battery position, and the polar")],
-            "tables": [("Steady glide per run, simulated and the flight model's solution", head, table)],
+            "tables": [("The polar per buoyancy: shallowest glide and fastest horizontal speed", head, table)],
             "sentences": sent}
