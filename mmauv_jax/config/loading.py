@@ -100,6 +100,10 @@ def check_value(key: str, value: Any) -> Any:
         return check_points(key, value)
     if f.kind == "static_profile":
         return check_profile(key, value)
+    if f.kind == "static_path":
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {_show(value)} has the wrong type: expected {f.range_text()}")
+        return value
     if f.kind == "vec3":
         arr = _as_float_array(key, value, _expected(f))
         if arr.shape[-1:] != (3,):
@@ -252,7 +256,22 @@ class Config:
 
     def params(self) -> Params:
         opts = self.options()
-        return params_from_values(self.resolved(), opts.jnp_dtype)
+        params = params_from_values(self.resolved(), opts.jnp_dtype)
+        if opts.reference == "replay":
+            from mmauv_jax.config import replay
+
+            f = replay.read_replay_file(self.values["scenario.replay_file"])
+            params = replay.with_replay(params, replay.to_jax(replay.replay_inputs(f, opts),
+                                                              opts.jnp_dtype))
+        return params
+
+    def replay_file(self):
+        """The `config.replay.ReplayFile` of a replay run (None for another reference)."""
+        if self.options().reference != "replay":
+            return None
+        from mmauv_jax.config import replay
+
+        return replay.read_replay_file(self.values["scenario.replay_file"])
 
     def options(self) -> Options:
         return options_from_values(self.values)
@@ -405,9 +424,41 @@ def config_from_dict(raw: Mapping[str, Any], overrides: Iterable[str] = (),
             raise ConfigError(f"{alias} and {field} are both set: give one of them")
     try:
         check_consistency(resolve_derived(values))
+        _check_replay(values, explicit, origin)
     except ConfigError as exc:
-        raise ConfigError(f"{source}: {exc}" if source else str(exc)) from None
+        raise ConfigError(f"{source}: {exc}" if source and not str(exc).startswith(source) else str(exc)) from None
     return Config(values, tables, source, frozenset(explicit), frozenset(set_keys))
+
+
+def _check_replay(values: dict, explicit, origin) -> None:
+    """scenario.reference = 'replay': the file exists and has the columns the vehicle needs
+    (config/replay.py); the path is resolved (the working folder, else the config file's folder)
+    and t_end, unless set, is the file's duration. In place on `values`. A replay_file without
+    the replay reference is warned about (it has no effect)."""
+    import sys
+
+    path = values.get("scenario.replay_file", "")
+    if values["scenario.reference"] != "replay":
+        if path:
+            print(f"warning: scenario.replay_file = {path!r} has no effect: scenario.reference = "
+                  f"{values['scenario.reference']!r} (set 'replay' to replay it)", file=sys.stderr)
+        return
+    from mmauv_jax.config import replay
+
+    if not path:
+        raise ConfigError("scenario.reference = 'replay' needs scenario.replay_file (a .parquet or "
+                          ".csv log: docs/replay.md)")
+    p = Path(path)
+    at = origin.get("scenario.replay_file", "").rsplit(":", 1)[0]
+    if not p.is_absolute() and not p.exists() and at:
+        beside = Path(at).parent / p
+        if beside.exists():
+            p = beside
+    values["scenario.replay_file"] = str(p)
+    f = replay.read_replay_file(p)
+    if "scenario.t_end" not in explicit:
+        values["scenario.t_end"] = replay.horizon([f], float(values["scenario.output_every_s"]))
+    replay.check_columns(f, options_from_values(values))
 
 
 def _set_nested(tables: dict, key: str, value: Any) -> None:

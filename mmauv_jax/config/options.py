@@ -71,6 +71,7 @@ class Reference(enum.StrEnum):
     ZIGZAG = "zigzag"  # yaw rate +-scenario.turn_rate_deg_s reversed at +-zigzag_heading_deg
     SURVEY = "survey"  # los / ilos through scenario.waypoints, depth along each leg (yo-yo)
     STEP_INPUT = "step_input"  # PVS's remus100 stepInput: rudder, stern planes and rpm steps (REMUS)
+    REPLAY = "replay"  # open loop: the actuator histories of scenario.replay_file (config/replay.py)
 
 
 class PlantIntegrator(enum.StrEnum):
@@ -375,6 +376,10 @@ class Options:
             raise ConfigError(f"vehicle.preset = {self.preset.value!r} has a tail rudder: it needs "
                               "vehicle.rudder = true")
         check_pvs_autopilot(self)
+        if self.reference == Reference.REPLAY and self.heading_law != HeadingLaw.NONE:
+            raise ConfigError(f"scenario.reference = 'replay' is open loop: control.heading_law = "
+                              f"{self.heading_law.value!r} is not allowed: 'none' (the rudder angle "
+                              "comes from scenario.replay_file)")
 
     @property
     def remus_form(self) -> str | None:

@@ -62,6 +62,9 @@ class Params:
     failure: Any
     scenario: Any
     sensors: Any
+    # scenario.reference = "replay" only: the actuator histories (config/replay.py ReplayInputs);
+    # None (no leaves) otherwise, so every other program is unchanged
+    replay: Any = None
 
 
 def resolve_derived(values: Mapping[str, Any]) -> dict[str, Any]:
@@ -123,6 +126,7 @@ def default_params(dtype=jnp.float64) -> Params:
 def replace(params: Params, **changes: Any) -> Params:
     """Return a copy with dotted-key changes, e.g. ``replace(p, **{"vehicle.m_p": 4.0})``."""
     sections = {s: getattr(params, s) for s in _SECTION_CLASSES}
+    sections["replay"] = params.replay
     for key, value in changes.items():
         section, name = key.split(".", 1)
         old = getattr(sections[section], name)

@@ -48,7 +48,7 @@ INF = math.inf
 class Field:
     key: str
     default: Any
-    kind: str  # float | vec3 | bool | choice | static_float | static_bool | static_points | static_profile
+    kind: str  # float | vec3 | bool | choice | static_float | static_bool | static_points | static_profile | static_path
     unit: str = "-"
     doc: str = ""
     lo: float = -INF
@@ -68,7 +68,8 @@ class Field:
 
     @property
     def is_static(self) -> bool:
-        return self.kind in ("choice", "static_float", "static_bool", "static_points", "static_profile")
+        return self.kind in ("choice", "static_float", "static_bool", "static_points", "static_profile",
+                             "static_path")
 
     def range_text(self) -> str:
         if self.kind == "choice":
@@ -79,6 +80,8 @@ class Field:
             return "a list of at least 2 [x, y, z] points"
         if self.kind == "static_profile":
             return "a list of [depth, factor] pairs, depth strictly increasing (empty: constant)"
+        if self.kind == "static_path":
+            return "a path to a .parquet or .csv file (empty: none)"
         left = "(" if self.lo_open else "["
         num = (lambda v: f"{v:.0f}") if self.integer else (lambda v: f"{v:g}")
         lo = "-inf" if self.lo == -INF else num(self.lo)
@@ -311,7 +314,11 @@ FIELDS: tuple[Field, ...] = (
     # --- scenario --------------------------------------------------------------------------
     F("scenario.reference", "depth_steps", "choice", choices=allowed_values(Reference),
       doc="depth_steps: the baseline manoeuvre; pitch_sine / pitch_const: theta_d directly; "
-          "turning_circle / zigzag / survey: standard manoeuvres (depth held by the depth law)"),
+          "turning_circle / zigzag / survey: standard manoeuvres (depth held by the depth law); "
+          "replay: open loop, the actuator histories of scenario.replay_file"),
+    F("scenario.replay_file", "", "static_path", "-",
+      "replay: the log (parquet or CSV: t and the actuator channels; docs/replay.md); relative to "
+      "the working folder, else to the config file"),
     F("scenario.z_step", 10.0, "float", "m", "depth of the dive", -1e4, 1e4),
     F("scenario.t_dive", 50.0, "float", "s", "start of the dive", 0.0, INF),
     F("scenario.t_rise", 300.0, "float", "s", "start of the rise back to 0", 0.0, INF),
@@ -407,6 +414,7 @@ def alias_range_text(key: str) -> str:
 
 
 CONTINUOUS_KEYS = tuple(f.key for f in FIELDS if not f.is_static)
-STATIC_KEYS = tuple(f.key for f in FIELDS if f.is_static)
+# a file path is static (never a leaf) but no Options field: its data are leaves (Params.replay)
+STATIC_KEYS = tuple(f.key for f in FIELDS if f.is_static and f.kind != "static_path")
 assert set(options.OPTION_KEYS.values()) == set(STATIC_KEYS)
 assert set(options.CHOICES) == {f.key for f in FIELDS if f.kind == "choice"}

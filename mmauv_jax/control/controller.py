@@ -34,6 +34,7 @@ from mmauv_jax.control import (
     mma,
     pvs_autopilot,
     remus_inputs,
+    replay_step,
     sensors,
     surge,
 )
@@ -220,6 +221,8 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
                                           nu1[0], opts.jnp_dtype)
         z, theta = meas.z, meas.theta
         nu1, nu2 = (meas.u,) + tuple(nu1[1:]), (nu2[0], meas.q, nu2[2])
+    if opts.reference == Reference.REPLAY:  # open loop: the logged histories (control/replay_step.py)
+        return replay_step.replay_control_step(t, x, m, cs, params, c, k, opts, sens_next)
     if opts.depth_law == DepthLaw.PVS:  # PVS's REMUS 100 autopilot replaces the laws below
         return pvs_control_step(t, x, m, z, theta, nu1, nu2, cs, params, c, k, opts, sens_next)
 

@@ -31,6 +31,7 @@ import jax.numpy as jnp
 from mmauv_jax.config.options import Options
 from mmauv_jax.config.params import Params
 from mmauv_jax.control import controller as ctl
+from mmauv_jax.control import replay_step
 from mmauv_jax.model import currents, rail_drive
 from mmauv_jax.model import dynamics as dyn
 from mmauv_jax.model.state import PlantState
@@ -72,6 +73,13 @@ def initial_carry(params: Params, consts: Consts, opts: Options) -> Carry:
     z0 = jnp.asarray(params.scenario.z0, dtype)
     x = dyn.zero_state(consts.plant, z0, dtype)
     cs = ctl.initial_controller_state(consts.gains, z0, opts)
+    rp = params.replay
+    if rp is not None:  # a replay starts at rest in the log's first pose (config/replay.py)
+        zero_x = dyn.batched_zero(z0, dtype)
+        x = x._replace(z=rp.z0 + zero_x, phi=rp.phi0 + zero_x, theta=rp.theta0 + zero_x,
+                       psi=rp.psi0 + zero_x, r_px=rp.r_px0 + zero_x)
+        if cs.remus is not None:
+            cs = cs._replace(remus=replay_step.initial_remus_state(rp))
     # Every part but the step index is batched like z0 under vmap (batched_zero): the scan
     # batching rule then batches the step once; a carry that starts unbatched and becomes
     # batched makes it iterate to a fixpoint, re-batching the whole step (nested: 4 times).
