@@ -42,9 +42,6 @@ def cmd_simulate(args) -> int:
     t0 = time.perf_counter()
     trace, metrics = run_single(cfg)
     wall = time.perf_counter() - t0
-    io.write_parquet(trace, out / "trace.parquet", {"config": cfg.to_toml_dict(), **io.versions()})
-    io.write_json({"metrics": metrics, "config": cfg.to_toml_dict(), "versions": io.versions(),
-                   "wall_s": wall}, out / "summary.json")
     title = run_title(cfg, args.overrides)
     flags = []
     if metrics["diverged"]:
@@ -54,14 +51,44 @@ def cmd_simulate(args) -> int:
         flags.append(f"LOST DEPTH at t = {metrics['t_lost_depth']:.2f} s: max |e_z| = "
                      f"{metrics['max_abs_e_z']:.1f} m > "
                      f"scenario.max_depth_error = {cfg.resolved()['scenario.max_depth_error']:g} m")
+    replay_note = ""
+    if o.reference == "replay":  # logged vs simulated: errors as metrics, replay.png
+        replay_note = _replay_outputs(cfg, o, trace, metrics, out, title)
     plotting.time_series_panels({"run": trace}, out / "simulate.png", title=title,
                                 t_diverged=metrics["t_diverged"] if metrics["diverged"] else None,
                                 t_lost_depth=metrics.get("t_lost_depth"))
+    io.write_parquet(trace, out / "trace.parquet", {"config": cfg.to_toml_dict(), **io.versions()})
+    io.write_json({"metrics": metrics, "config": cfg.to_toml_dict(), "versions": io.versions(),
+                   "wall_s": wall}, out / "summary.json")
     print(f"simulated {o.t_end:g} s ({o.n_steps} steps, {o.integrator}) in {wall:.2f} s: "
           + ("; ".join(flags) if flags else "ok"))
     print(f"max |e_z| = {metrics['max_abs_e_z']:.3f} m, rms e_z = {metrics['rms_e_z']:.3f} m, "
           f"max |theta| = {metrics['max_abs_theta_deg']:.1f} deg, mean thrust = "
           f"{metrics['mean_thrust']:.2f} N")
+    if replay_note:
+        print(replay_note)
     print(f"simulate: wrote {len(trace)} trace rows and {len(metrics)} metrics to {out}/ "
-          "(trace.parquet, summary.json, simulate.png)")
+          "(trace.parquet, summary.json, simulate.png" + (", replay.png)" if replay_note else ")"))
     return 0
+
+
+def _replay_outputs(cfg, o, trace, metrics, out, title) -> str:
+    """A replay's errors against its log (added to `metrics`) and replay.png (logged vs
+    simulated); returns the line to print."""
+    import numpy as np
+    import pandas as pd
+
+    from mmauv_jax.config import replay
+    from mmauv_jax.output import plotting
+    from mmauv_jax.sim.replay import REPLAY_METRICS, replay_errors
+
+    log = replay.replay_log(cfg.replay_file(), o)
+    errs = replay_errors({c: trace[c].to_numpy() for c in trace.columns}, log)
+    metrics.update({k: float(v) for k, v in errs.items()})
+    logged = pd.DataFrame({"t": trace["t"], **{c: getattr(log, c) for c in replay.LOGGED_COLUMNS}})
+    logged = logged[np.asarray(log.valid) > 0]
+    plotting.time_series_panels({"logged": logged, "simulated": trace}, out / "replay.png",
+                                title=title + "\nreplay: logged vs simulated",
+                                panels=plotting.REPLAY_PANELS)
+    return "replay errors (rms, simulated - logged): " + ", ".join(
+        f"{k} = {metrics[k]:.4g}" for k in REPLAY_METRICS)

@@ -24,6 +24,14 @@ SIMULATE_PANELS = (
      "force [N]"),
 )
 
+# the replay figure (`mmauv simulate` on scenario.reference = "replay"): logged vs simulated
+REPLAY_PANELS = (
+    ("Depth", [("z", "z", "-")], "depth z [m] (down)"),
+    ("Pitch", [("theta_deg", "theta", "-")], "pitch [deg]"),
+    ("Roll", [("phi_deg", "phi", "-")], "roll [deg]"),
+    ("Heading", [("psi_deg", "psi", "-")], "heading [deg]"),
+    ("Vertical speed", [("zdot", "zdot (down)", "-")], "[m/s]"),
+)
 
 
 def save_png(fig, path: str | Path) -> Path:
