@@ -212,6 +212,10 @@ def check_columns(f: ReplayFile, opts) -> None:
     actuator it lacks is nonzero (a trace's constant-0 channels of absent models are fine)."""
     required, usable = vehicle_columns(opts)
     vehicle = f"vehicle.preset = {opts.preset.value!r}, control.actuation = {opts.actuation.value!r}"
+    for c in ACTUATOR_COLUMNS:
+        if c in f.columns and c not in usable and np.any(f.columns[c] != 0.0):
+            raise ConfigError(f"{f.path}: column {c!r} is an actuator that {vehicle} does not have "
+                              f"(its columns: {', '.join(sorted(usable))})")
     for c in required:
         if c == "mass":
             if not any(m in f.columns for m in MASS_COLUMNS):
@@ -220,10 +224,6 @@ def check_columns(f: ReplayFile, opts) -> None:
         elif c not in f.columns:
             raise ConfigError(f"{f.path}: no column {c!r}: the replay on {vehicle} needs "
                               + ", ".join(x if x != "mass" else "a mass column" for x in required))
-    for c in ACTUATOR_COLUMNS:
-        if c in f.columns and c not in usable and np.any(f.columns[c] != 0.0):
-            raise ConfigError(f"{f.path}: column {c!r} is an actuator that {vehicle} does not have "
-                              f"(its columns: {', '.join(sorted(usable))})")
 
 
 def horizon(files, output_every_s: float) -> float:
