@@ -109,6 +109,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder of study analysis code (default ./analysis)")
     p.set_defaults(func=_lazy("cli.report", "cmd_report"))
 
+    p = sub.add_parser("import", help="convert vehicle logs into replay files (Seaglider .eng/.log)",
+                       description="Convert a vehicle's logs into a replay file (docs/replay.md).")
+    kinds = p.add_subparsers(dest="kind", required=True)
+    q = kinds.add_parser("seaglider", help="a Seaglider dive: DIVE.eng and DIVE.log",
+                         description="A Seaglider dive (.eng and .log) into a replay file in SI units, "
+                                     "the log's parameters as metadata. Example: mmauv import seaglider "
+                                     "p1950041.eng p1950041.log --out dive41.parquet")
+    q.add_argument("eng", help="the dive's .eng file")
+    q.add_argument("log", help="the dive's .log file")
+    q.add_argument("--out", required=True, help="the replay file to write (.parquet or .csv)")
+    q.set_defaults(func=_lazy("output.seaglider", "cmd_import"))
+
     p = sub.add_parser("keys", help="list every config key with its default, unit and range")
     p.add_argument("--section", default=None, metavar="NAME",
                    help="only the keys of one table, e.g. vehicle, control, scenario")

@@ -115,6 +115,7 @@ def read_replay_file(path: str | Path) -> ReplayFile:
         except Exception as exc:  # noqa: BLE001
             raise ConfigError(f"{p}: not a readable CSV file ({exc})") from None
         first_line = _csv_first_data_line(p)
+        meta = _csv_metadata(p)
     else:
         raise ConfigError(f"scenario.replay_file = {str(path)!r}: allowed a .parquet or .csv file")
     if "t" not in df.columns:
@@ -141,6 +142,22 @@ def read_replay_file(path: str | Path) -> ReplayFile:
             raise ConfigError(f"{p}: {_where(first_line, int(np.argmax(bad)))}column {name!r} is "
                               "not finite (an actuator history must be)")
     return ReplayFile(str(p), t - t[0], cols, meta)
+
+
+def _csv_metadata(p: Path) -> dict:
+    """The '# mmauv_jax: {json}' comment line of a CSV replay file (output/seaglider.py), or {}."""
+    import json
+
+    with p.open() as fh:
+        for line in fh:
+            if line.startswith("# mmauv_jax:"):
+                try:
+                    return json.loads(line.split(":", 1)[1])
+                except ValueError:
+                    raise ConfigError(f"{p}: the '# mmauv_jax:' line is not JSON") from None
+            if not line.startswith("#"):
+                return {}
+    return {}
 
 
 def _csv_first_data_line(p: Path) -> int:
