@@ -205,10 +205,9 @@ def vehicle_columns(opts) -> tuple[tuple[str, ...], frozenset]:
     thruster (thesis vehicle) or the propeller (REMUS)."""
     from mmauv_jax.config.options import Actuation, VehiclePreset
 
-    glider = getattr(VehiclePreset, "SEAGLIDER", None)
-    if glider is not None and opts.preset == glider:
-        req = ("battery_x_cm", "battery_roll_deg", "vbd_cc")
-        return req, frozenset(MASS_COLUMNS + req)
+    if opts.preset == VehiclePreset.SEAGLIDER:  # battery (fore-aft, roll) and buoyancy engine
+        req = ("mass", "battery_roll_deg", "vbd_cc")
+        return req, frozenset(MASS_COLUMNS + req[1:])
     mass = opts.actuation in (Actuation.MMA, Actuation.COMBINED, Actuation.MANUAL)
     planes = opts.actuation in (Actuation.DP, Actuation.COMBINED, Actuation.MANUAL)
     req = ["mass"] if mass else []

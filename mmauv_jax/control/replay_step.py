@@ -12,7 +12,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from mmauv_jax.control import actuators, mma, remus_inputs
+from mmauv_jax.control import actuators, glide, mma, remus_inputs
 from mmauv_jax.model.dynamics import Controls
 from mmauv_jax.model.hydrodynamics import dive_plane_pressure
 from mmauv_jax.model.kinematics import gravity_direction_body
@@ -32,6 +32,11 @@ def replay_control_step(t, x, m, cs, params, c, k, opts, sens_next):
     idx = jnp.round(t / opts.dt).astype(jnp.int32)
     zero = 0.0 * x.z
     r_d = at_step(rp.r_d, idx) + zero
+    if opts.glider:  # the Seaglider: battery through its PD, VBD volume and battery roll as logged
+        u = glide.glider_controls(r_d, at_step(rp.vbd, idx) + zero, at_step(rp.battery_roll, idx) + zero,
+                                  x, m, c, k.kp_mm, k.kd_mm)
+        out = ControlOutput(x.z, x.z, zero, x.theta, k.theta_cap + zero, r_d, zero, None, None)
+        return u, cs._replace(sens=sens_next), out
     tau_p = mma.mass_force(r_d, x.r_px, m.vel.v_bp[0], k.kp_mm, k.kd_mm, c.m_p, c.g,
                            gravity_direction_body(m.att))
     if opts.mma_force_limit:
