@@ -21,6 +21,10 @@ THESIS = ("scenario.t_end=20", "scenario.dt=0.01", "scenario.output_every_s=0.01
 REMUS = ("vehicle.preset=remus100", "scenario.integrator=semi_implicit_euler", "scenario.dt=0.02",
          "scenario.output_every_s=0.02", "scenario.t_end=20", "scenario.t_dive=2", "scenario.z_step=5")
 
+GLIDER = ("vehicle.preset=seaglider", "scenario.reference=glide", "scenario.dt=0.05",
+          "scenario.output_every_s=0.05", "scenario.t_end=300", "scenario.glide_depth=15",
+          "scenario.heading_cmd_deg=60")
+
 
 def closed_loop(sets, path):
     trace, _ = run_single(load_config(None, sets))
@@ -33,7 +37,7 @@ def replayed(sets, path):
                                                        f"scenario.replay_file={path}")))
 
 
-@pytest.mark.parametrize("sets", [THESIS, REMUS], ids=["thesis", "remus100"])
+@pytest.mark.parametrize("sets", [THESIS, REMUS, GLIDER], ids=["thesis", "remus100", "seaglider"])
 def test_replay_of_a_closed_loop_run_reproduces_it(sets, tmp_path):
     path = tmp_path / "run.parquet"
     ref = closed_loop(sets, path)
@@ -42,7 +46,8 @@ def test_replay_of_a_closed_loop_run_reproduces_it(sets, tmp_path):
     assert len(trace) == len(ref)
     # the run moves: a wrong replay cannot pass by standing still
     assert np.ptp(ref["z"]) > 0.5 and np.ptp(ref["theta_deg"]) > 3.0
-    for c in STATE + ("delta_dp_deg", "thrust_N", "rpm", "delta_rudder_deg"):
+    for c in STATE + ("delta_dp_deg", "thrust_N", "rpm", "delta_rudder_deg", "vbd_cc", "battery_x_cm",
+                      "battery_roll_deg"):
         err = float(np.max(np.abs(trace[c].to_numpy() - ref[c].to_numpy())))
         assert err < 1e-9, (c, err)
 
