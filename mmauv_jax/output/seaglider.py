@@ -34,6 +34,10 @@ ENG_COLUMNS = {
     "vbdCC": ("vbd_cc", 1.0),
     "GC_phase": ("gc_phase", 1.0),
 }
+SAMPLE_DIR = Path(__file__).resolve().parents[1] / "data" / "seaglider"
+# the sample dives (data/seaglider/README.md): name -> role in a fit
+SAMPLE_DIVES = {"sg175_colvos_d013": "fit", "sg195_tropics_d041_descent": "fit",
+                "sg175_colvos_d012": "held_out", "sg194_colvos_d010": "held_out"}
 REQUIRED_LOG = ("MASS", "RHO", "HD_A", "HD_B", "HD_C", "C_PITCH", "PITCH_CNV", "C_VBD", "VBD_CNV")
 
 
@@ -148,6 +152,13 @@ def read_log(path: str | Path) -> dict[str, Any]:
             raise ConfigError(f"{p}: line {where[key]}: ${key} = {out[key]!r} is not a number")
     out["GC"], out["STATE"] = gc, state
     return out
+
+
+def sample_dive(name: str) -> tuple[Path, Path]:
+    """(.eng, .log) paths of a sample dive (`SAMPLE_DIVES`)."""
+    if name not in SAMPLE_DIVES:
+        raise ConfigError(f"sample dive {name!r}: allowed {', '.join(SAMPLE_DIVES)}")
+    return SAMPLE_DIR / f"{name}.eng", SAMPLE_DIR / f"{name}.log"
 
 
 def import_dive(eng_path: str | Path, log_path: str | Path):
