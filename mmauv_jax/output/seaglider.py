@@ -171,6 +171,7 @@ def import_dive(eng_path: str | Path, log_path: str | Path):
     df["zdot"] = np.gradient(df["z"].to_numpy(), df["t"].to_numpy())
     rho = log["RHO"] * 1000.0  # g/cc -> kg/m^3
     meta = {"source": {"eng": str(eng_path), "log": str(log_path)},
+            "t0_elaps_s": float(eng["elaps_t"].iloc[0]),  # t = elaps_t - t0 ($GC st_secs are elaps_t)
             "seaglider": {"log": {k: v for k, v in log.items()},
                           "mass_kg": log["MASS"] / 1000.0, "rho_kg_m3": rho,
                           "neutral_volume_m3": log["MASS"] / 1000.0 / rho}}
@@ -181,6 +182,36 @@ def import_dive(eng_path: str | Path, log_path: str | Path):
                "angles deg as logged (pitch > 0 nose up, heading compass), zdot from d(depth)/dt, "
                "t from the first row")
     return df, meta, assumed
+
+
+def glider_overrides(meta, battery_kg: float | None = None) -> dict[str, float]:
+    """Config values of the `seaglider` preset for the glider of a dive, from its log (metadata of
+    `import_dive`): the mass split hull / battery (battery `battery_kg`, default the preset's
+    estimate), $HD_A/B/C, $RHO, the hull CG height from $PITCH_GAIN (the static pitch per cm of
+    battery: (m_v z_g + m_p e) = m_p / PITCH_GAIN, as the preset), the rail half-stroke from
+    $PITCH_MIN/MAX about $C_PITCH and the VBD range from $VBD_MIN/MAX about $C_VBD."""
+    import math
+
+    from mmauv_jax.config import presets
+
+    log = meta["seaglider"]["log"]
+    table = presets.preset_values("seaglider")
+    m_p = table["vehicle.m_p"] if battery_kg is None else float(battery_kg)
+    mass = log["MASS"] / 1000.0
+    e = table["vehicle.battery_offset"]
+    gain = log.get("PITCH_GAIN", None)
+    out = {"vehicle.m_v": mass - m_p, "vehicle.m_p": m_p, "vehicle.hd_a": log["HD_A"],
+           "vehicle.hd_b": log["HD_B"], "vehicle.hd_c": log["HD_C"], "environment.rho_w": round(log["RHO"] * 1000.0, 9)}
+    if isinstance(gain, float) and gain > 0:
+        per_m = math.radians(gain) * 100.0  # deg/cm -> rad/m
+        out["vehicle.r_bg"] = (0.0, 0.0, (m_p / per_m - m_p * e) / (mass - m_p))
+    if all(isinstance(log.get(k), float) for k in ("PITCH_MIN", "PITCH_MAX")):
+        travel = [abs(log[k] - log["C_PITCH"]) * log["PITCH_CNV"] for k in ("PITCH_MIN", "PITCH_MAX")]
+        out["vehicle.r_max"] = max(travel) / 100.0
+    if all(isinstance(log.get(k), float) for k in ("VBD_MIN", "VBD_MAX")):
+        ends = sorted((log[k] - log["C_VBD"]) * log["VBD_CNV"] for k in ("VBD_MIN", "VBD_MAX"))
+        out["vehicle.vbd_min_cc"], out["vehicle.vbd_max_cc"] = ends
+    return out
 
 
 def write_dive(df: pd.DataFrame, meta, out: str | Path) -> Path:
