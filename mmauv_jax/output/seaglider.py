@@ -214,6 +214,21 @@ def glider_overrides(meta, battery_kg: float | None = None) -> dict[str, float]:
     return out
 
 
+def dive_config(meta, replay_file: str | Path | None = None, extra: dict | None = None):
+    """The validated Config of the `seaglider` preset with `glider_overrides(meta)` (and `extra`,
+    flat key -> value, over them); with `replay_file`, scenario.reference = 'replay' on it."""
+    from mmauv_jax.config.loading import config_from_dict
+
+    flat = {"vehicle.preset": "seaglider", **glider_overrides(meta), **(extra or {})}
+    if replay_file is not None:
+        flat.update({"scenario.reference": "replay", "scenario.replay_file": str(replay_file)})
+    tables: dict[str, dict] = {}
+    for key, v in flat.items():
+        section, name = key.split(".", 1)
+        tables.setdefault(section, {})[name] = list(v) if isinstance(v, tuple) else v
+    return config_from_dict(tables)
+
+
 def write_dive(df: pd.DataFrame, meta, out: str | Path) -> Path:
     """Write a replay file: parquet (metadata under the mmauv_jax key) or CSV (metadata as a
     leading '# mmauv_jax: {json}' comment line)."""
