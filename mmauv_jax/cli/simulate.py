@@ -73,18 +73,15 @@ def cmd_simulate(args) -> int:
 
 
 def _replay_outputs(cfg, o, trace, metrics, out, title) -> str:
-    """A replay's errors against its log (added to `metrics`) and replay.png (logged vs
-    simulated); returns the line to print."""
+    """A replay's replay.png (logged vs simulated); returns the line of its errors to print."""
     import numpy as np
     import pandas as pd
 
     from mmauv_jax.config import replay
     from mmauv_jax.output import plotting
-    from mmauv_jax.sim.replay import REPLAY_METRICS, replay_errors
+    from mmauv_jax.sim.replay import REPLAY_METRICS
 
-    log = replay.replay_log(cfg.replay_file(), o)
-    errs = replay_errors({c: trace[c].to_numpy() for c in trace.columns}, log)
-    metrics.update({k: float(v) for k, v in errs.items()})
+    log = replay.replay_log(cfg.replay_file(), o)  # run_single added the errors to `metrics`
     logged = pd.DataFrame({"t": trace["t"], **{c: getattr(log, c) for c in replay.LOGGED_COLUMNS}})
     logged = logged[np.asarray(log.valid) > 0]
     plotting.time_series_panels({"logged": logged, "simulated": trace}, out / "replay.png",

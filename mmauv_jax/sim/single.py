@@ -21,7 +21,8 @@ def simulate_jit(opts):
 
 
 def run_single(cfg: Config):
-    """Simulate the run described by `cfg`; returns (trace DataFrame, metrics dict)."""
+    """Simulate the run described by `cfg`; returns (trace DataFrame, metrics dict; a replay's
+    metrics include its errors against the log, `sim.replay.REPLAY_METRICS`)."""
     opts = cfg.options()
     trace, metrics = simulate_jit(opts)(cfg.params())
     trace = jax.device_get(trace)
@@ -30,4 +31,10 @@ def run_single(cfg: Config):
     for k, v in jax.device_get(metrics).items():
         v = np.asarray(v)
         out[k] = bool(v) if v.dtype == bool else float(v)
+    if opts.reference == "replay":  # the errors against the log (sim/replay.py)
+        from mmauv_jax.config.replay import replay_log
+        from mmauv_jax.sim.replay import replay_errors
+
+        errs = replay_errors({c: df[c].to_numpy() for c in df.columns}, replay_log(cfg.replay_file(), opts))
+        out.update({k: float(v) for k, v in errs.items()})
     return df, out

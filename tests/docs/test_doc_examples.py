@@ -160,3 +160,34 @@ def test_the_guide_glossary_defines_every_metric():
     glossary = (ROOT / "docs" / "guide.md").read_text().split("## 3 Metrics", 1)[1].split("\n## ", 1)[0]
     rows = re.findall(r"^\| `(\w+)` \|", glossary, re.M)
     assert rows == list(mm.METRICS)  # each once, in column order
+
+
+def test_the_replay_page_examples_run(repo_like, monkeypatch, capsys):
+    """docs/replay.md (linked from the guide): its bash lines through the CLI (20 s), its python
+    blocks executed, in the scratch root with the package's sample dives where the page says."""
+    monkeypatch.chdir(repo_like)
+    monkeypatch.setenv("MMAUV_CACHE_DIR", "off")
+    data = Path("mmauv_jax") / "data"
+    if not data.exists():
+        data.parent.mkdir(exist_ok=True)
+        data.symlink_to(ROOT / "mmauv_jax" / "data")
+    assert "(replay.md)" in (ROOT / "docs" / "guide.md").read_text()
+    ran = {"bash": 0, "python": 0}
+    for lang, body in blocks(ROOT / "docs" / "replay.md"):
+        if lang == "bash":
+            for line in body.replace("\\\n", " ").splitlines():
+                if line.strip():
+                    run_cli(line.strip())
+        elif lang == "python":
+            run_python(body, "docs/replay.md")
+        else:
+            continue
+        ran[lang] += 1
+    assert ran == {"bash": 2, "python": 2}, ran
+    out = capsys.readouterr().out
+    import json
+
+    m = json.loads(Path("runs/replayed/summary.json").read_text())["metrics"]
+    assert m["rms_replay_depth_m"] < 1e-9 and m["rms_replay_pitch_deg"] < 1e-9  # its own run, exact
+    assert "import seaglider: assumed: vbd_cc = vbdCC" in out and "pitch rms error over the first 20 s" in out
+    assert Path("runs/replayed/replay.png").is_file() and Path("runs/d13/replay.png").is_file()
