@@ -29,6 +29,13 @@ def replay_control_step(t, x, m, cs, params, c, k, opts, sens_next):
     from mmauv_jax.control.controller import ControlOutput  # the controller imports this module
 
     rp = params.replay
+    if rp is None:  # raised while tracing, before any compute
+        from mmauv_jax.config.errors import ConfigError
+
+        raise ConfigError("scenario.reference = 'replay' needs the histories in Params.replay: it runs "
+                          "with mmauv simulate (scenario.replay_file) or the Python API "
+                          "(config.replay.with_replay, sim.replay.run_replays); mmauv sweep and tune do "
+                          "not replay")
     idx = jnp.round(t / opts.dt).astype(jnp.int32)
     zero = 0.0 * x.z
     r_d = at_step(rp.r_d, idx) + zero

@@ -516,6 +516,9 @@ def build_plan(cfg: Config, yes: bool = False) -> SweepPlan:
 
 
 def _build_plan(cfg: Config, yes: bool) -> SweepPlan:
+    if cfg.values.get("scenario.reference") == "replay":
+        raise ConfigError("scenario.reference = 'replay' is not swept: replay one log with mmauv simulate, "
+                          "a batch of logs with the Python API (sim.replay.run_replays, docs/replay.md)")
     if "sweep" not in cfg.tables:
         raise ConfigError("the config has no [sweep] table (docs/guide.md, section 1, `[sweep]` "
                           "and `[sweep.axes]`, gives the syntax)")

@@ -291,6 +291,9 @@ def parse_tune(cfg: Config, method: str | None = None) -> TuneSpec:
 
 
 def _parse_tune(cfg: Config, method: str | None) -> TuneSpec:
+    if cfg.values.get("scenario.reference") == "replay":
+        raise ConfigError("scenario.reference = 'replay' is open loop: there are no gains to tune "
+                          "(fit a vehicle to logs with the Python API, docs/replay.md)")
     raw = cfg.tables.get("tune")
     if raw is None:
         raise ConfigError("the config has no [tune] table (docs/guide.md, section 1, `[tune]`, gives "

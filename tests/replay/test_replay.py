@@ -132,3 +132,18 @@ def test_a_remus_log_on_the_thesis_vehicle_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="open loop: control.heading_law = 'pid' is not allowed"):
         load_config(None, ["vehicle.preset=remus100", "control.heading_law=pid", "scenario.reference=replay",
                            f"scenario.replay_file={tmp_path / 'remus.csv'}", "scenario.dt=0.02"])
+
+
+def test_sweep_and_tune_refuse_a_replay_before_any_compute(tmp_path, capsys):
+    log = tmp_path / "log.csv"
+    log.write_text("t,thrust_N,r_px,delta_dp_deg\n0,10,0,0\n5,10,0,0\n")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[scenario]\nreference = "replay"\nreplay_file = "{log}"\n[sweep.axes]\n'
+                   '"control.u_ref" = [1.0, 1.2]\n[tune]\n')
+    assert main(["sweep", str(cfg), "--out", str(tmp_path / "s")]) == 2
+    assert "'replay' is not swept" in capsys.readouterr().err and not (tmp_path / "s").exists()
+    assert main(["tune", str(cfg), "--out", str(tmp_path / "t")]) == 2
+    assert "no gains to tune" in capsys.readouterr().err and not (tmp_path / "t").exists()
+    # a replay_file without the replay reference has no effect: warned about
+    assert main(["simulate", "--check", "--set", f"scenario.replay_file={log}"]) == 0
+    assert "scenario.replay_file = " in capsys.readouterr().err
