@@ -101,11 +101,14 @@ def read_replay_file(path: str | Path) -> ReplayFile:
         raise ConfigError(f"scenario.replay_file = {str(path)!r}: file not found")
     meta: dict[str, Any] = {}
     if p.suffix.lower() == ".parquet":
-        from mmauv_jax.output.io import read_parquet_metadata
+        import json
+
+        import pyarrow.parquet as pq
 
         try:
             df = pd.read_parquet(p)
-            meta = read_parquet_metadata(p)
+            # the metadata output/io.write_parquet writes (config/ imports nothing outside config/)
+            meta = json.loads((pq.read_schema(p).metadata or {}).get(b"mmauv_jax", b"{}"))
         except Exception as exc:  # noqa: BLE001 (pyarrow raises many types): name the file
             raise ConfigError(f"{p}: not a readable parquet file ({exc})") from None
         first_line = None
