@@ -111,8 +111,11 @@ def analyse(ctx):
                               float(df["battery_x_cm"].iloc[i]), d_log, d_sim, d_sim - d_log])
 
     g = np.array([r[3:] for r in glide_rows], float) if glide_rows else np.zeros((0, 8))
-    dw_sim, dw_fm = g[:, 5] - g[:, 4], g[:, 6] - g[:, 4]
-    dth_sim, dth_fm = g[:, 2] - g[:, 1], g[:, 3] - g[:, 1]
+    # magnitudes (dives and climbs together): > 0 the model glides faster / steeper than the log
+    dw_sim, dw_fm = np.abs(g[:, 5]) - np.abs(g[:, 4]), np.abs(g[:, 6]) - np.abs(g[:, 4])
+    dw_fm_logged = np.abs(g[:, 7]) - np.abs(g[:, 4])
+    dth_sim, dth_fm = np.abs(g[:, 2]) - np.abs(g[:, 1]), np.abs(g[:, 3]) - np.abs(g[:, 1])
+    fit = np.array([sg.SAMPLE_DIVES[r[0]] == "fit" for r in glide_rows], bool)
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.8), layout="constrained")
     for k, (lab, col) in enumerate((("simulated (replay)", 5), ("flight model, preset's pitch", 6),
                                      ("flight model at the logged pitch", 7))):
@@ -146,11 +149,15 @@ def analyse(ctx):
         f"Replayed {len(names)} dives ({', '.join(names)}) open loop at dt = {DT} s with each glider's "
         "log parameters (glider_overrides: mass, hd_a/b/c, rho, CG height from $PITCH_GAIN, stroke, VBD "
         "range; battery 10 kg estimated); no parameter fitted.",
-        "Steady glides ({} segments): vertical speed simulated - logged: mean {:+.4f}, rms {:.4f}, max "
-        "|.| {:.4f} m/s; flight model (preset pitch) - logged: mean {:+.4f}, rms {:.4f}, max |.| {:.4f} "
-        "m/s.".format(len(g), *stat(dw_sim), *stat(dw_fm)),
-        "Steady-glide pitch simulated - logged: mean {:+.2f}, rms {:.2f}, max |.| {:.2f} deg; the preset's "
-        "moment balance - logged: mean {:+.2f}, rms {:.2f}, max |.| {:.2f} deg.".format(*stat(dth_sim), *stat(dth_fm)),
+        "Steady glides ({} segments; magnitudes, > 0: the model faster or steeper): |w| simulated - logged: "
+        "mean {:+.4f}, rms {:.4f}, max |.| {:.4f} m/s (fit dives: mean {:+.4f}, held out: {:+.4f}); the "
+        "flight model with the preset's pitch - logged: mean {:+.4f}, rms {:.4f} m/s; the flight model at "
+        "the LOGGED pitch - logged: mean {:+.4f}, rms {:.4f} m/s.".format(
+            len(g), *stat(dw_sim), stat(dw_sim[fit])[0], stat(dw_sim[~fit])[0], *stat(dw_fm)[:2],
+            *stat(dw_fm_logged)[:2]),
+        "Steady-glide |pitch| simulated - logged: mean {:+.2f}, rms {:.2f}, max |.| {:.2f} deg (fit dives: "
+        "mean {:+.2f}, held out: {:+.2f}); the preset's moment balance - logged: mean {:+.2f}, rms {:.2f} "
+        "deg.".format(*stat(dth_sim), stat(dth_sim[fit])[0], stat(dth_sim[~fit])[0], *stat(dth_fm)[:2]),
         "Pitch response {:.0f} s after a battery move ({} moves): simulated - logged change mean {:+.2f}, "
         "rms {:.2f}, max |.| {:.2f} deg.".format(RESPONSE_S, len(mv), *stat(mv)),
     ]
