@@ -5,7 +5,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-SIMULATE_FILES = ("trace.parquet", "summary.json", "simulate.png")
+SIMULATE_FILES = ("trace.parquet", "summary.json", "simulate.png", "replay.png")
 
 
 def run_title(cfg, overrides=()) -> str:
@@ -52,9 +52,6 @@ def cmd_simulate(args) -> int:
     t0 = time.perf_counter()
     trace, metrics = run_single(cfg)
     wall = time.perf_counter() - t0
-    io.write_parquet(trace, out / "trace.parquet", {"config": cfg.to_toml_dict(), **io.versions()})
-    io.write_json({"metrics": metrics, "config": cfg.to_toml_dict(), "versions": io.versions(),
-                   "wall_s": wall}, out / "summary.json")
     title = run_title(cfg, args.overrides)
     flags = []
     if metrics["diverged"]:
@@ -66,15 +63,42 @@ def cmd_simulate(args) -> int:
                      f"scenario.max_depth_error = {cfg.resolved()['scenario.max_depth_error']:g} m")
     values = cfg.resolved()
     waypoints = values["scenario.waypoints"] if o.heading_law.value in ("los", "ilos") else None
+    replay_note = ""
+    if o.reference == "replay":  # logged vs simulated: errors as metrics, replay.png
+        replay_note = _replay_outputs(cfg, o, trace, metrics, out, title)
     plotting.time_series_panels({"run": trace}, out / "simulate.png", title=title,
                                 panels=plotting.simulate_panels(values),
                                 t_diverged=metrics["t_diverged"] if metrics["diverged"] else None,
                                 t_lost_depth=metrics.get("t_lost_depth"), waypoints=waypoints)
+    io.write_parquet(trace, out / "trace.parquet", {"config": cfg.to_toml_dict(), **io.versions()})
+    io.write_json({"metrics": metrics, "config": cfg.to_toml_dict(), "versions": io.versions(),
+                   "wall_s": wall}, out / "summary.json")
     print(f"simulated {o.t_end:g} s ({o.n_steps} steps, {o.integrator}) in {wall:.2f} s: "
           + ("; ".join(flags) if flags else "ok"))
     print(f"max |e_z| = {metrics['max_abs_e_z']:.3f} m, rms e_z = {metrics['rms_e_z']:.3f} m, "
           f"max |theta| = {metrics['max_abs_theta_deg']:.1f} deg, mean thrust = "
           f"{metrics['mean_thrust']:.2f} N")
+    if replay_note:
+        print(replay_note)
     print(f"simulate: wrote {len(trace)} trace rows and {len(metrics)} metrics to {out}/ "
-          "(trace.parquet, summary.json, simulate.png)")
+          "(trace.parquet, summary.json, simulate.png" + (", replay.png)" if replay_note else ")"))
     return 0
+
+
+def _replay_outputs(cfg, o, trace, metrics, out, title) -> str:
+    """A replay's replay.png (logged vs simulated); returns the line of its errors to print."""
+    import numpy as np
+    import pandas as pd
+
+    from mmauv_jax.config import replay
+    from mmauv_jax.output import plotting
+    from mmauv_jax.sim.replay import REPLAY_METRICS
+
+    log = replay.replay_log(cfg.replay_file(), o)  # run_single added the errors to `metrics`
+    logged = pd.DataFrame({"t": trace["t"], **{c: getattr(log, c) for c in replay.LOGGED_COLUMNS}})
+    logged = logged[np.asarray(log.valid) > 0]
+    plotting.time_series_panels({"logged": logged, "simulated": trace}, out / "replay.png",
+                                title=title + "\nreplay: logged vs simulated",
+                                panels=plotting.REPLAY_PANELS)
+    return "replay errors (rms, simulated - logged): " + ", ".join(
+        f"{k} = {metrics[k]:.4g}" for k in REPLAY_METRICS)

@@ -72,6 +72,7 @@ class Reference(enum.StrEnum):
     SURVEY = "survey"  # los / ilos through scenario.waypoints, depth along each leg (yo-yo)
     STEP_INPUT = "step_input"  # PVS's remus100 stepInput: rudder, stern planes and rpm steps (REMUS)
     GLIDE = "glide"  # the Seaglider dive cycle (control/glide.py; vehicle.preset = seaglider)
+    REPLAY = "replay"  # open loop: the actuator histories of scenario.replay_file (config/replay.py)
 
 
 class PlantIntegrator(enum.StrEnum):
@@ -378,6 +379,10 @@ class Options:
                               "vehicle.rudder = true")
         check_glider(self)
         check_pvs_autopilot(self)
+        if self.reference == Reference.REPLAY and self.heading_law != HeadingLaw.NONE:
+            raise ConfigError(f"scenario.reference = 'replay' is open loop: control.heading_law = "
+                              f"{self.heading_law.value!r} is not allowed: 'none' (the rudder angle "
+                              "comes from scenario.replay_file)")
 
     @property
     def remus_form(self) -> str | None:
@@ -461,9 +466,9 @@ def check_glider(opts) -> None:
                           f"battery): it needs vehicle.preset = 'seaglider' (got {opts.preset.value!r})")
     if not glider:
         return
-    if opts.reference != Reference.GLIDE:
+    if opts.reference not in (Reference.GLIDE, Reference.REPLAY):
         raise ConfigError(f"vehicle.preset = 'seaglider' flies by buoyancy and battery: scenario.reference "
-                          f"= {opts.reference.value!r} is not allowed: 'glide'")
+                          f"= {opts.reference.value!r} is not allowed: 'glide' or 'replay'")
     if opts.rudder:
         raise ConfigError("vehicle.preset = 'seaglider' has no rudder (it turns by rolling its battery): "
                           "vehicle.rudder = true is not allowed: false")

@@ -36,6 +36,14 @@ REMUS_PANELS = (
     ("Propeller speed", [("rpm", "rpm", "-")], "rpm [1/min]"),
 )
 
+# the replay figure (`mmauv simulate` on scenario.reference = "replay"): logged vs simulated
+REPLAY_PANELS = (
+    ("Depth", [("z", "z", "-")], "depth z [m] (down)"),
+    ("Pitch", [("theta_deg", "theta", "-")], "pitch [deg]"),
+    ("Roll", [("phi_deg", "phi", "-")], "roll [deg]"),
+    ("Heading", [("psi_deg", "psi", "-")], "heading [deg]"),
+    ("Vertical speed", [("zdot", "zdot (down)", "-")], "[m/s]"),
+)
 
 def simulate_panels(values: Mapping) -> tuple:
     """The panels of `mmauv simulate`'s figure for a resolved config (`Config.resolved()`): the
