@@ -124,6 +124,7 @@ AUTOPILOT: dict[str, dict[str, Any]] = {
     "lovdal2021": {},  # the schema defaults: the thesis's laws
     "remus100": _PVS_AUTOPILOT,
     "remus100_physical": _PVS_AUTOPILOT,
+    "seaglider": {},  # its laws are the glide cycle's (scenario.reference = "glide")
 }
 # what the autopilot defaults need, and the keys whose setting (or sweeping) turns them off
 AUTOPILOT_NEEDS = {"control.actuation": "dp", "scenario.reference": "depth_steps"}
@@ -133,7 +134,7 @@ AUTOPILOT_KEYS = ("control.depth_law", "control.heading_law")
 def autopilot_applies(name: str, values: dict[str, Any], explicit: set[str], swept: set[str]) -> bool:
     """Whether preset `name`'s autopilot sets the laws of a config with `values`, whose keys
     `explicit` the user set and `swept` are sweep axes (see the module docstring)."""
-    if not AUTOPILOT[name] or (explicit | swept) & set(AUTOPILOT_KEYS):
+    if not AUTOPILOT.get(name) or (explicit | swept) & set(AUTOPILOT_KEYS):
         return False
     return all(key not in swept and getattr(values.get(key), "value", values.get(key)) == want
                for key, want in AUTOPILOT_NEEDS.items())

@@ -223,6 +223,8 @@ def vehicle_columns(opts) -> tuple[tuple[str, ...], frozenset]:
     usable += [c for c in req if c != "mass"]
     if opts.remus_form is None and not planes:  # an all-zero plane column is fine
         usable.append("delta_dp_deg")
+    if opts.remus_form is not None:  # a REMUS trace's thrust_N is its propeller's, made from rpm
+        usable.append("thrust_N")
     return tuple(req), frozenset(usable)
 
 

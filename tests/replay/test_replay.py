@@ -18,7 +18,8 @@ STATE = ("z", "theta_deg", "phi_deg", "psi_deg", "u", "v", "w", "p", "q", "r", "
          "v_px")
 THESIS = ("scenario.t_end=20", "scenario.dt=0.01", "scenario.output_every_s=0.01", "scenario.t_dive=2",
           "scenario.t_rise=14")
-REMUS = ("vehicle.preset=remus100", "scenario.integrator=semi_implicit_euler", "scenario.dt=0.02",
+REMUS = ("vehicle.preset=remus100", "control.depth_law=pi_sat", "scenario.integrator=semi_implicit_euler",
+         "scenario.dt=0.02",
          "scenario.output_every_s=0.02", "scenario.t_end=20", "scenario.t_dive=2", "scenario.z_step=5")
 
 GLIDER = ("vehicle.preset=seaglider", "scenario.reference=glide", "scenario.dt=0.05",
