@@ -53,7 +53,7 @@ class Carry(NamedTuple):
     k: jax.Array  # () int32: step index, the same for every run of a batch
     x: PlantState
     cs: ctl.ControllerState
-    acc: metrics.Acc
+    acc: metrics.Acc | None  # None: no metrics (the loss rollouts of sim/checkpointed.py)
     diverged: jax.Array  # () per run, bool
     t_diverged: jax.Array  # () per run, s: time of the first bad step (NaN while alive)
     env: currents.CurrentState | None = None  # Gauss-Markov current (Options.current_gm only)
@@ -67,7 +67,9 @@ def prepare(params: Params, opts: Options, stage: Stage = direct) -> Consts:
     return Consts(c, ctl.gains(params, c, opts))
 
 
-def initial_carry(params: Params, consts: Consts, opts: Options) -> Carry:
+def initial_carry(params: Params, consts: Consts, opts: Options, with_metrics: bool = True) -> Carry:
+    """The carry at t = 0; `with_metrics=False` leaves the metric accumulators out (`acc` None:
+    `step` then skips them), for loops that sum their own integrands (sim/checkpointed.py)."""
     dtype = opts.jnp_dtype
     z0 = jnp.asarray(params.scenario.z0, dtype)
     x = dyn.zero_state(consts.plant, z0, dtype)
@@ -77,7 +79,7 @@ def initial_carry(params: Params, consts: Consts, opts: Options) -> Carry:
     # batched makes it iterate to a fixpoint, re-batching the whole step (nested: 4 times).
     # k stays unbatched: it is the predicate of the stages (stages.make_stage).
     zero = dyn.batched_zero(z0, dtype)
-    acc = metrics.initial_acc(zero, opts)
+    acc = metrics.initial_acc(zero, opts) if with_metrics else None
     env = currents.initial_state(zero) if opts.current_gm else None
     return Carry(jnp.zeros((), jnp.int32), x, cs, acc, dyn.batched_zero(z0, bool), zero + jnp.nan, env)
 
@@ -145,9 +147,9 @@ def step(carry: Carry, params: Params, consts: Consts, opts: Options, record=Non
     newly = diverged & ~carry.diverged
     live = ~diverged & counted
 
-    # online metrics at t_k (counted while the run is alive)
-    acc = metrics.accumulate(carry.acc, live, t, x, m, u, out, c, k, sp, dt, params.vehicle,
-                             carry.cs.delta_prev, opts)
+    # online metrics at t_k (counted while the run is alive); none in a loss rollout
+    acc = None if carry.acc is None else metrics.accumulate(
+        carry.acc, live, t, x, m, u, out, c, k, sp, dt, params.vehicle, carry.cs.delta_prev, opts)
     obs = Observation(t, x, m, carry.cs, out, u)
     kept, frozen = (obs, diverged) if record is None else record(obs, diverged)
     keep = lambda new, old: jnp.where(frozen, old, new)  # noqa: E731

@@ -16,9 +16,10 @@ alive, like the rollout metrics):
 The terms are the same function in the tuning (smooth) and the exact model; only the model
 (`Options.smooth`) changes.
 
-Memory: the horizon is a two-level scan. The outer scan runs over `jax.checkpoint`-ed segments
-of `segment_steps` inner steps, so reverse mode stores one carry per segment and recomputes one
-segment at a time (DESIGN.md "Numerics and speed"; memory in benchmarks/RESULTS.md).
+Memory: the loop is `sim.checkpointed.rollout_sums`: reverse mode stores one carry per
+`jax.checkpoint`-ed segment (`tune.segment_steps`, default chosen from the horizon) and
+recomputes one segment at a time (DESIGN.md "Gradients with checkpointed segments"; memory and
+time in benchmarks/RESULTS.md).
 
 The terms are computed from the step's own pre-step Observation (measurement, controls and
 controller outputs, under the step's current): nothing is evaluated twice. The loss forward pass
@@ -32,15 +33,13 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Sequence
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from mmauv_jax.config.options import Options, Reference, unknown
 from mmauv_jax.config.params import Params
-from mmauv_jax.sim import rollout
+from mmauv_jax.sim import checkpointed, rollout
 from mmauv_jax.sim.batch import device_mesh, pad_batch
 from mmauv_jax.sim.trace import Observation
 from mmauv_jax.xla.setup import check_dtype
@@ -91,40 +90,17 @@ def step_terms(carry: rollout.Carry, obs: Observation, params: Params, consts: r
     return tuple(live * v_ for v_ in (ise, overshoot, dp_drag, mma_work, sat))
 
 
-class LossState(NamedTuple):
-    carry: rollout.Carry
-    terms: tuple
-
-
-def rollout_terms(params: Params, opts: Options, segment_steps: int = 200):
-    """Objective terms of ONE run over the horizon (two-level checkpointed scan).
+def rollout_terms(params: Params, opts: Options, segment_steps: int | None = None):
+    """Objective terms of ONE run over the horizon (`checkpointed.rollout_sums`, segments of
+    `segment_steps`, default chosen from the horizon by `checkpointed.segment_plan`).
 
     Returns (terms (5,), diverged, t_diverged). Differentiable w.r.t. every leaf of `params`.
     """
-    check_dtype(opts)
-    consts = rollout.prepare(params, opts)
-    carry = rollout.initial_carry(params, consts, opts)
     zero = jnp.zeros((), opts.jnp_dtype)
-    state = LossState(carry, (zero,) * N_TERMS)
-
-    def one(st: LossState, _):
-        cr, obs = rollout.step(st.carry, params, consts, opts)
-        d = step_terms(st.carry, obs, params, consts, opts)
-        return LossState(cr, tuple(a + b for a, b in zip(st.terms, d))), None
-
-    def segment(st, _, length):
-        st, _ = jax.lax.scan(one, st, None, length=length)
-        return st, None
-
-    n = opts.n_steps
-    seg = max(1, min(int(segment_steps), n))
-    n_seg, rem = divmod(n, seg)
-    seg_fn = jax.checkpoint(functools.partial(segment, length=seg), prevent_cse=False)
-    state, _ = jax.lax.scan(seg_fn, state, None, length=n_seg)
-    if rem:
-        tail = jax.checkpoint(functools.partial(segment, length=rem), prevent_cse=False)
-        state, _ = tail(state, None)
-    return jnp.stack(state.terms), state.carry.diverged, state.carry.t_diverged
+    integrand = lambda cr, obs, p, consts: step_terms(cr, obs, p, consts, opts)  # noqa: E731
+    plan = checkpointed.segment_plan(opts.n_steps, segment_steps)
+    terms, carry = checkpointed.rollout_sums(params, opts, integrand, (zero,) * N_TERMS, plan)
+    return jnp.stack(terms), carry.diverged, carry.t_diverged
 
 
 def apply_gains(params: Params, keys: Sequence[str], values, tie_lookahead: bool = False) -> Params:
@@ -164,7 +140,7 @@ class Problem:
     axis is split over that many CPU devices (it is padded to a multiple of `devices`).
     """
 
-    def __init__(self, opts: Options, gains, tie_lookahead: bool, segment_steps: int,
+    def __init__(self, opts: Options, gains, tie_lookahead: bool, segment_steps: int | None,
                  devices: int = 1, mode: str = "reverse"):
         if mode not in ("reverse", "forward"):
             raise ValueError(f"gradient mode {mode!r}: allowed 'reverse', 'forward'")
@@ -233,7 +209,7 @@ class Problem:
 
 
 @functools.lru_cache(maxsize=16)
-def get_problem(opts: Options, gains: tuple, tie_lookahead: bool, segment_steps: int,
+def get_problem(opts: Options, gains: tuple, tie_lookahead: bool, segment_steps: int | None,
                 devices: int = 1, mode: str = "reverse") -> Problem:
     """A cached `Problem` (one compile per distinct static setup within a process)."""
     return Problem(opts, tuple(gains), tie_lookahead, segment_steps, devices, mode)

@@ -5,7 +5,8 @@ training and held-out scenarios, and the optimiser settings. Validated before an
     iterations = 30          # optimiser steps; random search draws the same number of candidates
     learning_rate = 0.1      # Adam step in the transformed (unbounded) space
     clip_norm = 1.0          # gradient clipping (global norm) before Adam
-    segment_steps = 200      # steps per jax.checkpoint-ed segment of the loss rollout
+    segment_steps = "auto"   # steps per jax.checkpoint-ed segment of the loss rollout ("auto":
+                             # sim.checkpointed.segment_plan; an integer sets it)
     smooth = true            # smooth saturations / limiters while tuning (final checks: exact)
     seed = 0                 # random search
     devices = 1              # split the scenario batch over this many CPU devices
@@ -74,7 +75,7 @@ TERM_DOC = {
 TERM_FLOOR = {"ise": 1e-3, "overshoot": 1e-4, "dp_drag": 1e-2, "mma_work": 1e-3, "saturation": 1.0}
 
 TOP_KEYS = {
-    "iterations": 30, "learning_rate": 0.1, "clip_norm": 1.0, "segment_steps": 200,
+    "iterations": 30, "learning_rate": 0.1, "clip_norm": 1.0, "segment_steps": "auto",
     "smooth": True, "seed": 0, "devices": 1, "gradient": "auto",
 }
 # "auto": forward mode up to this many gains (for a handful of gains it is faster and leaner than
@@ -125,7 +126,7 @@ class TuneSpec:
     iterations: int
     learning_rate: float
     clip_norm: float
-    segment_steps: int
+    segment_steps: int | None  # None: chosen from the horizon (sim.checkpointed.segment_plan)
     smooth: bool
     seed: int
     devices: int
@@ -306,10 +307,15 @@ def _parse_tune(cfg: Config, method: str | None) -> TuneSpec:
             raise ConfigError(f"tune.{k}: unknown key{hint}; allowed "
                               + ", ".join(list(TOP_KEYS) + list(SUB_TABLES)))
     top = {k: raw.get(k, d) for k, d in TOP_KEYS.items()}
+    if top["segment_steps"] == "auto":
+        top["segment_steps"] = None
     for k in ("iterations", "segment_steps", "seed", "devices"):
         v = top[k]
+        if k == "segment_steps" and v is None:
+            continue
         if isinstance(v, bool) or not isinstance(v, int) or (v < 1 and k != "seed") or v < 0:
-            raise ConfigError(f"tune.{k} = {v!r} must be a positive integer")
+            raise ConfigError(f"tune.{k} = {v!r} must be a positive integer"
+                              + (' or "auto"' if k == "segment_steps" else ""))
     for k in ("learning_rate", "clip_norm"):
         v = _number(f"tune.{k}", top[k])
         if v <= 0:
