@@ -11,8 +11,8 @@ Peak RSS is the process high-water mark (it includes the XLA compiler); the prog
 memory is XLA's buffer plan (`compiled.memory_analysis()`: temporaries + arguments + outputs).
 Times are the second call (the first one compiles); wall and process CPU time are both printed
 (CPU time is the fairer ratio on a machine shared with other jobs). Default: 64 scenarios (8 speeds x 8 north
-currents), the full 600 s baseline manoeuvre at dt = 0.01 (60 000 steps), segments of 200 steps,
-gains K_pz, kappa, omega_mma, smooth model.
+currents), the full 600 s baseline manoeuvre at dt = 0.01 (60 000 steps), the segments of
+`sim.checkpointed.segment_plan` (`--segment N` sets them), gains K_pz, kappa, omega_mma, smooth model.
 
     python benchmarks/tune_memory.py                    # the full benchmark (several minutes)
     python benchmarks/tune_memory.py --t-end 60         # quicker
@@ -50,7 +50,7 @@ def _child(mode: str, t_end: float, batch: int, segment: int, devices: int) -> d
                               "control.omega_mma": {"lo": 0.1, "hi": 3.0}},
                     "objective": {"ise": 1.0, "overshoot": 1.0, "dp_drag": 0.1, "mma_work": 0.1,
                                   "saturation": 0.1},
-                    "segment_steps": segment,
+                    "segment_steps": segment or "auto",
                     "train": {"control.u_ref": np.linspace(0.6, 2.0, n_u).tolist(),
                               "environment.current_ned": [[c, 0.0, 0.0] for c in
                                                           np.linspace(-0.2, 0.2, n_c)]}}}
@@ -70,7 +70,7 @@ def _child(mode: str, t_end: float, batch: int, segment: int, devices: int) -> d
         fn = batched_simulate(opts_s, devices)
         run = lambda: jax.block_until_ready(fn(b))
     else:
-        prob = Problem(opts_s, spec.gains, spec.tie_lookahead, segment, devices,
+        prob = Problem(opts_s, spec.gains, spec.tie_lookahead, segment or None, devices,
                        "forward" if mode == "vg_forward" else "reverse")
         if mode == "forward":
             run = lambda: prob.evaluate(x, b, w, s)
@@ -111,7 +111,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--t-end", type=float, default=600.0)
     ap.add_argument("--batch", type=int, default=64)
-    ap.add_argument("--segment", type=int, default=200)
+    ap.add_argument("--segment", type=int, default=0, help="steps per checkpointed segment (0: auto)")
     ap.add_argument("--devices", type=int, default=1)
     ap.add_argument("--modes", nargs="+", default=["simulate", "forward", "vg", "vg_forward"])
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
@@ -129,7 +129,7 @@ def main(argv=None) -> int:
             return 1
         r = json.loads(p.stdout.strip().splitlines()[-1])
         results[mode] = r
-        print(f"{mode:9s} batch {r['batch']:3d}  t_end {r['t_end']:g} s  segment {r['segment']}  "
+        print(f"{mode:9s} batch {r['batch']:3d}  t_end {r['t_end']:g} s  segment {r['segment'] or 'auto'}  "
               f"devices {r['devices']}: {r['time_s']:8.2f} s wall, {r['cpu_s']:8.2f} s CPU "
               f"(first call {r['first_s']:.2f} s), "
               f"peak RSS {r['peak_rss_MB']:7.0f} MB (after compiling: "
