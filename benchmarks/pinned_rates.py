@@ -28,7 +28,7 @@ from mmauv_jax.sim.batch import varying_leaves  # noqa: E402
 
 
 def main(reps: int = 3, batch: int = 4096) -> str:
-    out = []
+    out = [f"[{tp.machine()}; commit {tp.commit()}]"]
     for dt in ("float64", "float32"):
         o = mm.default_options(t_end=60.0, dtype=dt)
         p = mm.default_params(o.jnp_dtype)

@@ -40,6 +40,7 @@ import argparse
 import dataclasses
 import functools
 import os
+import platform
 import resource
 import sys
 import time
@@ -192,6 +193,45 @@ def step_cost(params, opts):
     return float(ca.get("flops", np.nan)), float(ca.get("transcendentals", np.nan))
 
 
+def cpu_flags() -> str:
+    """The SIMD flags of this CPU that decide XLA:CPU's vector width (from /proc/cpuinfo)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return "unknown (no /proc/cpuinfo)"
+    flags = next((ln.split(":", 1)[1].split() for ln in text.splitlines() if ln.startswith("flags")), [])
+    keep = [f for f in ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512dq", "avx512vl") if f in flags]
+    return " ".join(keep) or "none of sse4_2/avx/avx2/fma/avx512*"
+
+
+def machine() -> str:
+    """CPU model, core count and SIMD flags, for the header of every benchmark's output."""
+    model = platform.processor() or platform.machine()
+    try:
+        for ln in Path("/proc/cpuinfo").read_text().splitlines():
+            if ln.startswith("model name"):
+                model = ln.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} cores, CPU flags: {cpu_flags()}"
+
+
+def commit() -> str:
+    """The git commit of the tree this script runs from ('+' if it has local changes)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, text=True,
+                              capture_output=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               text=True, capture_output=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("+" if dirty else "")
+
+
 def main(argv=None):
     mm.configure_jax(cpu_devices=2)  # first: the CLI's XLA:CPU options, float64, 2 CPU devices
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -214,6 +254,7 @@ def main(argv=None):
     reps = max(1, args.reps)
 
     print(f"load average: {os.getloadavg()}; jax {jax.__version__}; devices {jax.local_devices()}")
+    print(f"machine: {machine()}; commit {commit()}")
     print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS')}", flush=True)
     ticks0 = cpu_ticks()
     rows = []

@@ -119,6 +119,10 @@ def main(argv=None) -> int:
     if args.child:
         print(json.dumps(_child(args.child, args.t_end, args.batch, args.segment, args.devices)))
         return 0
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from throughput import commit, machine  # the header of every benchmark's output
+
+    print(f"machine: {machine()}; commit {commit()}; load average {os.getloadavg()}", flush=True)
     results = {}
     for mode in args.modes:
         cmd = [sys.executable, __file__, "--child", mode, "--t-end", str(args.t_end), "--batch",
