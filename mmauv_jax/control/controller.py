@@ -326,8 +326,13 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     down = gravity_direction_body(m.att)
     tau_p = mma.mass_force(r_d, r_x, v_x, k.kp_mm, k.kd_mm, c.m_p, c.g, down)
     if opts.mma_force_limit:
-        tau_p = actuators.limit_mass_force(tau_p, k.act, smooth)
-    delta, servo_next = actuators.servo(delta, cs.act, k.act, k.delta_max, opts)
+        # staged (as every value with many consumers): the limited force feeds the rates of the
+        # nine momenta, the metrics and the power; unstaged XLA recomputed it in each of them
+        tau_p = stage(lambda: actuators.limit_mass_force(tau_p, k.act, smooth))
+    if opts.dp_servo:
+        delta, servo_next = stage(lambda: actuators.servo(delta, cs.act, k.act, k.delta_max, opts))
+    else:
+        delta, servo_next = actuators.servo(delta, cs.act, k.act, k.delta_max, opts)
     delta = jnp.where(stuck, k.delta_stuck, delta)
     if opts.dp_servo:  # stuck planes override the servo: it stays where they stuck
         servo_next = jnp.where(stuck, k.delta_stuck, servo_next)
