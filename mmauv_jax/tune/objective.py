@@ -134,7 +134,7 @@ class Problem:
       at gain values `values` (G,), no gradient.
     * `value_and_grad(y, params_b, weights, scales)` -> (J (S,), terms, diverged, dJ/dy (S, G))
       at optimiser coordinates y (G,), per scenario (so one bad scenario can be dropped).
-      `mode` "reverse" (default): reverse mode through the checkpointed two-level scan;
+      `mode` "reverse" (default): reverse mode through the checkpointed segments of `sim.checkpointed`;
       "forward": forward mode (`jacfwd`, one tangent per gain, nothing stored over time), which
       for a handful of gains can be cheaper; both give the same gradient.
     Batch arrays are numpy/jax arrays with a leading scenario axis; with `devices` > 1 the batch
