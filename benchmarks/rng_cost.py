@@ -1,0 +1,59 @@
+"""Cost of the per-step random draws of the sensor model, by part: threefry bits, the uniform, the
+normal (`jax.random.normal`, float64: uniform then the inverse error function), in one process.
+
+    taskset -c 1 chrt -f 10 python benchmarks/rng_cost.py [--batch 1024] [--steps 3000]
+
+Each row is a `fori_loop` over steps of what `control.sensors.standard_normals` does per step
+(key(seed), fold_in(key, k), 6 draws per run), summed so nothing is dropped; ns per run-step.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import mmauv_jax as mm  # noqa: E402
+
+mm.configure_jax(cpu_devices=1)
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import throughput as tp  # noqa: E402
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--batch", type=int, default=1024)
+    ap.add_argument("--steps", type=int, default=3000)
+    args = ap.parse_args(argv)
+    b, n = args.batch, args.steps
+    print(f"machine: {tp.machine()}; commit {tp.commit()}; batch {b}, {n} steps, 6 draws per run-step")
+    seed = jnp.arange(b, dtype=jnp.uint32)
+
+    def draws(kind):
+        def per_step(k):
+            def one(s):
+                key = jax.random.fold_in(jax.random.key(s), k)
+                if kind == "bits":
+                    return jax.random.bits(key, (6,), jnp.uint64).astype(jnp.float64)
+                if kind == "uniform":
+                    return jax.random.uniform(key, (6,), jnp.float64, -1.0, 1.0)
+                return jax.random.normal(key, (6,), jnp.float64)
+            return jax.vmap(one)(seed)
+        return per_step
+
+    for kind in ("bits", "uniform", "normal"):
+        f = draws(kind)
+        g = jax.jit(lambda f=f: jax.lax.fori_loop(0, n, lambda k, a: a + f(k).sum(), 0.0))
+        g().block_until_ready()
+        c0 = time.process_time()
+        g().block_until_ready()
+        print(f"{kind:8s} {(time.process_time() - c0) / (b * n) * 1e9:7.1f} ns per run-step")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
