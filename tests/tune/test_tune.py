@@ -122,7 +122,15 @@ BAD = {
     "bad gradient mode": (lambda t: t.update({"gradient": "backward"}),
                           "tune.gradient = 'backward': allowed 'auto', 'reverse', 'forward'"),
     "bad iterations": (lambda t: t.update({"iterations": 0}), "tune.iterations = 0 must be a positive integer"),
+    "bad segment_steps": (lambda t: t.update({"segment_steps": "fast"}),
+                          "tune.segment_steps = 'fast' must be a positive integer or \"auto\""),
 }
+
+
+def test_segment_steps_auto_is_the_default_and_an_integer_sets_it():
+    assert parse_tune(config_from_dict(_bad(lambda t: t.pop("segment_steps")))).segment_steps is None
+    assert parse_tune(config_from_dict(_bad(lambda t: t.update({"segment_steps": "auto"})))).segment_steps is None
+    assert parse_tune(config_from_dict(_raw())).segment_steps == 100  # tune_tiny.toml
 
 
 @pytest.mark.parametrize("case", sorted(BAD))
