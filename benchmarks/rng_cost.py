@@ -5,6 +5,8 @@ normal (`jax.random.normal`, float64: uniform then the inverse error function), 
 
 Each row is a `fori_loop` over steps of what `control.sensors.standard_normals` does per step
 (key(seed), fold_in(key, k), 6 draws per run), summed so nothing is dropped; ns per run-step.
+"box_muller" is a candidate replacement, not what the sensors use: 6 normals from the same 6
+uniforms by Box-Muller (jnp.log1p, vmath.sin_cos): other values, the same distribution.
 """
 from __future__ import annotations
 
@@ -22,6 +24,8 @@ mm.configure_jax(cpu_devices=1)
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import throughput as tp  # noqa: E402
+
+from mmauv_jax.xla import vmath  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -41,11 +45,16 @@ def main(argv=None) -> int:
                     return jax.random.bits(key, (6,), jnp.uint64).astype(jnp.float64)
                 if kind == "uniform":
                     return jax.random.uniform(key, (6,), jnp.float64, -1.0, 1.0)
+                if kind == "box_muller":  # a candidate: other values, the same distribution
+                    u = jax.random.uniform(key, (6,), jnp.float64)
+                    r = jnp.sqrt(-2.0 * jnp.log1p(-u[:3]))
+                    sn, cs = vmath.sin_cos(2.0 * jnp.pi * u[3:])
+                    return jnp.concatenate([r * cs, r * sn])
                 return jax.random.normal(key, (6,), jnp.float64)
             return jax.vmap(one)(seed)
         return per_step
 
-    for kind in ("bits", "uniform", "normal"):
+    for kind in ("bits", "uniform", "normal", "box_muller"):
         f = draws(kind)
         g = jax.jit(lambda f=f: jax.lax.fori_loop(0, n, lambda k, a: a + f(k).sum(), 0.0))
         g().block_until_ready()
