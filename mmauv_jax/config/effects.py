@@ -117,6 +117,12 @@ REMUS_KEYS = ("vehicle.C_rudder", "vehicle.Cd_axial", "vehicle.hull_area_factor"
               "vehicle.prop_KQ0", "vehicle.prop_KT_max", "vehicle.prop_KQ_max", "vehicle.prop_Ja_max",
               "vehicle.prop_roll_scale", "vehicle.rpm_max", "vehicle.rpm_time_constant",
               "vehicle.fin_time_constant", "control.rpm")
+GLIDER_KEYS = ("vehicle.hd_a", "vehicle.hd_b", "vehicle.hd_c", "vehicle.volume", "vehicle.side_force_x",
+               "vehicle.battery_offset", "vehicle.battery_roll_max_deg", "vehicle.battery_roll_rate_deg",
+               "vehicle.vbd_min_cc", "vehicle.vbd_max_cc", "vehicle.vbd_pump_rate", "vehicle.vbd_bleed_rate")
+GLIDE_KEYS = ("scenario.glide_depth", "scenario.glide_surface_depth", "control.battery_dive_cm",
+              "control.battery_climb_cm", "control.vbd_dive_cc", "control.vbd_climb_cc",
+              "control.glide_roll_gain", "control.glide_roll_deg")
 PVS_KEYS = ("control.pvs_wn_z", "control.pvs_kp_z", "control.pvs_t_z", "control.pvs_kp_theta",
             "control.pvs_kd_theta", "control.pvs_ki_theta", "control.pvs_k_w", "control.pvs_wn_psi",
             "control.pvs_zeta_psi", "control.pvs_r_max_deg", "control.pvs_lambda", "control.pvs_phi_b",
@@ -190,6 +196,13 @@ RULES: tuple[Rule, ...] = (
     Rule(("scenario.pitch_cmd_deg",),
          "scenario.reference is not pitch_const",
          lambda o, v: o.reference != Reference.PITCH_CONST),
+    Rule(GLIDER_KEYS,
+         "only the Seaglider preset (vehicle.preset = seaglider) has a flight model, buoyancy engine "
+         "and rolling battery (model/glider.py)",
+         lambda o, v: o.preset != VehiclePreset.SEAGLIDER),
+    Rule(GLIDE_KEYS,
+         "scenario.reference is not glide (the Seaglider's dive cycle)",
+         lambda o, v: o.reference != Reference.GLIDE),
     Rule(REMUS_KEYS,
          "the thesis vehicle (vehicle.preset = lovdal2021) has no REMUS 100 hull, fins or propeller: "
          "its thrust comes from the surge PI (control.u_ref)",

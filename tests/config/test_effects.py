@@ -17,6 +17,7 @@ RUDDER = ["vehicle.rudder=true"]
 REMUS = ["vehicle.preset=remus100", "vehicle.rudder=true"]
 PVS = REMUS + ["control.depth_law=pvs", "control.heading_law=pvs"]
 INTEG = ["control.kappa=0.1"]
+GLIDER = ["vehicle.preset=seaglider", "scenario.reference=glide"]
 
 # (key=value set, overrides where it has no effect, overrides where it has one); one per rule
 CASES = [
@@ -40,6 +41,8 @@ CASES = [
      RUDDER + ["scenario.reference=zigzag"]),
     ("scenario.pitch_amp_deg=10", ["scenario.reference=pitch_const"], ["scenario.reference=pitch_sine"]),
     ("scenario.pitch_cmd_deg=10", ["scenario.reference=pitch_sine"], ["scenario.reference=pitch_const"]),
+    ("vehicle.hd_a=0.004", [], GLIDER),
+    ("control.vbd_dive_cc=-100", [], GLIDER),
     ("control.rpm=1000", [], REMUS),
     ("control.u_ref=2", REMUS, []),
     ("control.governor=true", [], ["failure.stuck_from_s=100"]),
