@@ -131,14 +131,9 @@ def read_replay_file(path: str | Path) -> ReplayFile:
     t = cols.pop("t")
     if t.size < 2:
         raise ConfigError(f"{p}: {t.size} row(s): a replay needs at least 2")
-    bad = ~np.isfinite(t)
-    if bad.any():
-        raise ConfigError(f"{p}: {_where(first_line, int(np.argmax(bad)))}column 't' is not finite")
-    step = np.diff(t)
-    if np.any(step <= 0):
-        i = int(np.argmax(step <= 0)) + 1
-        raise ConfigError(f"{p}: {_where(first_line, i)}column 't' is not increasing "
-                          f"({t[i - 1]!r} then {t[i]!r})")
+    row, problem = time_axis_problem(t)
+    if problem:
+        raise ConfigError(f"{p}: {_where(first_line, row)}column 't' {problem}")
     for name, v in cols.items():
         bad = ~np.isfinite(v)
         if name in ACTUATOR_COLUMNS and bad.any():
@@ -175,6 +170,19 @@ def _csv_first_data_line(p: Path) -> int:
                 return n
             header_seen = True
     return 0
+
+
+def time_axis_problem(t: np.ndarray) -> tuple[int, str]:
+    """(row, what is wrong) of the first sample of a time column that is not finite or not
+    increasing; (0, "") for a valid time axis."""
+    bad = ~np.isfinite(t)
+    if bad.any():
+        return int(np.argmax(bad)), "is not finite"
+    step = np.diff(t)
+    if np.any(step <= 0):
+        i = int(np.argmax(step <= 0)) + 1
+        return i, f"is not increasing ({t[i - 1]:g} then {t[i]:g})"
+    return 0, ""
 
 
 def _where(first_line, row: int) -> str:

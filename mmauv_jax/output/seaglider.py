@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from mmauv_jax.config.errors import ConfigError
+from mmauv_jax.config.replay import time_axis_problem
 
 # .eng column -> (replay column, factor to the replay unit)
 ENG_COLUMNS = {
@@ -41,15 +42,20 @@ SAMPLE_DIVES = {"sg175_colvos_d013": "fit", "sg195_tropics_d041_descent": "fit",
 REQUIRED_LOG = ("MASS", "RHO", "HD_A", "HD_B", "HD_C", "C_PITCH", "PITCH_CNV", "C_VBD", "VBD_CNV")
 
 
-def read_eng(path: str | Path) -> pd.DataFrame:
-    """The needed columns of an .eng file (`ENG_COLUMNS`), as floats in the .eng's units."""
-    p = Path(path)
+def _text_lines(p: Path) -> list[str]:
+    """The lines of a text file; ConfigError naming it when missing or not text."""
     if not p.is_file():
         raise ConfigError(f"{p}: file not found")
     try:
-        lines = p.read_text(errors="strict").splitlines()
+        return p.read_text(errors="strict").splitlines()
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{p}: not a text file ({exc.reason} at byte {exc.start})") from None
+
+
+def read_eng(path: str | Path) -> pd.DataFrame:
+    """The needed columns of an .eng file (`ENG_COLUMNS`), as floats in the .eng's units."""
+    p = Path(path)
+    lines = _text_lines(p)
     names, data_at = None, None
     for n, line in enumerate(lines, 1):
         if line.startswith("%columns:"):
@@ -86,14 +92,9 @@ def read_eng(path: str | Path) -> pd.DataFrame:
     t = df["elaps_t"].to_numpy()
     data_lines = [n for n, line in enumerate(lines[data_at:], data_at + 1)
                   if line.strip() and not line.startswith("%")]
-    bad = ~np.isfinite(t)
-    if bad.any():
-        raise ConfigError(f"{p}: line {data_lines[int(np.argmax(bad))]}: column 'elaps_t' is not finite")
-    step = np.diff(t)
-    if np.any(step <= 0):
-        i = int(np.argmax(step <= 0)) + 1
-        raise ConfigError(f"{p}: line {data_lines[i]}: column 'elaps_t' is not increasing "
-                          f"({t[i - 1]:g} then {t[i]:g} s)")
+    row, problem = time_axis_problem(t)
+    if problem:
+        raise ConfigError(f"{p}: line {data_lines[row]}: column 'elaps_t' {problem}")
     for c in ("pitchCtl", "rollCtl", "vbdCC"):
         bad = ~np.isfinite(df[c].to_numpy())
         if bad.any():
@@ -117,12 +118,7 @@ def read_log(path: str | Path) -> dict[str, Any]:
     """The $ lines of a .log file: {NAME: value or [values]}, with 'GC' a list of dicts (by
     $GCHEAD) and 'STATE' a list of [t, text...]; ConfigError naming the file and line."""
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"{p}: file not found")
-    try:
-        lines = p.read_text(errors="strict").splitlines()
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{p}: not a text file ({exc.reason} at byte {exc.start})") from None
+    lines = _text_lines(p)
     out: dict[str, Any] = {}
     gc_head, gc, state, where = None, [], [], {}
     for n, line in enumerate(lines, 1):
