@@ -171,21 +171,35 @@ def _number(where: str, v) -> float:
     return v
 
 
-def _parse_gain(key: str, body, cfg: Config) -> GainSpec:
-    where = f"tune.gains.{key}"
+def _unknown_key(where: str, key: str, what: str) -> ConfigError:
+    import difflib
+
+    close = difflib.get_close_matches(key, list(schema.FIELD_BY_KEY), n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return ConfigError(f"{where}: unknown {what} {key!r}{hint}")
+
+
+def _check_gain_key(where: str, key: str) -> None:
+    """A tunable gain: a continuous control.* key other than the scenario's u_ref."""
     f = schema.FIELD_BY_KEY.get(key)
     if f is None:
-        import difflib
-
-        close = difflib.get_close_matches(key, list(schema.FIELD_BY_KEY), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ConfigError(f"{where}: unknown gain {key!r}{hint}")
+        raise _unknown_key(where, key, "gain")
     if f.is_static:
         raise ConfigError(f"{where}: {key!r} is a static (discrete) setting and cannot be tuned; "
                           "tunable gains are the continuous control.* keys")
     if f.section != "control" or f.kind != "float" or key in NOT_GAINS:
         raise ConfigError(f"{where}: {key!r} is not a controller gain; tunable gains are the "
                           "continuous control.* keys except control.u_ref (a scenario variable)")
+
+
+def _parse_gain(key: str, body, cfg: Config) -> GainSpec:
+    _check_gain_key(f"tune.gains.{key}", key)
+    return parse_bounded(f"tune.gains.{key}", key, body, cfg)
+
+
+def parse_bounded(where: str, key: str, body, cfg: Config) -> GainSpec:
+    """One optimised key's {lo, hi, init, transform} table (the key itself already checked):
+    bounds inside the schema's range, start inside the bounds, the transform allowed."""
     if not isinstance(body, Mapping):
         raise ConfigError(f"{where} must be a table {{lo = ..., hi = ..., init = ..., "
                           f"transform = ...}}, got {body!r}")
@@ -283,6 +297,29 @@ def _parse_scenarios(where: str, table, cfg: Config, gain_keys) -> tuple[dict, .
     return tuple(scenarios)
 
 
+def parse_objective(where: str, obj) -> tuple[dict, bool]:
+    """A {term = weight, normalise = bool} table -> ({term: weight} over TERMS, normalise)."""
+    if not isinstance(obj, Mapping):
+        raise ConfigError(f"{where} must be a table of term = weight")
+    weights = {t: 0.0 for t in TERMS}
+    normalise = True
+    for k, v in obj.items():
+        if k == "normalise":
+            if not isinstance(v, bool):
+                raise ConfigError(f"{where}.normalise = {v!r} must be true or false")
+            normalise = v
+            continue
+        if k not in TERMS:
+            raise ConfigError(f"{where}.{k}: unknown term; allowed {', '.join(TERMS)}, normalise")
+        w = _number(f"{where}.{k}", v)
+        if w < 0:
+            raise ConfigError(f"{where}.{k} = {w:g} must be >= 0")
+        weights[k] = w
+    if not any(w > 0 for w in weights.values()):
+        raise ConfigError(f"{where}: every weight is 0; give at least one term a weight > 0")
+    return weights, normalise
+
+
 def parse_tune(cfg: Config, method: str | None = None) -> TuneSpec:
     """Validate `cfg.tables["tune"]` against the config; raises ConfigError naming the config
     file(s) (`cfg.source`) and the key."""
@@ -332,26 +369,7 @@ def _parse_tune(cfg: Config, method: str | None) -> TuneSpec:
     gains = tuple(_parse_gain(k, v, cfg) for k, v in flat_gains.items())
     keys = [g.key for g in gains]
 
-    obj = raw.get("objective", {"ise": 1.0})
-    if not isinstance(obj, Mapping):
-        raise ConfigError("tune.objective must be a table of term = weight")
-    weights = {t: 0.0 for t in TERMS}
-    normalise = True
-    for k, v in obj.items():
-        if k == "normalise":
-            if not isinstance(v, bool):
-                raise ConfigError(f"tune.objective.normalise = {v!r} must be true or false")
-            normalise = v
-            continue
-        if k not in TERMS:
-            raise ConfigError(f"tune.objective.{k}: unknown term; allowed {', '.join(TERMS)}, "
-                              "normalise")
-        w = _number(f"tune.objective.{k}", v)
-        if w < 0:
-            raise ConfigError(f"tune.objective.{k} = {w:g} must be >= 0")
-        weights[k] = w
-    if not any(w > 0 for w in weights.values()):
-        raise ConfigError("tune.objective: every weight is 0; give at least one term a weight > 0")
+    weights, normalise = parse_objective("tune.objective", raw.get("objective", {"ise": 1.0}))
 
     if "train" not in raw:
         raise ConfigError("tune.train: missing: the training scenario batch is required, e.g. "
