@@ -1,4 +1,4 @@
-"""The `mmauv` command: simulate, sweep, tune, report, and helpers (keys, merge).
+"""The `mmauv` command: simulate, sweep, tune, design, report, and helpers (keys, merge).
 
 Every command takes an optional TOML config and `--set key=value` overrides; the config is
 validated before any compute, and a bad one exits with code 2 and a message naming the key.
@@ -89,6 +89,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="grad: Adam on the gradient through the full horizon (default); random: "
                         "random search over the same gain bounds at the same budget (a baseline)")
     p.set_defaults(func=_lazy("cli.tune", "cmd_tune"))
+
+    p = sub.add_parser("design", help="choose hardware sizes and gains together by gradient",
+                       description="Optimise the hardware keys and gains of the config's [design] "
+                                   "table for every cost weight at once (a cost-performance front), "
+                                   "check it against a brute-force grid: designs.parquet, best.toml, "
+                                   "design.png and summary.json in --out. Example: mmauv design "
+                                   "sweeps/design_thesis.toml --out runs/design")
+    _add_config_args(p, config_required=True, plan=" and the [design] table")
+    p.add_argument("--out", required=True, help="output folder (refused if it exists and is not "
+                                                "empty, unless --force)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the files `mmauv design` writes in an existing --out")
+    p.set_defaults(func=_lazy("cli.design", "cmd_design"))
 
     p = sub.add_parser("report", help="run the study configs and write figures and report.md",
                        description="Run the thesis studies (every sweeps/*.toml with a [study] "

@@ -27,10 +27,10 @@ def cmd_simulate(args) -> int:
 
     cfg = load_config(args.config, args.overrides)
     o = cfg.options()
-    unused = [f"[{t}]" for t in ("sweep", "tune") if t in cfg.tables]
+    unused = [f"[{t}]" for t in ("sweep", "tune", "design") if t in cfg.tables]
     if unused:  # a study config is fine here, but say that only its base run is simulated
         print(f"simulate: note: {' and '.join(unused)} not used: this is one run of the config's "
-              f"base values (mmauv {'sweep' if '[sweep]' in unused else 'tune'} runs the table)",
+              f"base values (mmauv {unused[0][1:-1]} runs the table)",
               file=sys.stderr)
     if getattr(args, "check", False):
         cfg.params()

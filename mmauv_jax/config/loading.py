@@ -2,7 +2,7 @@
 
 A config file holds the schema sections (`[vehicle]`, `[environment]`, `[control]`,
 `[manual]`, `[failure]`, `[scenario]`, keys as in `mmauv_jax.config.schema`) and, for the commands that
-use them, the tables `[sweep]`, `[tune]`, `[study]` and `[output]`, which this module passes on
+use them, the tables `[sweep]`, `[tune]`, `[design]`, `[study]` and `[output]`, which this module passes on
 as plain dicts for their own validation. Anything else is an error that names the key.
 
     cfg = load_config("run.toml", ["control.u_ref=2", "vehicle.m_p=4"])
@@ -34,7 +34,7 @@ from mmauv_jax.config.options import (
 )
 from mmauv_jax.config.params import Params, default_values, params_from_values, resolve_derived
 
-EXTRA_TABLES = ("sweep", "tune", "study", "output")
+EXTRA_TABLES = ("sweep", "tune", "design", "study", "output")
 ALLOWED_WIDTH = 50  # `mmauv keys`: the widest "allowed" column before it wraps
 # the key each derived default is computed from (params.resolve_derived), for messages
 DERIVED_FROM = {"vehicle.r_max": "vehicle.length", "vehicle.r_bdp": "vehicle.length",

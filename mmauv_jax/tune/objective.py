@@ -96,20 +96,23 @@ class LossState(NamedTuple):
     terms: tuple
 
 
-def rollout_terms(params: Params, opts: Options, segment_steps: int = 200):
+def rollout_terms(params: Params, opts: Options, segment_steps: int = 200, terms_fn=step_terms,
+                  n_terms: int = N_TERMS):
     """Objective terms of ONE run over the horizon (two-level checkpointed scan).
 
-    Returns (terms (5,), diverged, t_diverged). Differentiable w.r.t. every leaf of `params`.
+    `terms_fn(carry, obs, params, consts, opts)` gives the `n_terms` integrands of a step
+    (default: `step_terms`, the five of tune.spec.TERMS). Returns (terms (n_terms,), diverged,
+    t_diverged). Differentiable w.r.t. every leaf of `params`.
     """
     check_dtype(opts)
     consts = rollout.prepare(params, opts)
     carry = rollout.initial_carry(params, consts, opts)
     zero = jnp.zeros((), opts.jnp_dtype)
-    state = LossState(carry, (zero,) * N_TERMS)
+    state = LossState(carry, (zero,) * n_terms)
 
     def one(st: LossState, _):
         cr, obs = rollout.step(st.carry, params, consts, opts)
-        d = step_terms(st.carry, obs, params, consts, opts)
+        d = terms_fn(st.carry, obs, params, consts, opts)
         return LossState(cr, tuple(a + b for a, b in zip(st.terms, d))), None
 
     def segment(st, _, length):

@@ -67,9 +67,15 @@ def tune_options(cfg: Config, spec: TuneSpec) -> Options:
     """The exact model's Options of a tuning run: the config's, with each actuator and sensor
     model switched on (`options.model_switches`) where the config or ANY training or held-out
     scenario has it on, so one program serves both batches (an inf limit is a no-op)."""
+    return options_for(cfg, spec.train + spec.holdout)
+
+
+def options_for(cfg: Config, scenarios) -> Options:
+    """The exact model's Options for the config and a list of scenario overrides (dicts): each
+    model switched on where the config or any scenario has it on (`tune_options`)."""
     values = {}
     for key in SWITCH_KEYS:
-        seen = [cfg.values.get(key)] + [sc[key] for sc in spec.train + spec.holdout if key in sc]
+        seen = [cfg.values.get(key)] + [sc[key] for sc in scenarios if key in sc]
         seen = [v for v in seen if v is not None]
         if seen:
             values[key] = np.asarray(seen, float)

@@ -1,0 +1,1 @@
+"""Hardware and gains chosen together by gradient (`mmauv design`)."""

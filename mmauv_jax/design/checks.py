@@ -1,0 +1,144 @@
+"""The exact-model checks of a design: the front's table, the hard constraints, the chosen
+point, and the brute-force grid over the hardware keys compared with the gradient's designs.
+
+Hard constraints (the exact model, every run of a batch; the smooth stand-ins are the
+optimiser's only):
+* no run diverges;
+* actuator limits: on each mission run, the time with |delta| >= 0.95 delta_max plus the time
+  with |r_x| >= 0.95 r_max is at most `saturation_max` of the horizon;
+* failsafe: on each stuck-plane run, |e_z| <= e_z_max at every step from the time the planes
+  stick (0 s above it).
+"""
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pandas as pd
+
+from mmauv_jax.design.objective import I_FS_HARD, I_SAT_HARD
+
+
+def hard(d, ev) -> dict:
+    """Per point (P,): diverged runs, worst saturation fraction, worst failsafe violation (s),
+    and whether every hard constraint holds."""
+    m = ev.is_fs < 0.5
+    div = ev.diverged.sum(axis=1)
+    sat = ev.terms[:, m, I_SAT_HARD].max(axis=1) / d.opts.t_end
+    fs = (ev.terms[:, ~m, I_FS_HARD].max(axis=1) if (~m).any() else np.zeros(len(div)))
+    ok = (div == 0) & (sat <= d.spec.constraints.saturation_max) & (fs <= 0.0)
+    return {"diverged": div, "saturation_frac": sat, "failsafe_violation_s": fs, "feasible": ok}
+
+
+def front_table(d, values, ev_tr, ev_ho, weights) -> pd.DataFrame:
+    """designs.parquet: one row per cost weight (the chosen restart)."""
+    spec = d.spec
+    df = pd.DataFrame({k: values[:, i] for i, k in enumerate(spec.keys)})
+    df["weight"] = weights
+    df["cost"] = d.cost(values, ev_tr.power)
+    df["objective"] = ev_tr.objective
+    df["objective_held_out"] = ev_ho.objective if ev_ho is not None else np.nan
+    df["total"] = d.totals(ev_tr, values, weights)
+    df["total_held_out"] = d.totals(ev_ho, values, weights) if ev_ho is not None else np.nan
+    df["power_W"] = ev_tr.power
+    for name, col in zip([t.name for t in spec.cost], d.cost_terms(values, ev_tr.power).T):
+        df[f"cost.{name}"] = col
+    for suffix, ev in (("", ev_tr), ("_held_out", ev_ho)):
+        if ev is None:
+            continue
+        for k, v in hard(d, ev).items():
+            df[k + suffix] = v
+    return df
+
+
+def choose(front: pd.DataFrame) -> int:
+    """The chosen point: the largest cost weight (cheapest hardware) whose design respects every
+    hard constraint on the held-out runs (on the training runs without a held-out set); else
+    the point with the lowest training objective."""
+    col = "feasible_held_out" if "feasible_held_out" in front else "feasible"
+    ok = front[front[col] & front["feasible"]]
+    if len(ok):
+        return int(ok["weight"].idxmax())
+    return int(front["total"].idxmin())
+
+
+def baseline_dict(d, base, ev_tr, ev_ho) -> dict:
+    out = {"design": dict(zip(d.spec.keys, base[0].tolist())),
+           "cost": float(d.cost(base, ev_tr.power)[0])}
+    for name, ev in (("train", ev_tr), ("holdout", ev_ho)):
+        if ev is None:
+            continue
+        h = hard(d, ev)
+        out[name] = {"objective": float(ev.objective[0]), "power_W": float(ev.power[0]),
+                     **{k: (bool(v[0]) if k == "feasible" else float(v[0])) for k, v in h.items()}}
+    return out
+
+
+def grid_axes(d) -> list[np.ndarray]:
+    """Per hardware key: grid_points values from lo to hi, evenly spaced in the key's transform
+    (log-spaced for "log", linear for "sigmoid")."""
+    n = d.spec.grid_points
+    out = []
+    for g in d.spec.hardware:
+        if g.transform == "log":
+            out.append(np.geomspace(g.lo, g.hi, n))
+        else:
+            out.append(np.linspace(g.lo, g.hi, n))
+    return out
+
+
+def grid(d):
+    """Every grid design (gains at their start values), exact model, training runs."""
+    spec = d.spec
+    axes = grid_axes(d)
+    nh = len(spec.hardware)
+    start = spec.init_vector()
+    pts = np.array(list(itertools.product(*axes)), float)
+    values = np.repeat(start[None], len(pts), axis=0)
+    values[:, :nh] = pts
+    ev = d.evaluate(values, d.train)
+    df = pd.DataFrame({k: values[:, i] for i, k in enumerate(spec.keys)})
+    df["cost"] = d.cost(values, ev.power)
+    df["objective"] = ev.objective
+    df["sim"] = ev.sim
+    df["feasible"] = hard(d, ev)["feasible"]
+    return df, values, ev
+
+
+def spacing(d, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|a - b| per hardware key in grid steps (in the key's transform)."""
+    n = d.spec.grid_points
+    out = []
+    for i, g in enumerate(d.spec.hardware):
+        if g.transform == "log":
+            step = (math.log(g.hi) - math.log(g.lo)) / (n - 1)
+            out.append(abs(math.log(a[i]) - math.log(b[i])) / step)
+        else:
+            out.append(abs(a[i] - b[i]) / ((g.hi - g.lo) / (n - 1)))
+    return np.array(out)
+
+
+def compare(d, front, grid_df, gvals, gev, grad_runs: int) -> list[dict]:
+    """Per cost weight: the grid's best design against the gradient's (both exact, training)."""
+    out = []
+    keys = list(d.spec.keys)
+    for _, row in front.iterrows():
+        w = float(row["weight"])
+        tot = d.totals(gev, gvals, w)
+        k = int(np.nanargmin(np.where(np.isfinite(tot), tot, np.inf)))
+        second = np.sort(tot[np.isfinite(tot)])[1] if np.isfinite(tot).sum() > 1 else math.inf
+        gx = row[keys].to_numpy(float)
+        g_obj, b_obj = float(row["total"]), float(tot[k])
+        out.append({
+            "weight": w, "grid_objective": b_obj, "gradient_objective": g_obj,
+            "gap_pct": 100.0 * (g_obj - b_obj) / abs(b_obj) if b_obj else math.nan,
+            "within_2pct": bool(g_obj <= b_obj + 0.02 * abs(b_obj)),
+            "grid_runs": gev.runs, "gradient_runs": grad_runs,
+            "runs_ratio": gev.runs / grad_runs,
+            "grid_best_unique": bool(second > b_obj),
+            "grid_steps": spacing(d, gx, gvals[k]).tolist(),
+            "grid_design": dict(zip(keys, gvals[k].tolist())),
+            "gradient_design": dict(zip(keys, gx.tolist())),
+        })
+    return out

@@ -1,0 +1,266 @@
+"""The Pareto front by gradient: every cost weight and every restart optimised at once.
+
+    cfg = load_config("sweeps/design_thesis.toml")
+    spec = parse_design(cfg)
+    res = run_design(cfg, spec)          # front, history, grid check, constraint checks
+
+Each iteration is ONE batched value-and-grad over (cost weights x restarts) design points x
+the training runs (mission and failsafe scenarios), with the optimiser's model
+(`design.smooth`); Adam (optax) steps every point at once (per-point gradient clipping, so the
+points stay independent). Restart 0 starts at the configured start design, the others at
+random starts around it (`design.restart_spread` in the unbounded coordinates, `design.seed`).
+Each point keeps its iterate with the lowest smooth objective; the exact model then picks,
+per weight, the best restart on the training runs, and checks it on the held-out runs with the
+hard limits (design.checks). Runs with a non-finite gradient, or diverged, are left out of that
+point's step (as `mmauv tune` does) but charged in its objective.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+
+from mmauv_jax.config.loading import Config
+from mmauv_jax.design import checks
+from mmauv_jax.design.cost import energy_coef, hardware_cost, term_values
+from mmauv_jax.design.objective import I_POWER, Weights, get_problem
+from mmauv_jax.design.spec import DesignSpec, parse_design
+from mmauv_jax.tune.optimise import options_for, scenario_batch
+from mmauv_jax.tune.spec import TERM_FLOOR, TERMS
+from mmauv_jax.xla.setup import check_dtype
+
+
+@dataclasses.dataclass
+class Batch:
+    """Runs of one scenario set: Params (S leading), failsafe flags and per-run coefficients."""
+    params: object
+    is_fs: np.ndarray
+    coef: np.ndarray
+    scenarios: tuple
+
+    @property
+    def n(self) -> int:
+        return len(self.is_fs)
+
+
+def make_batch(cfg: Config, mission, failsafe, dtype) -> Batch:
+    scen = tuple(mission) + tuple(failsafe)
+    nm, nf = len(mission), len(failsafe)
+    is_fs = np.array([0.0] * nm + [1.0] * nf)
+    coef = np.array([1.0 / nm] * nm + [1.0 / max(nf, 1)] * nf)
+    return Batch(scenario_batch(cfg, scen, dtype), is_fs, coef, scen)
+
+
+def tile(batch: Batch, n_points: int):
+    """(params, is_fs, coef) of n_points copies of the batch: run r = point * S + scenario."""
+    p = jax.tree_util.tree_map(lambda v: jnp.tile(v, (n_points,) + (1,) * (v.ndim - 1)),
+                               batch.params)
+    return p, np.tile(batch.is_fs, n_points), np.tile(batch.coef, n_points)
+
+
+@dataclasses.dataclass
+class Evaluation:
+    """Exact-model results of design points on one batch, per point (P,) unless stated."""
+    sim: np.ndarray  # sum of the run losses at cost weight 0 (mission + constraints)
+    objective: np.ndarray  # mission objective: mean over mission runs of sum w_i T_i/s_i + P_div
+    power: np.ndarray  # W, mean actuator power of the mission runs
+    terms: np.ndarray  # (P, S, N_ALL) every run's terms
+    diverged: np.ndarray  # (P, S)
+    runs: int
+    is_fs: np.ndarray  # (S,) 1: a failsafe (stuck-plane) run
+
+
+class Designer:
+    """The compiled problems, batches and normalisation of one design spec."""
+
+    def __init__(self, cfg: Config, spec: DesignSpec):
+        check_dtype(cfg.options())
+        self.cfg, self.spec = cfg, spec
+        hw_ext = [{g.key: v} for g in spec.hardware for v in (g.lo, g.hi)]
+        scen = spec.train + spec.holdout + spec.failsafe_train + spec.failsafe_holdout
+        self.opts = options_for(cfg, scen + tuple(hw_ext))
+        self.opts_tune = dataclasses.replace(self.opts, smooth=spec.smooth)
+        dtype = self.opts.jnp_dtype
+        c = spec.constraints
+        fs = c.failsafe
+        self.lw = Weights(c.divergence, c.saturation_max, c.saturation_weight,
+                          fs.weight if fs else 0.0, fs.e_z_max if fs else 1.0, energy_coef(spec))
+        self.train = make_batch(cfg, spec.train, spec.failsafe_train, dtype)
+        self.holdout = (make_batch(cfg, spec.holdout, spec.failsafe_holdout, dtype)
+                        if spec.holdout else None)
+        self.n_points = len(spec.cost_weights) * spec.restarts
+        self.chunk = self.n_points * self.train.n  # one compiled size for every call
+        self.term_w = np.array([spec.weights[t] for t in TERMS], float)
+        ps = spec.params
+        self.exact = get_problem(self.opts, ps, self.lw, spec.tie_lookahead, spec.segment_steps,
+                                 spec.devices, spec.gradient)
+        self.tuning = get_problem(self.opts_tune, ps, self.lw, spec.tie_lookahead,
+                                  spec.segment_steps, spec.devices, spec.gradient)
+        self.scales = np.ones(len(TERMS))
+        self._hw = jax.jit(jax.vmap(jax.value_and_grad(
+            lambda y: hardware_cost(spec, self._to_values(y), jnp))))
+
+    def _to_values(self, y):
+        return jnp.stack([g.to_gain(y[i], jnp) for i, g in enumerate(self.spec.params)])
+
+    def to_values(self, y: np.ndarray) -> np.ndarray:
+        return np.stack([[g.to_gain(yy[i]) for i, g in enumerate(self.spec.params)]
+                         for yy in np.atleast_2d(y)])
+
+    def normalise(self) -> float:
+        """The scales: the mission terms' training means at the start design (exact model)."""
+        t0 = time.perf_counter()
+        ev = self.evaluate(self.spec.init_vector()[None], self.train, scales=np.ones(len(TERMS)))
+        if self.spec.normalise:
+            nm = len(self.spec.train)
+            means = ev.terms[0, :nm, :len(TERMS)].mean(axis=0)
+            self.scales = np.array([max(float(m), TERM_FLOOR[t]) for m, t in zip(means, TERMS)])
+        return time.perf_counter() - t0
+
+    def evaluate(self, values: np.ndarray, batch: Batch, scales=None) -> Evaluation:
+        """Exact model at design values (P, D) on every run of `batch`, cost weight 0."""
+        scales = self.scales if scales is None else scales
+        P, S = len(values), batch.n
+        params, is_fs, coef = tile(batch, P)
+        x = np.repeat(np.asarray(values, float), S, axis=0)
+        j, terms, div, lost = self.exact.evaluate(x, params, is_fs, coef, np.zeros(P * S),
+                                                  self.term_w, scales, self.chunk)
+        j, terms, div, lost = (a.reshape((P, S) + a.shape[1:]) for a in (j, terms, div, lost))
+        m = batch.is_fs < 0.5
+        mission = (terms[:, m, :len(TERMS)] * (self.term_w / scales)).sum(axis=-1) \
+            + self.spec.constraints.divergence * self.term_w.sum() * lost[:, m]
+        power = terms[:, m, I_POWER].mean(axis=1) / self.opts.t_end
+        return Evaluation(j.sum(axis=1), mission.mean(axis=1), power, terms, div.astype(bool),
+                          P * S, batch.is_fs)
+
+    def totals(self, ev: Evaluation, values: np.ndarray, w) -> np.ndarray:
+        """Design objective at cost weight(s) w: sim + w (hardware cost + energy cost)."""
+        return ev.sim + np.asarray(w) * self.cost(values, ev.power)
+
+    def cost(self, values: np.ndarray, power: np.ndarray) -> np.ndarray:
+        hc = np.array([float(hardware_cost(self.spec, v)) for v in np.atleast_2d(values)])
+        return hc + self.lw.energy_coef * np.asarray(power)
+
+    def cost_terms(self, values, power) -> np.ndarray:
+        """(P, n_terms) each cost term (the energy terms from the runs' mean power)."""
+        out = np.array([term_values(self.spec, v) for v in np.atleast_2d(values)], float)
+        for i, t in enumerate(self.spec.cost):
+            if t.form == "energy":
+                out[:, i] = t.coef * np.asarray(power)
+        return out.reshape(len(np.atleast_2d(values)), len(self.spec.cost))
+
+
+@dataclasses.dataclass
+class DesignResult:
+    front: pd.DataFrame  # one row per cost weight: designs.parquet
+    history: pd.DataFrame  # one row per point and iteration
+    grid: pd.DataFrame | None  # one row per grid design (hardware keys, cost, sim objective)
+    check: list  # per weight: gradient vs grid (design.checks.compare)
+    chosen: int  # row of `front` written to best.toml
+    baseline: dict  # the config's design on train and held-out (exact)
+    runs: dict  # simulated runs: "gradient" (per weight and total), "grid", "checks"
+    wall: dict  # seconds: "compile", "gradient", "grid", "checks"
+    scales: np.ndarray
+    cost_names: list
+
+
+def run_design(cfg: Config, spec: DesignSpec | None = None, log=print, grid: bool = True) -> DesignResult:
+    """The front (gradient), the exact checks, and (with `grid` and design.grid_points) the grid."""
+    spec = spec or parse_design(cfg)
+    d = Designer(cfg, spec)
+    compile_s = d.normalise()
+    t0 = time.perf_counter()
+    best_x, hist = _gradient(d, log)
+    grad_s = time.perf_counter() - t0
+    W, R, S = len(spec.cost_weights), spec.restarts, d.train.n
+    w_pt = np.repeat(np.array(spec.cost_weights), R)
+    t0 = time.perf_counter()
+    ev = d.evaluate(best_x, d.train)
+    tot = d.totals(ev, best_x, w_pt).reshape(W, R)
+    pick = [wi * R + int(np.nanargmin(np.where(np.isfinite(tot[wi]), tot[wi], np.inf)))
+            for wi in range(W)]
+    values = best_x[pick]
+    ev_tr = d.evaluate(values, d.train)
+    ev_ho = d.evaluate(values, d.holdout) if d.holdout is not None else None
+    base = spec.baseline_vector()[None]
+    base_ok = bool(np.all(np.isfinite(base)))
+    b_tr = d.evaluate(base, d.train) if base_ok else None
+    b_ho = d.evaluate(base, d.holdout) if base_ok and d.holdout is not None else None
+    check_s = time.perf_counter() - t0
+    front = checks.front_table(d, values, ev_tr, ev_ho, np.array(spec.cost_weights))
+    chosen = checks.choose(front)
+    baseline = checks.baseline_dict(d, base, b_tr, b_ho) if base_ok else {}
+    grad_runs = (spec.iterations + 1) * R * S  # per weight: value-and-grads + the exact pick
+    runs = {"gradient_per_weight": grad_runs, "gradient": grad_runs * W,
+            "checks": ev_tr.runs + (ev_ho.runs if ev_ho else 0) + ev.runs - ev_tr.runs}
+    wall = {"compile": compile_s, "gradient": grad_s, "checks": check_s}
+    grid_df, check = None, []
+    if grid and spec.grid_points:
+        t0 = time.perf_counter()
+        grid_df, gvals, gev = checks.grid(d)
+        wall["grid"] = time.perf_counter() - t0
+        runs["grid"] = gev.runs
+        check = checks.compare(d, front, grid_df, gvals, gev, grad_runs)
+    return DesignResult(front, hist, grid_df, check, chosen, baseline, runs, wall, d.scales,
+                        [t.name for t in spec.cost])
+
+
+def _starts(d: Designer) -> np.ndarray:
+    spec = d.spec
+    y0 = np.array([g.to_unbounded(g.init) for g in spec.params], float)
+    rng = np.random.default_rng(spec.seed)
+    ys = []
+    for _w in spec.cost_weights:
+        for r in range(spec.restarts):
+            ys.append(y0 if r == 0 else y0 + spec.restart_spread * rng.standard_normal(len(y0)))
+    return np.array(ys)
+
+
+def _gradient(d: Designer, log):
+    """Adam on every (weight, restart) point at once; returns each point's best iterate."""
+    import optax
+
+    spec = d.spec
+    P, S, D = d.n_points, d.train.n, len(spec.params)
+    w_pt = np.repeat(np.array(spec.cost_weights), spec.restarts)
+    r_pt = np.tile(np.arange(spec.restarts), len(spec.cost_weights))
+    params, is_fs, coef = tile(d.train, P)
+    w_run = np.repeat(w_pt, S)
+    y = _starts(d)
+    opt = optax.adam(spec.learning_rate)
+    state = opt.init(jnp.asarray(y))
+    best_j, best_x = np.full(P, np.inf), d.to_values(y)
+    rows = []
+    t0 = time.perf_counter()
+    for it in range(spec.iterations):
+        x = d.to_values(y)
+        j, _terms, div, _lost, g = d.tuning.value_and_grad(
+            np.repeat(y, S, axis=0), params, is_fs, coef, w_run, d.term_w, d.scales, d.chunk)
+        j, div, g = j.reshape(P, S), div.reshape(P, S), g.reshape(P, S, D)
+        ok = np.all(np.isfinite(g), axis=2) & np.isfinite(j) & ~div.astype(bool)
+        hc, hg = (np.asarray(a) for a in d._hw(jnp.asarray(y)))
+        jp = j.sum(axis=1) + w_pt * hc
+        grad = np.where(ok[..., None], g, 0.0).sum(axis=1) + w_pt[:, None] * hg
+        norm = np.linalg.norm(grad, axis=1)
+        grad = grad * np.minimum(1.0, spec.clip_norm / np.maximum(norm, 1e-300))[:, None]
+        finite = np.all(np.isfinite(j), axis=1)
+        better = finite & (jp < best_j)
+        best_j, best_x = np.where(better, jp, best_j), np.where(better[:, None], x, best_x)
+        for p in range(P):
+            r = {"iteration": it, "weight": w_pt[p], "restart": int(r_pt[p]),
+                 "objective": float(jp[p]) if finite[p] else math.inf, "cost": float(hc[p]),
+                 "grad_norm": float(norm[p]), "dropped_runs": int(np.sum(~ok[p])),
+                 "runs": (it + 1) * spec.restarts * S}
+            r.update({k: float(v) for k, v in zip(spec.keys, x[p])})
+            r["wall_s"] = time.perf_counter() - t0
+            rows.append(r)
+        updates, state = opt.update(jnp.asarray(grad), state, jnp.asarray(y))
+        y = np.asarray(optax.apply_updates(jnp.asarray(y), updates))
+    if not np.all(np.isfinite(best_j)):
+        log("design: a point had no iterate with a finite objective; it keeps its start")
+    return best_x, pd.DataFrame(rows)

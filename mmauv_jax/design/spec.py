@@ -1,0 +1,381 @@
+"""The `[design]` table: hardware sizes and gains chosen together, the hardware cost model, the
+constraints, the mission scenarios, the cost weights of the front and the grid check.
+Validated before any compute; every error is a ConfigError naming the key.
+
+    [design]
+    iterations = 30            # Adam steps (one batched value-and-grad each)
+    learning_rate = 0.1
+    clip_norm = 1.0            # per design point (global norm of its gradient)
+    segment_steps = 200
+    smooth = true              # smooth actuator models while optimising; checks use the exact ones
+    gradient = "reverse"       # "reverse" (checkpointed scan), "forward" (jacfwd), "auto"
+    devices = 1
+    seed = 0                   # restarts' random starts
+    cost_weights = [0.0, 0.3, 1.0, 3.0]   # the front: one optimisation per weight, all in one call
+    restarts = 2               # per weight: the start design and restarts - 1 random starts
+    restart_spread = 1.0       # std of the random starts in the optimiser's unbounded coordinates
+    grid_points = 8            # per hardware key: the brute-force grid (0: no grid check)
+
+    [design.hardware]          # continuous vehicle.* keys, {lo, hi, init, transform} as [tune.gains]
+    "vehicle.m_p" = { lo = 0.2, hi = 4.0 }
+    [design.gains]             # as [tune.gains] (may be empty: hardware only)
+    "control.K_pz" = { lo = 0.05, hi = 5.0 }
+    [design.cost]              # hardware cost terms (design.cost.TERM_FORMS)
+    moving_mass = { coef = 0.1, of = { "vehicle.m_p" = 1.0 } }
+    [design.constraints]       # design.spec.CONSTRAINT_KEYS
+    failsafe = { stuck_dp_deg = [-10.0, 10.0], from_s = 60.0, u_ref = [1.0], e_z_max = 1.0 }
+    [design.objective]         # the mission terms, as [tune.objective]
+    [design.train]             # the mission scenarios, as [tune.train] (and [design.holdout])
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from mmauv_jax.config import schema
+from mmauv_jax.config.errors import naming_source
+from mmauv_jax.config.loading import Config, ConfigError
+from mmauv_jax.tune.spec import (
+    AUTO_FORWARD_MAX_GAINS,
+    GainSpec,
+    _check_gain_key,
+    _flatten_specs,
+    _number,
+    _parse_scenarios,
+    _unknown_key,
+    parse_bounded,
+    parse_objective,
+)
+
+TOP_KEYS = {
+    "iterations": 30, "learning_rate": 0.1, "clip_norm": 1.0, "segment_steps": 200,
+    "smooth": True, "gradient": "reverse", "devices": 1, "seed": 0,
+    "cost_weights": [0.0, 0.3, 1.0, 3.0], "restarts": 2, "restart_spread": 1.0, "grid_points": 8,
+}
+SUB_TABLES = ("hardware", "gains", "cost", "constraints", "objective", "train", "holdout")
+_BOUND_FIELDS = ("init", "lo", "hi", "transform")
+# Forms of a cost term: "power" c prod |x_k|^p_k; "quadratic" c sum ((x_k - x0_k) / s_k)^2;
+# "energy" c x (mean actuator power of the mission runs: dive-plane drag + MMA power, W).
+COST_FORMS = ("power", "quadratic", "energy")
+COST_FIELDS = ("coef", "form", "of", "scale")
+CONSTRAINT_KEYS = ("divergence", "saturation_max", "saturation_weight", "failsafe")
+FAILSAFE_KEYS = ("stuck_dp_deg", "from_s", "u_ref", "holdout_u_ref", "e_z_max", "weight")
+# derived defaults that do not follow a hardware key inside the loss (config.params.resolve_derived)
+_DERIVES = {"vehicle.length": ("vehicle.r_max", "vehicle.r_bdp")}
+
+
+@dataclasses.dataclass(frozen=True)
+class CostTerm:
+    name: str
+    form: str  # one of COST_FORMS
+    coef: float
+    keys: tuple[str, ...]
+    values: tuple[float, ...]  # powers ("power") or centres ("quadratic")
+    scales: tuple[float, ...]  # "quadratic": the scale of each key (default 1)
+
+
+@dataclasses.dataclass(frozen=True)
+class Failsafe:
+    """The moving mass alone holds depth with the planes stuck: |e_z| <= e_z_max from from_s on."""
+    stuck_dp_deg: tuple[float, ...]
+    from_s: float
+    u_ref: tuple[float, ...]
+    holdout_u_ref: tuple[float, ...]
+    e_z_max: float  # m
+    weight: float  # penalty weight of the smooth stand-in
+
+
+@dataclasses.dataclass(frozen=True)
+class Constraints:
+    divergence: float  # penalty per full horizon lost, times the sum of the term weights
+    saturation_max: float  # hard: time with an actuator within 5 % of its limit / horizon
+    saturation_weight: float  # penalty weight of relu(fraction - max)^2 / max^2
+    failsafe: Failsafe | None
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignSpec:
+    hardware: tuple[GainSpec, ...]
+    gains: tuple[GainSpec, ...]
+    cost: tuple[CostTerm, ...]
+    constants: Mapping[str, float]  # config values of the cost keys that are not optimised
+    constraints: Constraints
+    weights: Mapping[str, float]  # mission terms (tune.spec.TERMS)
+    normalise: bool
+    train: tuple[dict, ...]  # mission scenarios
+    holdout: tuple[dict, ...]
+    failsafe_train: tuple[dict, ...]
+    failsafe_holdout: tuple[dict, ...]
+    cost_weights: tuple[float, ...]
+    restarts: int
+    restart_spread: float
+    grid_points: int
+    iterations: int
+    learning_rate: float
+    clip_norm: float
+    segment_steps: int
+    smooth: bool
+    gradient: str
+    devices: int
+    seed: int
+    tie_lookahead: bool
+
+    @property
+    def params(self) -> tuple[GainSpec, ...]:
+        """Every optimised key: the hardware first, then the gains."""
+        return self.hardware + self.gains
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return tuple(g.key for g in self.params)
+
+    @property
+    def hardware_keys(self) -> tuple[str, ...]:
+        return tuple(g.key for g in self.hardware)
+
+    def init_vector(self) -> np.ndarray:
+        return np.array([g.init for g in self.params], float)
+
+    def baseline_vector(self) -> np.ndarray:
+        return np.array([g.config_value for g in self.params], float)
+
+
+def _check_hardware_key(where: str, key: str, cfg: Config) -> None:
+    f = schema.FIELD_BY_KEY.get(key)
+    if f is None:
+        if key in schema.ALIASES:
+            raise ConfigError(f"{where}: {key!r} is an alias; give the key it sets "
+                              f"({schema.ALIAS_FIELD[key]!r})")
+        raise _unknown_key(where, key, "hardware key")
+    if f.is_static:
+        raise ConfigError(f"{where}: {key!r} is a static setting (changing it recompiles), not "
+                          "batchable: hardware keys are the continuous vehicle.* keys")
+    if f.section != "vehicle" or f.kind != "float":
+        raise ConfigError(f"{where}: {key!r} is not a hardware size: hardware keys are the "
+                          "continuous (float) vehicle.* keys")
+    for d in _DERIVES.get(key, ()):
+        if cfg.values.get(d) is None:
+            raise ConfigError(f"{where}: {d} is derived from {key} and would not follow it; set "
+                              f"{d} in the config to design {key}")
+
+
+def _bounded_table(where: str, raw) -> dict:
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"{where} must be a table of key = {{lo = ..., hi = ...}}")
+    return _flatten_specs(raw, "", lambda v: bool(set(v) & set(_BOUND_FIELDS)))
+
+
+def _float_list(where: str, v, positive=False) -> tuple[float, ...]:
+    vals = v if isinstance(v, (list, tuple)) else [v]
+    if not vals:
+        raise ConfigError(f"{where} = []: give at least one value")
+    out = tuple(_number(where, x) for x in vals)
+    if positive and any(x <= 0 for x in out):
+        raise ConfigError(f"{where} = {list(out)}: every value must be > 0")
+    return out
+
+
+def _parse_cost(raw, cfg: Config, keys: tuple[str, ...]) -> tuple[tuple[CostTerm, ...], dict]:
+    if not isinstance(raw, Mapping):
+        raise ConfigError("design.cost must be a table of term = {coef = ..., of = {...}}")
+    resolved = cfg.resolved()
+    terms, constants = [], {}
+    for name, body in raw.items():
+        where = f"design.cost.{name}"
+        if not isinstance(body, Mapping):
+            raise ConfigError(f"{where} must be a table {{coef = ..., form = ..., of = {{key = "
+                              f"...}}}}, got {body!r}")
+        extra = sorted(set(body) - set(COST_FIELDS))
+        if extra:
+            raise ConfigError(f"{where}: unknown field {extra[0]!r}: allowed {', '.join(COST_FIELDS)}")
+        form = body.get("form", "power")
+        if form not in COST_FORMS:
+            raise ConfigError(f"{where}.form = {form!r}: allowed {', '.join(COST_FORMS)}")
+        if "coef" not in body:
+            raise ConfigError(f"{where}: missing 'coef' (the term's weight in cost units)")
+        coef = _number(f"{where}.coef", body["coef"])
+        if coef < 0:
+            raise ConfigError(f"{where}.coef = {coef:g} must be >= 0")
+        if form == "energy":
+            if "of" in body or "scale" in body:
+                raise ConfigError(f"{where}: form 'energy' takes coef only (it prices the mission "
+                                  "runs' mean actuator power)")
+            terms.append(CostTerm(name, form, coef, (), (), ()))
+            continue
+        of = body.get("of")
+        if not isinstance(of, Mapping) or not of:
+            raise ConfigError(f"{where}.of must be a non-empty table of key = "
+                              + ("power" if form == "power" else "centre"))
+        of = _flatten_specs(of, "", lambda v: False)
+        scale = _flatten_specs(body.get("scale", {}), "", lambda v: False)
+        if form == "power" and scale:
+            raise ConfigError(f"{where}.scale: only form 'quadratic' takes a scale")
+        for k in list(of) + list(scale):
+            f = schema.FIELD_BY_KEY.get(k)
+            if f is None:
+                raise _unknown_key(f"{where}.of", k, "key")
+            if f.kind != "float":
+                raise ConfigError(f"{where}.of: {k!r} is not a continuous number")
+            if k not in keys:
+                v = float(np.asarray(resolved[k], float))
+                if not math.isfinite(v):
+                    raise ConfigError(f"{where}.of: {k} = {v:g} in the config (not designed): "
+                                      "give it a finite value or make it a design.hardware key")
+                constants[k] = v
+        for k in scale:
+            if k not in of:
+                raise ConfigError(f"{where}.scale: {k!r} is not one of the term's keys (of)")
+        ks = tuple(of)
+        vals = tuple(_number(f"{where}.of.{k}", of[k]) for k in ks)
+        scales = tuple(_number(f"{where}.scale.{k}", scale.get(k, 1.0)) for k in ks)
+        if any(s <= 0 for s in scales):
+            raise ConfigError(f"{where}.scale: every scale must be > 0")
+        terms.append(CostTerm(name, form, coef, ks, vals, scales))
+    return tuple(terms), constants
+
+
+def _parse_constraints(raw, cfg: Config, keys) -> tuple[Constraints, tuple, tuple]:
+    if not isinstance(raw, Mapping):
+        raise ConfigError("design.constraints must be a table")
+    for k in raw:
+        if k not in CONSTRAINT_KEYS:
+            raise ConfigError(f"design.constraints.{k}: unknown key; allowed "
+                              + ", ".join(CONSTRAINT_KEYS))
+    div = _number("design.constraints.divergence", raw.get("divergence", 10.0))
+    smax = _number("design.constraints.saturation_max", raw.get("saturation_max", 0.25))
+    sw = _number("design.constraints.saturation_weight", raw.get("saturation_weight", 10.0))
+    if div < 0 or sw < 0:
+        raise ConfigError("design.constraints: divergence and saturation_weight must be >= 0")
+    if not 0 < smax <= 2:
+        raise ConfigError(f"design.constraints.saturation_max = {smax:g}: allowed (0, 2] (the "
+                          "fraction of the horizon with the planes or the mass within 5 % of a "
+                          "limit, summed over both)")
+    fs, fs_train, fs_hold = None, (), ()
+    body = raw.get("failsafe")
+    if body is not None:
+        w = "design.constraints.failsafe"
+        if not isinstance(body, Mapping):
+            raise ConfigError(f"{w} must be a table {{stuck_dp_deg = [...], from_s = ..., "
+                              "u_ref = [...], e_z_max = ...}")
+        for k in body:
+            if k not in FAILSAFE_KEYS:
+                raise ConfigError(f"{w}.{k}: unknown key; allowed {', '.join(FAILSAFE_KEYS)}")
+        for need in ("from_s", "e_z_max"):
+            if need not in body:
+                raise ConfigError(f"{w}: missing {need!r}")
+        u = _float_list(f"{w}.u_ref", body.get("u_ref", [float(cfg.resolved()["control.u_ref"])]))
+        fs = Failsafe(stuck_dp_deg=_float_list(f"{w}.stuck_dp_deg", body.get("stuck_dp_deg",
+                                                                           [-10.0, 10.0])),
+                      from_s=_number(f"{w}.from_s", body["from_s"]), u_ref=u,
+                      holdout_u_ref=_float_list(f"{w}.holdout_u_ref", body.get("holdout_u_ref", u)),
+                      e_z_max=_number(f"{w}.e_z_max", body["e_z_max"]),
+                      weight=_number(f"{w}.weight", body.get("weight", 10.0)))
+        if fs.e_z_max <= 0 or fs.weight < 0:
+            raise ConfigError(f"{w}: e_z_max must be > 0 and weight >= 0")
+        t_end = cfg.options().t_end
+        if not 0 <= fs.from_s < t_end:
+            raise ConfigError(f"{w}.from_s = {fs.from_s:g} must lie in [0, scenario.t_end = "
+                              f"{t_end:g})")
+        for name, us in (("u_ref", fs.u_ref), ("holdout_u_ref", fs.holdout_u_ref)):
+            grid = {"control.u_ref": list(us), "failure.stuck_dp_deg": list(fs.stuck_dp_deg),
+                    "failure.stuck_from_s": [fs.from_s]}
+            scen = _parse_scenarios(f"{w}.{name}", grid, cfg, keys)
+            if name == "u_ref":
+                fs_train = scen
+            else:
+                fs_hold = scen
+    return Constraints(div, smax, sw, fs), fs_train, fs_hold
+
+
+def parse_design(cfg: Config) -> DesignSpec:
+    """Validate `cfg.tables["design"]`; raises ConfigError naming the config file(s) and key."""
+    with naming_source(cfg.source):
+        return _parse_design(cfg)
+
+
+def _top(raw: Mapping[str, Any]) -> dict:
+    top = {k: raw.get(k, d) for k, d in TOP_KEYS.items()}
+    for k in ("iterations", "segment_steps", "devices", "restarts"):
+        v = top[k]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ConfigError(f"design.{k} = {v!r} must be a positive integer")
+    for k in ("seed", "grid_points"):
+        v = top[k]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ConfigError(f"design.{k} = {v!r} must be an integer >= 0")
+    if top["grid_points"] == 1:
+        raise ConfigError("design.grid_points = 1: give 0 (no grid check) or at least 2")
+    for k in ("learning_rate", "clip_norm", "restart_spread"):
+        top[k] = _number(f"design.{k}", top[k])
+        if top[k] <= 0:
+            raise ConfigError(f"design.{k} = {top[k]:g} must be > 0")
+    if top["gradient"] not in ("auto", "reverse", "forward"):
+        raise ConfigError(f"design.gradient = {top['gradient']!r}: allowed 'auto', 'reverse', "
+                          "'forward'")
+    if not isinstance(top["smooth"], bool):
+        raise ConfigError(f"design.smooth = {top['smooth']!r} must be true or false")
+    cw = _float_list("design.cost_weights", top["cost_weights"])
+    if any(w < 0 for w in cw):
+        raise ConfigError(f"design.cost_weights = {list(cw)}: every weight must be >= 0")
+    top["cost_weights"] = cw
+    return top
+
+
+def _parse_design(cfg: Config) -> DesignSpec:
+    raw = cfg.tables.get("design")
+    if raw is None:
+        raise ConfigError("the config has no [design] table (docs/design.md gives the format)")
+    if not isinstance(raw, Mapping):
+        raise ConfigError("[design] must be a table")
+    for k in raw:
+        if k not in TOP_KEYS and k not in SUB_TABLES:
+            import difflib
+
+            close = difflib.get_close_matches(k, list(TOP_KEYS) + list(SUB_TABLES), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(f"design.{k}: unknown key{hint}; allowed "
+                              + ", ".join(list(TOP_KEYS) + list(SUB_TABLES)))
+    top = _top(raw)
+    if "hardware" not in raw:
+        raise ConfigError("design.hardware: missing: give at least one hardware key with bounds, "
+                          "e.g. \"vehicle.m_p\" = {lo = 0.2, hi = 4.0}")
+    hw = []
+    for k, v in _bounded_table("design.hardware", raw["hardware"]).items():
+        _check_hardware_key(f"design.hardware.{k}", k, cfg)
+        hw.append(parse_bounded(f"design.hardware.{k}", k, v, cfg))
+    if not hw:
+        raise ConfigError("design.hardware: no hardware keys (give e.g. \"vehicle.m_p\" = "
+                          "{lo = 0.2, hi = 4.0})")
+    gains = []
+    for k, v in _bounded_table("design.gains", raw.get("gains", {})).items():
+        _check_gain_key(f"design.gains.{k}", k)
+        gains.append(parse_bounded(f"design.gains.{k}", k, v, cfg))
+    keys = tuple(g.key for g in hw + gains)
+    cost, constants = _parse_cost(raw.get("cost", {}), cfg, keys)
+    weights, normalise = parse_objective("design.objective", raw.get("objective", {"ise": 1.0}))
+    if "train" not in raw:
+        raise ConfigError("design.train: missing: the mission scenarios are required, e.g. "
+                          "[design.train] \"control.u_ref\" = [0.8, 1.2]")
+    train = _parse_scenarios("design.train", raw["train"], cfg, keys)
+    holdout = _parse_scenarios("design.holdout", raw["holdout"], cfg, keys) if "holdout" in raw else ()
+    constraints, fs_train, fs_hold = _parse_constraints(raw.get("constraints", {}), cfg, keys)
+    gradient = top["gradient"]
+    if gradient == "auto":
+        gradient = "forward" if len(keys) <= AUTO_FORWARD_MAX_GAINS else "reverse"
+    scen = train + holdout + fs_train + fs_hold
+    tie = ("control.K_pz" in keys and "control.lookahead" not in keys
+           and cfg.values.get("control.lookahead") is None
+           and not any("control.lookahead" in s for s in scen))
+    return DesignSpec(hardware=tuple(hw), gains=tuple(gains), cost=cost, constants=constants,
+                      constraints=constraints, weights=weights, normalise=normalise, train=train,
+                      holdout=holdout, failsafe_train=fs_train, failsafe_holdout=fs_hold,
+                      cost_weights=top["cost_weights"], restarts=top["restarts"],
+                      restart_spread=top["restart_spread"], grid_points=top["grid_points"],
+                      iterations=top["iterations"], learning_rate=top["learning_rate"],
+                      clip_norm=top["clip_norm"], segment_steps=top["segment_steps"],
+                      smooth=top["smooth"], gradient=gradient, devices=top["devices"],
+                      seed=top["seed"], tie_lookahead=tie)
