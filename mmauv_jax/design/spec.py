@@ -63,7 +63,8 @@ _BOUND_FIELDS = ("init", "lo", "hi", "transform")
 COST_FORMS = ("power", "quadratic", "energy")
 COST_FIELDS = ("coef", "form", "of", "scale")
 CONSTRAINT_KEYS = ("divergence", "saturation_max", "saturation_weight", "failsafe")
-FAILSAFE_KEYS = ("stuck_dp_deg", "from_s", "u_ref", "holdout_u_ref", "e_z_max", "weight")
+FAILSAFE_KEYS = ("stuck_dp_deg", "from_s", "u_ref", "holdout_u_ref", "rpm", "holdout_rpm",
+                 "e_z_max", "weight")
 # derived defaults that do not follow a hardware key inside the loss (config.params.resolve_derived)
 _DERIVES = {"vehicle.length": ("vehicle.r_max", "vehicle.r_bdp")}
 
@@ -83,7 +84,7 @@ class Failsafe:
     """The moving mass alone holds depth with the planes stuck: |e_z| <= e_z_max from from_s on."""
     stuck_dp_deg: tuple[float, ...]
     from_s: float
-    u_ref: tuple[float, ...]
+    u_ref: tuple[float, ...]  # the speeds of the stuck-plane runs (control.rpm for the REMUS)
     holdout_u_ref: tuple[float, ...]
     e_z_max: float  # m
     weight: float  # penalty weight of the smooth stand-in
@@ -267,11 +268,14 @@ def _parse_constraints(raw, cfg: Config, keys) -> tuple[Constraints, tuple, tupl
         for need in ("from_s", "e_z_max"):
             if need not in body:
                 raise ConfigError(f"{w}: missing {need!r}")
-        u = _float_list(f"{w}.u_ref", body.get("u_ref", [float(cfg.resolved()["control.u_ref"])]))
+        speed = "rpm" if "rpm" in body or "holdout_rpm" in body else "u_ref"
+        if speed == "rpm" and ("u_ref" in body or "holdout_u_ref" in body):
+            raise ConfigError(f"{w}: give the stuck-plane runs' speeds as u_ref or as rpm, not both")
+        u = _float_list(f"{w}.{speed}", body.get(speed, [float(cfg.resolved()[f"control.{speed}"])]))
         fs = Failsafe(stuck_dp_deg=_float_list(f"{w}.stuck_dp_deg", body.get("stuck_dp_deg",
                                                                            [-10.0, 10.0])),
                       from_s=_number(f"{w}.from_s", body["from_s"]), u_ref=u,
-                      holdout_u_ref=_float_list(f"{w}.holdout_u_ref", body.get("holdout_u_ref", u)),
+                      holdout_u_ref=_float_list(f"{w}.holdout_{speed}", body.get(f"holdout_{speed}", u)),
                       e_z_max=_number(f"{w}.e_z_max", body["e_z_max"]),
                       weight=_number(f"{w}.weight", body.get("weight", 10.0)))
         if fs.e_z_max <= 0 or fs.weight < 0:
@@ -280,11 +284,11 @@ def _parse_constraints(raw, cfg: Config, keys) -> tuple[Constraints, tuple, tupl
         if not 0 <= fs.from_s < t_end:
             raise ConfigError(f"{w}.from_s = {fs.from_s:g} must lie in [0, scenario.t_end = "
                               f"{t_end:g})")
-        for name, us in (("u_ref", fs.u_ref), ("holdout_u_ref", fs.holdout_u_ref)):
-            grid = {"control.u_ref": list(us), "failure.stuck_dp_deg": list(fs.stuck_dp_deg),
+        for name, us in ((speed, fs.u_ref), (f"holdout_{speed}", fs.holdout_u_ref)):
+            grid = {f"control.{speed}": list(us), "failure.stuck_dp_deg": list(fs.stuck_dp_deg),
                     "failure.stuck_from_s": [fs.from_s]}
             scen = _parse_scenarios(f"{w}.{name}", grid, cfg, keys)
-            if name == "u_ref":
+            if name == speed:
                 fs_train = scen
             else:
                 fs_hold = scen

@@ -1,0 +1,117 @@
+"""`mmauv design`: a case with a known optimum (gradient vs grid), the outputs and their names,
+and bad input refused before any compute."""
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mmauv_jax.cli import main as cli
+from mmauv_jax.config.loading import ConfigError, config_from_dict, load_config
+from mmauv_jax.design.cost import hardware_cost
+from mmauv_jax.design.spec import parse_design
+from mmauv_jax.output.io import dumps_toml
+
+HERE = Path(__file__).parent
+OPTIMUM = HERE / "optimum.toml"
+
+
+def _raw():
+    with open(OPTIMUM, "rb") as fh:
+        return tomllib.load(fh)
+
+
+@pytest.fixture(scope="module")
+def designed(tmp_path_factory):
+    out = tmp_path_factory.mktemp("design") / "out"
+    assert cli.main(["design", str(OPTIMUM), "--out", str(out)]) == 0
+    return out
+
+
+def test_gradient_lands_within_one_grid_step_of_the_grids_unique_best(designed):
+    s = json.loads((designed / "summary.json").read_text())
+    (c,) = s["check"]
+    # the bowl's centre is the middle grid point; the simulated objective does not move the best
+    assert c["grid_best_unique"]
+    assert c["grid_design"]["vehicle.m_p"] == pytest.approx(1.0)
+    assert c["grid_design"]["vehicle.r_max"] == pytest.approx(0.7)
+    assert max(c["grid_steps"]) < 1.0, c  # within the grid spacing in every size
+    g = pd.read_parquet(designed / "grid.parquet")
+    assert len(g) == 25 and s["grid_best"]["runs"] == 25 * 2
+
+
+def test_outputs_have_the_names_of_the_issue(designed):
+    front = pd.read_parquet(designed / "designs.parquet")
+    for col in ("vehicle.m_p", "vehicle.r_max", "cost", "objective", "objective_held_out", "weight"):
+        assert col in front.columns
+    s = json.loads((designed / "summary.json").read_text())
+    for k in ("grid_best", "gradient_best"):
+        assert set(s[k]) >= {"objective", "runs", "design"}
+        assert set(s[k]["design"]) == {"vehicle.m_p", "vehicle.r_max"}
+    assert s["gradient_best"]["runs"] == (20 + 1) * 1 * 2  # (iterations + the pick) x runs
+    best = tomllib.loads((designed / "best.toml").read_text())
+    assert best["vehicle"]["m_p"] == pytest.approx(front.loc[0, "vehicle.m_p"])
+    assert (designed / "design.png").stat().st_size > 10_000
+    # the cost column is the configured bowl at the front's design
+    spec = parse_design(load_config(str(OPTIMUM)))
+    x = front.loc[0, ["vehicle.m_p", "vehicle.r_max"]].to_numpy(float)
+    assert front.loc[0, "cost"] == pytest.approx(2.0 * (((x[0] - 1.0) / 0.5) ** 2 + ((x[1] - 0.7) / 0.15) ** 2))
+    assert front.loc[0, "cost"] == pytest.approx(float(hardware_cost(spec, x)))
+
+
+def test_existing_out_is_refused_without_force(designed, capsys):
+    assert cli.main(["design", str(OPTIMUM), "--out", str(designed)]) == 2
+    assert "--force" in capsys.readouterr().err
+
+
+def test_power_cost_is_the_product_of_powers():
+    raw = _raw()
+    raw["design"]["cost"] = {"motor": {"coef": 2.0, "of": {"vehicle.m_p": 1.0, "vehicle.r_max": 2.0}},
+                             "fixed": {"coef": 0.5, "of": {"vehicle.m_v": 1.0}}}
+    spec = parse_design(config_from_dict(raw))
+    assert float(hardware_cost(spec, np.array([1.5, 0.8]))) == pytest.approx(2.0 * 1.5 * 0.64 + 0.5 * 80.0)
+
+
+def _set(path, value):
+    def mutate(raw):
+        node = raw
+        for k in path[:-1]:
+            node = node.setdefault(k, {})
+        node[path[-1]] = value
+    return mutate
+
+
+BAD = {
+    "static hardware key": (_set(["design", "hardware", "vehicle.preset"], {"lo": 0.0, "hi": 1.0}),
+                            "design.hardware.vehicle.preset: 'vehicle.preset' is a static setting"),
+    "not a vehicle key": (_set(["design", "hardware", "control.u_ref"], {"lo": 0.5, "hi": 1.0}),
+                          "'control.u_ref' is not a hardware size"),
+    "bounds outside range": (_set(["design", "hardware", "vehicle.m_p"], {"lo": -1.0, "hi": 2.0}),
+                             "design.hardware.vehicle.m_p.lo: vehicle.m_p = -1"),
+    "cost names unknown key": (_set(["design", "cost", "bowl", "of"], {"vehicle.m_pp": 1.0}),
+                               "design.cost.bowl.of: unknown key 'vehicle.m_pp'"),
+    "cost key inf in the config": (_set(["design", "cost", "motor"], {"coef": 1.0, "of": {"vehicle.mma_force_max": 1.0}}),
+                                   "design.cost.motor.of: vehicle.mma_force_max = inf"),
+    "unknown constraint": (_set(["design", "constraints", "stall"], 1.0), "design.constraints.stall: unknown key"),
+    "failsafe time past the horizon": (_set(["design", "constraints", "failsafe"], {"from_s": 50.0, "e_z_max": 1.0}),
+                                       "design.constraints.failsafe.from_s = 50 must lie in [0, scenario.t_end = 20)"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_cli_bad_design_input_exits_2_before_compute(case, tmp_path, capsys):
+    mutate, needle = BAD[case]
+    raw = _raw()
+    mutate(raw)
+    p = tmp_path / "bad.toml"
+    p.write_text(dumps_toml(raw))
+    with pytest.raises(ConfigError, match=None) as exc:
+        parse_design(config_from_dict(raw))
+    assert needle in str(exc.value)
+    assert cli.main(["design", str(p), "--out", str(tmp_path / "out")]) == 2
+    assert needle in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
