@@ -28,6 +28,10 @@ from mmauv_jax.cli.main import main
 ROOT = Path(__file__).resolve().parents[2]
 BLOCK = re.compile(r"^```(\w+)\n(.*?)^```", re.S | re.M)
 SHORT = ["--set", "scenario.t_end=20"]
+DESIGN_SHORT = [a for kv in ("scenario.t_end=20", "scenario.t_dive=2", "scenario.t_rise=12",
+                             "design.iterations=2", "design.restarts=1", "design.grid_points=3",
+                             "design.cost_weights=[1.0]", "design.constraints.failsafe.from_s=8.0",
+                             'design.gradient="forward"') for a in ("--set", kv)]
 
 
 def blocks(path: Path):
@@ -40,6 +44,8 @@ def run_cli(line: str) -> None:
     argv = argv[1:]
     if argv[0] in ("simulate", "sweep") and "--check" not in argv:
         argv += SHORT
+    if argv[0] == "design":  # a 20 s horizon, two iterations, a 3 x 3 grid
+        argv += DESIGN_SHORT
     if argv[0] == "tune":  # the gradient path compiles for ~1.5 min: tests/tune runs it; here the
         argv += ["--method", "random"]  # same command with the random-search baseline (seconds)
     assert main(argv) == 0, line
@@ -85,6 +91,18 @@ def test_the_guide_examples_run(repo_like, monkeypatch, capsys):
         ran[lang] += 1
     assert ran["bash"] >= 5 and ran["python"] >= 4 and ran["toml"] >= 3, ran
     assert Path("runs/run5.png").is_file() and Path("runs/stuck/summary.parquet").is_file()
+
+
+def test_the_design_guide_example_runs(repo_like, monkeypatch, capsys):
+    """docs/design.md: its command, shortened (DESIGN_SHORT), writes the files its table lists."""
+    monkeypatch.chdir(repo_like)
+    monkeypatch.setenv("MMAUV_CACHE_DIR", "off")
+    lines = [b.strip() for lang, b in blocks(ROOT / "docs" / "design.md") if lang == "bash"]
+    assert lines == ["mmauv design sweeps/design_remus.toml --out runs/design_remus"]
+    run_cli(lines[0])
+    for f in ("designs.parquet", "best.toml", "summary.json", "design.png", "front/weight-0.toml"):
+        assert (Path("runs/design_remus") / f).is_file(), f
+    assert "design.md" in (ROOT / "docs" / "guide.md").read_text()
 
 
 def test_the_readme_example_runs_after_the_first_command(repo_like, monkeypatch, capsys):

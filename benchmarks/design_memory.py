@@ -1,0 +1,114 @@
+"""Memory and time of one value-and-grad of the design objective over the scenario set against
+its forward pass (reverse mode, the many-parameter case).
+
+Each mode runs in a fresh subprocess (peak RSS is per process):
+
+* ``forward``: the design loss (`design.objective.DesignProblem.evaluate`), no gradient;
+* ``vg``:      its value and gradient w.r.t. every design parameter, reverse mode through the
+               checkpointed two-level scan (`DesignProblem.value_and_grad`).
+
+The problem is `sweeps/design_thesis.toml` (5 hardware keys + 2 gains = 7 parameters, 4 mission
++ 2 stuck-plane runs) with `--points` design points (cost weights x restarts, default 8: 48 runs
+per call) and the horizon of `--t-end`. Times are the second call (process CPU time is the fair
+ratio on a shared machine); memory is the process high-water mark and XLA's buffer plan.
+
+    python benchmarks/design_memory.py                 # 150 s horizon (15,000 steps)
+    python benchmarks/design_memory.py --t-end 60      # quicker
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+CONFIG = Path(__file__).resolve().parent.parent / "sweeps" / "design_thesis.toml"
+
+
+def _child(mode: str, t_end: float, points: int, segment: int) -> dict:
+    import dataclasses
+    import resource
+    import time
+
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import mmauv_jax
+
+    mmauv_jax.configure_jax()
+    from mmauv_jax.config.loading import load_config
+    from mmauv_jax.design.front import Designer, tile
+    from mmauv_jax.design.spec import parse_design
+
+    cfg = load_config(str(CONFIG), [f"scenario.t_end={t_end}", f"scenario.t_rise={0.6 * t_end}",
+                                    f"design.constraints.failsafe.from_s={0.3 * t_end}",
+                                    f"design.segment_steps={segment}"])
+    spec = dataclasses.replace(parse_design(cfg), cost_weights=(1.0,) * points, restarts=1)
+    d = Designer(cfg, spec)
+    prob = d.tuning
+    P, S = points, d.train.n
+    params, is_fs, coef = tile(d.train, P)
+    y0 = np.array([g.to_unbounded(g.init) for g in spec.params])
+    y = np.repeat(y0[None], P * S, axis=0)
+    x = np.repeat(spec.init_vector()[None], P * S, axis=0)
+    w = np.ones(P * S)
+    fn, first = (prob._eval, x) if mode == "forward" else (prob._vg, y)
+    args = (jnp.asarray(first), params, jnp.asarray(is_fs), jnp.asarray(coef), jnp.asarray(w),
+            jnp.asarray(d.term_w), jnp.asarray(d.scales))
+    buffers_mb = float("nan")
+    ma = fn.lower(*args).compile().memory_analysis()
+    if ma is not None:
+        buffers_mb = (ma.temp_size_in_bytes + ma.argument_size_in_bytes + ma.output_size_in_bytes) / 2**20
+    run = lambda: jax.block_until_ready(fn(*args))
+    t0 = time.perf_counter()
+    out = run()
+    t_first = time.perf_counter() - t0
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = run()
+    t_second, cpu_second = time.perf_counter() - t0, time.process_time() - c0
+    finite = bool(np.all(np.isfinite(np.asarray(out[-1])))) if mode == "vg" else True
+    return {"mode": mode, "t_end": t_end, "runs": P * S, "params": len(spec.params),
+            "segment": segment, "first_s": t_first, "time_s": t_second, "cpu_s": cpu_second,
+            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            "xla_buffers_MB": buffers_mb, "grad_finite": finite}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--t-end", type=float, default=150.0)
+    ap.add_argument("--points", type=int, default=8)
+    ap.add_argument("--segment", type=int, default=200)
+    ap.add_argument("--modes", nargs="+", default=["forward", "vg"])
+    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(_child(args.child, args.t_end, args.points, args.segment)))
+        return 0
+    res = {}
+    for mode in args.modes:
+        cmd = [sys.executable, __file__, "--child", mode, "--t-end", str(args.t_end), "--points",
+               str(args.points), "--segment", str(args.segment)]
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            [str(CONFIG.parent.parent)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+        p = subprocess.run(cmd, check=False, capture_output=True, text=True, env=env)
+        if p.returncode:
+            print(p.stderr, file=sys.stderr)
+            return 1
+        r = res[mode] = json.loads(p.stdout.strip().splitlines()[-1])
+        print(f"{mode:8s} {r['runs']} runs x {r['t_end']:g} s, {r['params']} parameters, segment "
+              f"{r['segment']}: {r['time_s']:.2f} s wall, {r['cpu_s']:.2f} s CPU (first call "
+              f"{r['first_s']:.1f} s), peak RSS {r['peak_rss_MB']:.0f} MB, XLA buffers "
+              f"{r['xla_buffers_MB']:.0f} MB" + ("" if r["grad_finite"] else "  GRADIENT NOT FINITE"),
+              flush=True)
+    if "vg" in res and "forward" in res:
+        f, v = res["forward"], res["vg"]
+        print(f"vg / forward: wall {v['time_s'] / f['time_s']:.2f}, CPU {v['cpu_s'] / f['cpu_s']:.2f}, "
+              f"XLA buffers {v['xla_buffers_MB'] / f['xla_buffers_MB']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
