@@ -20,8 +20,8 @@ def validate_study(study, source):
 
 
 def analyse(ctx):
-    from mmauv_jax.cli.design import write_outputs
     from mmauv_jax.design.front import run_design
+    from mmauv_jax.design.outputs import write_outputs
     from mmauv_jax.design.spec import parse_design
 
     cfg = _cfg(ctx.path, ctx.study, ctx.quick)

@@ -1,9 +1,10 @@
 """The layer rules of mmauv_jax, read from the imports (ast) of every module of the package, lazy
 imports inside functions included:
 
-* model/ (physics) imports nothing of control, sim, sweep, tune, cli, output, studies;
-* control/ imports nothing of sim, sweep, tune, cli, studies;
-* config/ and xla/ import nothing of model, control, sim, sweep, tune, cli, studies;
+* model/ (physics) imports nothing of control, sim, sweep, tune, design, cli, output, studies;
+* control/ imports nothing of sim, sweep, tune, design, cli, studies;
+* config/ and xla/ import nothing of model, control, sim, sweep, tune, design, cli, studies;
+* tune/ imports nothing of design (design/ builds on tune/);
 * nothing outside cli/ imports mmauv_jax.cli; nothing imports `analysis` (the study scripts).
 
 Importing the package root (`import mmauv_jax`, `from mmauv_jax import x`) counts as importing
@@ -17,12 +18,13 @@ import pytest
 import mmauv_jax
 
 PKG = Path(mmauv_jax.__file__).resolve().parent
-LAYERS = ("config", "model", "control", "sim", "xla", "sweep", "tune", "cli", "output", "studies")
+LAYERS = ("config", "model", "control", "sim", "xla", "sweep", "tune", "design", "cli", "output", "studies")
 FORBIDDEN = {
-    "model": {"control", "sim", "sweep", "tune", "cli", "output", "studies"},
-    "control": {"sim", "sweep", "tune", "cli", "studies"},
-    "config": {"model", "control", "sim", "sweep", "tune", "cli", "studies"},
-    "xla": {"model", "control", "sim", "sweep", "tune", "cli", "studies"},
+    "model": {"control", "sim", "sweep", "tune", "design", "cli", "output", "studies"},
+    "control": {"sim", "sweep", "tune", "design", "cli", "studies"},
+    "config": {"model", "control", "sim", "sweep", "tune", "design", "cli", "studies"},
+    "xla": {"model", "control", "sim", "sweep", "tune", "design", "cli", "studies"},
+    "tune": {"design"},
 }
 ROOT = "<root>"
 

@@ -1,0 +1,144 @@
+"""The files of a design run: designs.parquet, best.toml (and front/weight-N.toml),
+history.parquet, grid.parquet, summary.json, design.png (`mmauv design` and the report)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def _toml(spec, row) -> dict:
+    out: dict = {}
+    for k in spec.keys:
+        section, name = k.split(".", 1)
+        out.setdefault(section, {})[name] = float(row[k])
+    return out
+
+
+def summary_dict(spec, res) -> dict:
+    """summary.json's content (also used by the report's studies)."""
+    front, ch = res.front, res.chosen
+    row = front.loc[ch]
+    w = float(row["weight"])
+    grad = {"objective": float(row["total"]), "runs": res.runs["gradient_per_weight"],
+            "design": {k: float(row[k]) for k in spec.keys}, "weight": w,
+            "cost": float(row["cost"]), "mission": float(row["objective"]),
+            "objective_held_out": float(row["objective_held_out"]),
+            "feasible_held_out": bool(row.get("feasible_held_out", row["feasible"]))}
+    out = {"weights": list(spec.cost_weights), "chosen_weight": w, "gradient_best": grad,
+           "runs": res.runs, "wall_s": res.wall, "baseline": res.baseline,
+           "scales": dict(zip(("ise", "overshoot", "dp_drag", "mma_work", "saturation"),
+                              res.scales.tolist())),
+           "front": front.to_dict(orient="records")}
+    if res.check:
+        c = next(c for c in res.check if c["weight"] == w)
+        out["grid_best"] = {"objective": c["grid_objective"], "runs": c["grid_runs"],
+                            "design": c["grid_design"], "weight": w}
+        out["check"] = res.check
+        out["check_all_within_2pct"] = all(c["within_2pct"] for c in res.check)
+        out["runs_ratio"] = res.check[0]["runs_ratio"]
+    return out
+
+
+def write_figure(spec, res, path: Path, title: str = "") -> Path:
+    import io as _io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from mmauv_jax.output.io import atomic_write_bytes
+
+    f, g = res.front, res.grid
+    fig, axes = plt.subplots(2, 2, figsize=(12, 9))
+    ax = axes[0, 0]
+    if g is not None:
+        ax.scatter(g["cost"], g["objective"], s=8, c="0.7", label=f"grid ({len(g)} designs, gains fixed)")
+        for c in res.check:
+            gd = c["grid_design"]
+            k = int(np.argmin(sum((g[key] - v) ** 2 for key, v in gd.items())))
+            ax.plot(g["cost"].iloc[k], g["objective"].iloc[k], "kx", ms=9, mew=2)
+        ax.plot([], [], "kx", ms=9, mew=2, label="grid's best at each weight")
+    ax.plot(f["cost"], f["objective"], "C3o-", label="front (gradient), training")
+    ax.plot(f["cost"], f["objective_held_out"], "C0s--", label="front, held-out")
+    if res.baseline.get("train"):
+        ax.plot(res.baseline["cost"], res.baseline["train"]["objective"], "k*", ms=12,
+                label="config's design (training)")
+    for _, r in f.iterrows():
+        ax.annotate(f"w={r['weight']:g}", (r["cost"], r["objective"]), fontsize=7,
+                    xytext=(3, 3), textcoords="offset points")
+    ax.set_xlabel("hardware cost (design.cost)")
+    ax.set_ylabel("mission objective (normalised)")
+    ax.set_title("Front: cost against performance", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    ax = axes[0, 1]
+    x = np.arange(len(f))
+    bottom = np.zeros(len(f))
+    for i, name in enumerate(res.cost_names):
+        v = f[f"cost.{name}"].to_numpy(float)
+        ax.bar(x, v, bottom=bottom, label=name, color=f"C{i}")
+        bottom += v
+    ax.set_xticks(x, [f"w={w:g}" for w in f["weight"]])
+    ax.set_ylabel("cost term")
+    ax.set_title("Cost terms along the front", fontsize=10)
+    ax.legend(fontsize=7)
+    ax = axes[1, 0]
+    for i, gs in enumerate(spec.params):
+        lo, hi = gs.lo, gs.hi
+        u = (f[gs.key].to_numpy(float) - lo) / (hi - lo)
+        ax.plot(f["weight"], u, "o-", color=f"C{i}", label=f"{gs.key} [{lo:g}, {hi:g}]")
+        if i < len(spec.hardware) and res.check:
+            gv = [(c["grid_design"][gs.key] - lo) / (hi - lo) for c in res.check]
+            ax.plot([c["weight"] for c in res.check], gv, "x", color=f"C{i}", ms=8)
+    ax.set_xlabel("cost weight")
+    ax.set_ylabel("(value - lo) / (hi - lo)")
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_title("Designs along the front (x: the grid's best)", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    ax = axes[1, 1]
+    h = res.history
+    for (w, r), d in h.groupby(["weight", "restart"]):
+        ax.plot(d["iteration"], d["objective"], "-", lw=1,
+                color=f"C{list(spec.cost_weights).index(w)}", alpha=1.0 if r == 0 else 0.5,
+                label=f"w={w:g}" if r == 0 else None)
+    for c in res.check:
+        ax.axhline(c["grid_objective"], ls=":", lw=1,
+                   color=f"C{list(spec.cost_weights).index(c['weight'])}")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("objective (optimiser's model; dotted: grid's best, exact)")
+    ax.set_title("Every weight and restart in one batched call per iteration", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    buf = _io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def write_outputs(cfg, spec, res, out: Path, sources=(), title: str = "") -> dict:
+    from mmauv_jax.output import io
+
+    summary = summary_dict(spec, res)
+    summary.update({"config": cfg.to_toml_dict(), "versions": io.versions()})
+    meta = {"config": cfg.to_toml_dict(), **io.versions()}
+    io.write_parquet(res.front, out / "designs.parquet", meta)
+    io.write_parquet(res.history, out / "history.parquet", meta)
+    if res.grid is not None:
+        io.write_parquet(res.grid, out / "grid.parquet", meta)
+    head = (f"# written by `mmauv design` from {' '.join(sources)}: the chosen design (cost weight "
+            f"{res.front.loc[res.chosen, 'weight']:g}).\n# Only the designed keys: use it after "
+            "any config, e.g. mmauv simulate CONFIG.toml best.toml\n")
+    io.atomic_write_bytes(out / "best.toml", (head + io.dumps_toml(_toml(spec, res.front.loc[res.chosen]))).encode())
+    (out / "front").mkdir(exist_ok=True)
+    for i, r in res.front.iterrows():
+        io.atomic_write_bytes(out / "front" / f"weight-{i}.toml",
+                              (f"# cost weight {r['weight']:g}\n" + io.dumps_toml(_toml(spec, r))).encode())
+    io.write_json(summary, out / "summary.json")
+    write_figure(spec, res, out / "design.png", title)
+    return summary
