@@ -67,6 +67,11 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
     for _, r in f.iterrows():
         ax.annotate(f"w={r['weight']:g}", (r["cost"], r["objective"]), fontsize=7,
                     xytext=(3, 3), textcoords="offset points")
+    ys = np.concatenate([f["objective"].to_numpy(float), g["objective"].to_numpy(float)
+                         if g is not None else []])
+    ys = ys[np.isfinite(ys) & (ys > 0)]
+    if len(ys) and ys.max() > 30 * ys.min():
+        ax.set_yscale("log")  # the grid's poor designs sit decades above the front
     ax.set_xlabel("hardware cost (design.cost)")
     ax.set_ylabel("mission objective (normalised)")
     ax.set_title("Front: cost against performance", fontsize=10)
