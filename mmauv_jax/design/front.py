@@ -74,6 +74,12 @@ class Evaluation:
     runs: int
     is_fs: np.ndarray  # (S,) 1: a failsafe (stuck-plane) run
 
+    def take(self, idx) -> Evaluation:
+        """The points `idx` only (no new runs)."""
+        idx = np.asarray(idx, int)
+        return Evaluation(self.sim[idx], self.objective[idx], self.power[idx], self.terms[idx],
+                          self.diverged[idx], len(idx) * self.terms.shape[1], self.is_fs)
+
 
 class Designer:
     """The compiled problems, batches and normalisation of one design spec."""
@@ -185,7 +191,7 @@ def run_design(cfg: Config, spec: DesignSpec | None = None, log=print, grid: boo
     pick = [wi * R + int(np.nanargmin(np.where(np.isfinite(tot[wi]), tot[wi], np.inf)))
             for wi in range(W)]
     values = best_x[pick]
-    ev_tr = d.evaluate(values, d.train)
+    ev_tr = ev.take(pick)
     ev_ho = d.evaluate(values, d.holdout) if d.holdout is not None else None
     base = spec.baseline_vector()[None]
     base_ok = bool(np.all(np.isfinite(base)))
@@ -197,7 +203,7 @@ def run_design(cfg: Config, spec: DesignSpec | None = None, log=print, grid: boo
     baseline = checks.baseline_dict(d, base, b_tr, b_ho) if base_ok else {}
     grad_runs = (spec.iterations + 1) * R * S  # per weight: value-and-grads + the exact pick
     runs = {"gradient_per_weight": grad_runs, "gradient": grad_runs * W,
-            "checks": ev_tr.runs + (ev_ho.runs if ev_ho else 0) + ev.runs - ev_tr.runs}
+            "checks": (ev_ho.runs if ev_ho else 0)}  # held-out runs of the front
     wall = {"compile": compile_s, "gradient": grad_s, "checks": check_s}
     grid_df, check = None, []
     if grid and spec.grid_points:
