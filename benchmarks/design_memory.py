@@ -44,8 +44,8 @@ def _child(mode: str, t_end: float, points: int, segment: int) -> dict:
     from mmauv_jax.design.spec import parse_design
 
     cfg = load_config(str(CONFIG), [f"scenario.t_end={t_end}", f"scenario.t_rise={0.6 * t_end}",
-                                    f"design.constraints.failsafe.from_s={0.3 * t_end}",
-                                    f"design.segment_steps={segment}"])
+                                    f"design.constraints.failsafe.from_s={0.3 * t_end}"]
+                      + ([f"design.segment_steps={segment}"] if segment > 0 else []))
     spec = dataclasses.replace(parse_design(cfg), cost_weights=(1.0,) * points, restarts=1)
     d = Designer(cfg, spec)
     prob = d.tuning
@@ -71,7 +71,7 @@ def _child(mode: str, t_end: float, points: int, segment: int) -> dict:
     t_second, cpu_second = time.perf_counter() - t0, time.process_time() - c0
     finite = bool(np.all(np.isfinite(np.asarray(out[-1])))) if mode == "vg" else True
     return {"mode": mode, "t_end": t_end, "runs": P * S, "params": len(spec.params),
-            "segment": segment, "first_s": t_first, "time_s": t_second, "cpu_s": cpu_second,
+            "segment": segment or "auto", "first_s": t_first, "time_s": t_second, "cpu_s": cpu_second,
             "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "xla_buffers_MB": buffers_mb, "grad_finite": finite}
 
@@ -80,7 +80,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--t-end", type=float, default=150.0)
     ap.add_argument("--points", type=int, default=8)
-    ap.add_argument("--segment", type=int, default=200)
+    ap.add_argument("--segment", type=int, default=0, help="steps per segment (0: auto)")
     ap.add_argument("--modes", nargs="+", default=["forward", "vg"])
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

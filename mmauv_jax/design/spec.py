@@ -6,7 +6,7 @@ Validated before any compute; every error is a ConfigError naming the key.
     iterations = 30            # Adam steps (one batched value-and-grad each)
     learning_rate = 0.1
     clip_norm = 1.0            # per design point (global norm of its gradient)
-    segment_steps = 200
+    segment_steps = "auto"     # checkpointed segments (sim.checkpointed.segment_plan), or steps
     smooth = true              # smooth actuator models while optimising; checks use the exact ones
     gradient = "reverse"       # "reverse" (checkpointed scan), "forward" (jacfwd), "auto"
     devices = 1
@@ -52,7 +52,7 @@ from mmauv_jax.tune.spec import (
 )
 
 TOP_KEYS = {
-    "iterations": 30, "learning_rate": 0.1, "clip_norm": 1.0, "segment_steps": 200,
+    "iterations": 30, "learning_rate": 0.1, "clip_norm": 1.0, "segment_steps": "auto",
     "smooth": True, "gradient": "reverse", "devices": 1, "seed": 0,
     "cost_weights": [0.0, 0.3, 1.0, 3.0], "restarts": 2, "restart_spread": 1.0, "grid_points": 8,
 }
@@ -118,7 +118,7 @@ class DesignSpec:
     iterations: int
     learning_rate: float
     clip_norm: float
-    segment_steps: int
+    segment_steps: int | None  # None: chosen from the horizon (sim.checkpointed.segment_plan)
     smooth: bool
     gradient: str
     devices: int
@@ -303,10 +303,15 @@ def parse_design(cfg: Config) -> DesignSpec:
 
 def _top(raw: Mapping[str, Any]) -> dict:
     top = {k: raw.get(k, d) for k, d in TOP_KEYS.items()}
+    if top["segment_steps"] == "auto":
+        top["segment_steps"] = None
     for k in ("iterations", "segment_steps", "devices", "restarts"):
         v = top[k]
+        if k == "segment_steps" and v is None:
+            continue
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ConfigError(f"design.{k} = {v!r} must be a positive integer")
+            raise ConfigError(f"design.{k} = {v!r} must be a positive integer"
+                              + (' or "auto"' if k == "segment_steps" else ""))
     for k in ("seed", "grid_points"):
         v = top[k]
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
