@@ -5,7 +5,8 @@ Hard constraints (the exact model, every run of a batch; the smooth stand-ins ar
 optimiser's only):
 * no run diverges;
 * actuator limits: on each mission run, the time with |delta| >= 0.95 delta_max plus the time
-  with |r_x| >= 0.95 r_max is at most `saturation_max` of the horizon;
+  with |r_x| >= 0.95 r_max plus the time with |tau_p,x| >= 0.95 mma_force_max is at most
+  `saturation_max` of the horizon;
 * failsafe: on each stuck-plane run, |e_z| <= e_z_max at every step from the time the planes
   stick (0 s above it).
 """

@@ -3,8 +3,11 @@
 One run is the tuning loss rollout (`tune.objective.rollout_terms`) with four more integrands
 (times dt, while the run is alive):
 
-* ``sat_hard``   time with |delta| >= 0.95 delta_max plus time with |r_x| >= 0.95 r_max (s): the
-                 hard count of the smooth `saturation` term (the constraint's check)
+* ``sat_hard``   time with |delta| >= 0.95 delta_max plus time with |r_x| >= 0.95 r_max plus
+                 time with |tau_p,x| >= 0.95 mma_force_max (s): the hard count of the smooth
+                 `saturation` term and `sat_force` (the constraint's check)
+* ``sat_force``  the smooth count of the motor-force part (the sigmoid of `step_terms`'
+                 saturation term), so the penalty sees the motor saturate before the loop fails
 * ``fs_excess``  1[t >= failure.stuck_from_s] max(0, |e_z| - e_z_max)^2 (m^2 s): the failsafe's
                  smooth stand-in (0 for mission runs, which never stick)
 * ``fs_hard``    1[t >= failure.stuck_from_s] 1[|e_z| > e_z_max] (s): the failsafe's hard check
@@ -17,7 +20,7 @@ kind):
     failsafe run: a_r [W_fs fs_excess / (e_z_max^2 (t_end - t_stuck)) + P_div]
 
 with P_sat = W_sat max(0, T_sat / t_end - f_max)^2 / f_max^2 (T_sat the smooth `saturation`
-term), P_div = W_div sum_i w_i x (lost fraction of the horizon) (the tuning's divergence charge
+term plus `sat_force`), P_div = W_div sum_i w_i x (lost fraction of the horizon) (the tuning's divergence charge
 with the weight of `design.constraints.divergence`). A design point's objective is the sum over
 its runs plus w_p times the analytic hardware cost (design.cost).
 """
@@ -36,10 +39,10 @@ from mmauv_jax.sim.batch import device_mesh, pad_batch
 from mmauv_jax.tune.objective import N_TERMS, apply_gains, rollout_terms, step_terms
 from mmauv_jax.xla.setup import check_dtype
 
-EXTRA = ("sat_hard", "fs_excess", "fs_hard", "power")
+EXTRA = ("sat_hard", "fs_excess", "fs_hard", "power", "sat_force")
 N_ALL = N_TERMS + len(EXTRA)
 I_SAT, I_DP, I_MMA = 4, 2, 3  # indices of tune.spec.TERMS used here
-I_SAT_HARD, I_FS_EXCESS, I_FS_HARD, I_POWER = range(N_TERMS, N_ALL)
+I_SAT_HARD, I_FS_EXCESS, I_FS_HARD, I_POWER, I_SAT_FORCE = range(N_TERMS, N_ALL)
 
 
 def design_step_terms(carry: rollout.Carry, obs, params, consts: rollout.Consts, opts: Options,
@@ -49,13 +52,19 @@ def design_step_terms(carry: rollout.Carry, obs, params, consts: rollout.Consts,
     z = obs.x.z
     live = (~carry.diverged).astype(z.dtype) * opts.dt
     k, c = consts.gains, consts.plant
+    f_max = params.vehicle.mma_force_max
+    f_ratio = jnp.where(jnp.isfinite(f_max), jnp.abs(obs.u.tau_p[0]) / jnp.where(
+        jnp.isfinite(f_max), f_max, 1.0), 0.0)
     hard = ((jnp.abs(obs.u.delta) >= 0.95 * k.delta_max).astype(z.dtype)
-            + (jnp.abs(obs.x.r_px) >= 0.95 * c.r_max).astype(z.dtype))
+            + (jnp.abs(obs.x.r_px) >= 0.95 * c.r_max).astype(z.dtype)
+            + (f_ratio >= 0.95).astype(z.dtype))
+    soft_force = jax.nn.sigmoid((f_ratio - 0.95) / 0.01)
     after = (obs.t >= params.failure.stuck_from_s).astype(z.dtype)
     ez = jnp.abs(obs.out.e_z)
     exc = jnp.maximum(ez - e_z_max, 0.0)
     return base + (live * hard, live * after * exc * exc,
-                   live * after * (ez > e_z_max).astype(z.dtype), base[I_DP] + base[I_MMA])
+                   live * after * (ez > e_z_max).astype(z.dtype), base[I_DP] + base[I_MMA],
+                   live * soft_force)
 
 
 class Weights(NamedTuple):
@@ -73,7 +82,7 @@ def run_loss(terms, diverged, t_div, params, is_fs, coef, w, term_w, scales, lw:
     """The loss of one run from its terms (N_ALL,) (the module docstring's formula)."""
     lost = jnp.where(diverged, 1.0 - t_div / t_end, 0.0)
     p_div = lw.divergence * jnp.sum(term_w) * lost
-    frac = terms[I_SAT] / t_end
+    frac = (terms[I_SAT] + terms[I_SAT_FORCE]) / t_end
     p_sat = lw.saturation_weight * jnp.maximum(frac - lw.saturation_max, 0.0) ** 2 \
         / lw.saturation_max ** 2
     mission = (jnp.sum(term_w * terms[:N_TERMS] / scales) + p_sat + p_div
