@@ -254,6 +254,10 @@ def _gradient(d: Designer, log):
         grad = np.where(ok[..., None], g, 0.0).sum(axis=1) + w_pt[:, None] * hg
         norm = np.linalg.norm(grad, axis=1)
         grad = grad * np.minimum(1.0, spec.clip_norm / np.maximum(norm, 1e-300))[:, None]
+        if it == 0 and not ok.any():
+            log("design: every training run's gradient was dropped at the start (diverged in the "
+                "optimiser's model, or not finite): only the hardware cost moves the design; try "
+                "design.smooth = false or a shorter horizon")
         finite = np.all(np.isfinite(j), axis=1)
         better = finite & (jp < best_j)
         best_j, best_x = np.where(better, jp, best_j), np.where(better[:, None], x, best_x)
