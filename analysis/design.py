@@ -53,10 +53,17 @@ def analyse(ctx):
             f"{res.wall['gradient']:.0f} s with the first compile)."]
     if res.check:
         gaps = [c["gap_pct"] for c in res.check]
-        sent.append(f"Grid check: the gradient's design is within {max(gaps):+.2f} % of the grid's best at every "
-                    f"weight (gaps {', '.join(f'{g:+.2f}' for g in gaps)} %; negative: better than the grid, "
-                    f"whose gains stay at their start) with {res.check[0]['gradient_runs']} runs per weight "
-                    f"against the grid's {res.check[0]['grid_runs']} ({res.check[0]['runs_ratio']:.1f}x fewer).")
+        n_ok = sum(c["within_2pct"] for c in res.check)
+        sent.append(f"Grid check: the gradient's design is within 2 % of the grid's best (or below it) at "
+                    f"{n_ok} of {len(res.check)} weights (gaps {', '.join(f'{g:+.2f}' for g in gaps)} %; "
+                    "negative: better than the grid, whose gains stay at their start) with "
+                    f"{res.check[0]['gradient_runs']} simulated runs per weight against the grid's "
+                    f"{res.check[0]['grid_runs']} ({res.check[0]['runs_ratio']:.1f}x fewer).")
+        drop = res.history.groupby("iteration")["dropped_runs"].sum()
+        if len(drop) and int(drop.iloc[0]) == spec.restarts * len(spec.cost_weights) * (
+                len(spec.train) + len(spec.failsafe_train)):
+            sent.append("Every run's gradient was dropped (diverged in the optimiser's model or not "
+                        "finite): only the hardware cost moved the design, so the front is not a result.")
     feas = f["feasible_held_out"] if "feasible_held_out" in f else f["feasible"]
     sent.append(f"{int(feas.sum())} of {len(f)} front points respect every hard constraint on the held-out runs "
                 f"(no divergence, actuator limits, failsafe).")
