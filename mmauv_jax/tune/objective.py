@@ -91,16 +91,19 @@ def step_terms(carry: rollout.Carry, obs: Observation, params: Params, consts: r
     return tuple(live * v_ for v_ in (ise, overshoot, dp_drag, mma_work, sat))
 
 
-def rollout_terms(params: Params, opts: Options, segment_steps: int | None = None):
+def rollout_terms(params: Params, opts: Options, segment_steps: int | None = None,
+                  terms_fn=step_terms, n_terms: int = N_TERMS):
     """Objective terms of ONE run over the horizon (`checkpointed.rollout_sums`, segments of
     `segment_steps`, default chosen from the horizon by `checkpointed.segment_plan`).
 
-    Returns (terms (5,), diverged, t_diverged). Differentiable w.r.t. every leaf of `params`.
+    `terms_fn(carry, obs, params, consts, opts)` gives the `n_terms` integrands of a step
+    (default: `step_terms`, the five of tune.spec.TERMS). Returns (terms (n_terms,), diverged,
+    t_diverged). Differentiable w.r.t. every leaf of `params`.
     """
     zero = jnp.zeros((), opts.jnp_dtype)
-    integrand = lambda cr, obs, p, consts: step_terms(cr, obs, p, consts, opts)  # noqa: E731
+    integrand = lambda cr, obs, p, consts: terms_fn(cr, obs, p, consts, opts)  # noqa: E731
     plan = checkpointed.segment_plan(opts.n_steps, segment_steps)
-    terms, carry = checkpointed.rollout_sums(params, opts, integrand, (zero,) * N_TERMS, plan)
+    terms, carry = checkpointed.rollout_sums(params, opts, integrand, (zero,) * n_terms, plan)
     return jnp.stack(terms), carry.diverged, carry.t_diverged
 
 
