@@ -34,7 +34,7 @@ from mmauv_jax.config.options import (
 )
 from mmauv_jax.config.params import Params, default_values, params_from_values, resolve_derived
 
-EXTRA_TABLES = ("sweep", "tune", "study", "output")
+EXTRA_TABLES = ("sweep", "tune", "fit", "study", "output")
 ALLOWED_WIDTH = 50  # `mmauv keys`: the widest "allowed" column before it wraps
 # the key each derived default is computed from (params.resolve_derived), for messages
 DERIVED_FROM = {"vehicle.r_max": "vehicle.length", "vehicle.r_bdp": "vehicle.length",

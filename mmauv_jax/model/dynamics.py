@@ -310,7 +310,10 @@ def remus_rates_free(c: Plant, x: PlantState, m: Measurement, u: Controls, fr: F
         cor_m = sub(fr.coriolis[6:9], mass_m)
     else:
         raise ValueError(f"vehicle.preset: unknown REMUS form {c.remus_form!r}")
-    speed = jnp.sqrt(nu1[0] * nu1[0] + nu1[1] * nu1[1] + nu1[2] * nu1[2])
+    speed2 = nu1[0] * nu1[0] + nu1[1] * nu1[1] + nu1[2] * nu1[2]
+    # guarded: d sqrt is inf at rest (every run's start), 0 * inf = NaN in gradients
+    moving = speed2 > 0.0
+    speed = jnp.where(moving, jnp.sqrt(jnp.where(moving, speed2, 1.0)), 0.0)
     # the plant's Controls use the thesis's signs; model/remus100.py PVS's
     hf, hm = remus100.hull_forces(rc, nu_r, nu2, speed, -u.delta_rudder, -u.delta, u.rpm)
     rest = fr.restoring

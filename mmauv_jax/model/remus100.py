@@ -128,7 +128,9 @@ def hull_lift_drag(rc: RemusConsts, nu_r):
     C_L = C_La alpha, C_D = C_D0 + C_L^2 / (pi e AR), rotated from the flow axes by alpha."""
     u, _, w = nu_r
     U2 = u * u + nu_r[1] * nu_r[1] + w * w
-    alpha = jnp.arctan2(w, u)
+    # guarded: at rest (every run's start) d atan2(w, u) is 0/0, a NaN in gradients
+    moving = u * u + w * w > 0.0
+    alpha = jnp.where(moving, jnp.arctan2(jnp.where(moving, w, 0.0), jnp.where(moving, u, 1.0)), 0.0)
     cl = rc.cl_alpha * alpha
     cd = rc.cd0 + cl * cl * rc.k_induced
     drag, lift = rc.q_hull * U2 * cd, rc.q_hull * U2 * cl
@@ -163,7 +165,10 @@ def damping(rc: RemusConsts, nu_r, nu2):
     """-D nu_r, D = diag(M) D* with the surge and sway entries times exp(-fade U_r) (the linear
     terms fade where the quadratic drag and lift take over; Fossen 2021 §8.4.2)."""
     u, v, w = nu_r
-    fade = jnp.exp(-rc.fade * jnp.sqrt(u * u + v * v + w * w))
+    u2 = u * u + v * v + w * w
+    # guarded: d sqrt / d u2 is inf at rest (the start of every run), 0 * inf = NaN in gradients
+    ok = u2 > 0.0
+    fade = jnp.exp(-rc.fade * jnp.where(ok, jnp.sqrt(jnp.where(ok, u2, 1.0)), 0.0))
     d = rc.d_lin
     return (-d[0] * fade * u, -d[1] * fade * v, -d[2] * w), (-d[3] * nu2[0], -d[4] * nu2[1], -d[5] * nu2[2])
 

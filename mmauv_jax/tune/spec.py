@@ -144,12 +144,12 @@ class TuneSpec:
         return np.array([g.config_value for g in self.gains], float)
 
 
-def _flatten_specs(table: Mapping[str, Any], prefix: str, is_leaf) -> dict[str, Any]:
+def flatten_specs(table: Mapping[str, Any], prefix: str, is_leaf) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in table.items():
         key = f"{prefix}{k}"
         if isinstance(v, Mapping) and not is_leaf(v):
-            items = _flatten_specs(v, key + ".", is_leaf).items()
+            items = flatten_specs(v, key + ".", is_leaf).items()
         else:
             items = [(key, v)]
         for kk, vv in items:  # "control.K_pz" quoted and control.K_pz dotted (e.g. --set) merge
@@ -159,10 +159,10 @@ def _flatten_specs(table: Mapping[str, Any], prefix: str, is_leaf) -> dict[str, 
     return out
 
 
-_GAIN_FIELDS = ("init", "lo", "hi", "transform")
+GAIN_FIELDS = ("init", "lo", "hi", "transform")
 
 
-def _number(where: str, v) -> float:
+def number(where: str, v) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ConfigError(f"{where} = {v!r} must be a number")
     v = float(v)
@@ -186,16 +186,24 @@ def _parse_gain(key: str, body, cfg: Config) -> GainSpec:
     if f.section != "control" or f.kind != "float" or key in NOT_GAINS:
         raise ConfigError(f"{where}: {key!r} is not a controller gain; tunable gains are the "
                           "continuous control.* keys except control.u_ref (a scenario variable)")
+    return parse_bounds(where, key, body, cfg)
+
+
+def parse_bounds(where: str, key: str, body, cfg: Config, extra_fields=()) -> GainSpec:
+    """The bounded-coordinate part of a `{lo, hi, init, transform}` table (a tuning gain, a
+    fitted parameter): bounds within the key's range, the start inside them (default: the config
+    value), the transform; `extra_fields` are further allowed fields the caller reads itself."""
+    fields = GAIN_FIELDS + tuple(extra_fields)
     if not isinstance(body, Mapping):
         raise ConfigError(f"{where} must be a table {{lo = ..., hi = ..., init = ..., "
                           f"transform = ...}}, got {body!r}")
-    extra = sorted(set(body) - set(_GAIN_FIELDS))
+    extra = sorted(set(body) - set(fields))
     if extra:
-        raise ConfigError(f"{where}: unknown field {extra[0]!r}: allowed {', '.join(_GAIN_FIELDS)}")
+        raise ConfigError(f"{where}: unknown field {extra[0]!r}: allowed {', '.join(fields)}")
     for need in ("lo", "hi"):
         if need not in body:
             raise ConfigError(f"{where}: missing {need!r} (bounds are required)")
-    lo, hi = _number(f"{where}.lo", body["lo"]), _number(f"{where}.hi", body["hi"])
+    lo, hi = number(f"{where}.lo", body["lo"]), number(f"{where}.hi", body["hi"])
     if not lo < hi:
         raise ConfigError(f"{where}: lo = {lo:g} must be < hi = {hi:g}")
     for name, v in (("lo", lo), ("hi", hi)):
@@ -205,7 +213,7 @@ def _parse_gain(key: str, body, cfg: Config) -> GainSpec:
             raise ConfigError(f"{where}.{name}: {exc}") from None
     resolved = cfg.resolved()
     config_value = float(np.asarray(resolved[key], float))
-    init = _number(f"{where}.init", body["init"]) if "init" in body else config_value
+    init = number(f"{where}.init", body["init"]) if "init" in body else config_value
     src = "init" if "init" in body else f"the config value of {key}"
     if not lo <= init <= hi:
         raise ConfigError(f"{where}: start value {init:g} ({src}) is outside the bounds "
@@ -262,7 +270,7 @@ def _parse_scenarios(where: str, table, cfg: Config, gain_keys) -> tuple[dict, .
         w = where if len(grids) == 1 else f"{where}[{i}]"
         if not isinstance(grid, Mapping):
             raise ConfigError(f"{w} must be a table of key = [values], got {grid!r}")
-        flat = _flatten_specs(grid, "", lambda v: False)
+        flat = flatten_specs(grid, "", lambda v: False)
         if not flat:
             raise ConfigError(f"{w}: empty scenario batch (give at least one key = [values])")
         axes = {}
@@ -311,7 +319,7 @@ def _parse_tune(cfg: Config, method: str | None) -> TuneSpec:
         if isinstance(v, bool) or not isinstance(v, int) or (v < 1 and k != "seed") or v < 0:
             raise ConfigError(f"tune.{k} = {v!r} must be a positive integer")
     for k in ("learning_rate", "clip_norm"):
-        v = _number(f"tune.{k}", top[k])
+        v = number(f"tune.{k}", top[k])
         if v <= 0:
             raise ConfigError(f"tune.{k} = {v:g} must be > 0")
         top[k] = v
@@ -328,7 +336,7 @@ def _parse_tune(cfg: Config, method: str | None) -> TuneSpec:
     if not isinstance(gains_raw, Mapping) or not gains_raw:
         raise ConfigError("tune.gains: no gains to tune (give e.g. \"control.K_pz\" = "
                           "{lo = 0.05, hi = 5.0})")
-    flat_gains = _flatten_specs(gains_raw, "", lambda v: bool(set(v) & set(_GAIN_FIELDS)))
+    flat_gains = flatten_specs(gains_raw, "", lambda v: bool(set(v) & set(GAIN_FIELDS)))
     gains = tuple(_parse_gain(k, v, cfg) for k, v in flat_gains.items())
     keys = [g.key for g in gains]
 
@@ -346,7 +354,7 @@ def _parse_tune(cfg: Config, method: str | None) -> TuneSpec:
         if k not in TERMS:
             raise ConfigError(f"tune.objective.{k}: unknown term; allowed {', '.join(TERMS)}, "
                               "normalise")
-        w = _number(f"tune.objective.{k}", v)
+        w = number(f"tune.objective.{k}", v)
         if w < 0:
             raise ConfigError(f"tune.objective.{k} = {w:g} must be >= 0")
         weights[k] = w

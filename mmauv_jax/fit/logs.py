@@ -1,0 +1,114 @@
+"""Logs for a fit: what was measured (the compared channels, and the inputs the baseline reads),
+the run that replays it, and the comparison grid with its valid mask.
+
+A `Log` holds the logged channels of `fit.spec.CHANNELS` (NaN where a channel was not logged)
+at the log's own times `t` (s from its start, strictly increasing), the actuator inputs the
+field's baseline regresses on (`inputs`, e.g. battery_x_cm, vbd_cc) and `overrides`: the config
+values of the run that replays it (e.g. scenario.replay_file, control.rpm).
+
+`grid_targets` puts a batch of logs on one comparison grid t_n = n * sample_every_s (linear
+interpolation of each channel; heading unwrapped first), padded to the longest log: the mask
+is 1 where the grid time lies inside the log and inside its window and the channel was logged
+on both sides, 0 elsewhere (padding, gaps, outside the window).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from mmauv_jax.fit.spec import CHANNELS
+
+
+@dataclasses.dataclass(frozen=True)
+class Log:
+    name: str  # the file stem (summary.json's held_out[LOG])
+    t: np.ndarray  # (K,) s from the log's start, strictly increasing
+    channels: Mapping[str, np.ndarray]  # CHANNELS name -> (K,) (NaN: not logged)
+    overrides: Mapping[str, object]  # config values of the run that replays this log
+    inputs: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)  # name -> (K,)
+    path: Path | None = None
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+
+@dataclasses.dataclass(frozen=True)
+class Grid:
+    """A batch of logs on one comparison grid."""
+
+    t: np.ndarray  # (N,) s
+    target: np.ndarray  # (L, C, N) logged channels (0 where masked)
+    mask: np.ndarray  # (L, C, N) 1.0 valid, 0.0 not
+    steps_per_sample: int
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.t)
+
+    def counts(self) -> np.ndarray:
+        """Valid samples per channel over the batch, (C,)."""
+        return self.mask.sum(axis=(0, 2))
+
+
+def _interp(tg, t, y, wrap=False):
+    """y(t) at tg, NaN outside [t0, tK] and next to a NaN sample of y."""
+    y = np.asarray(y, float)
+    ok = np.isfinite(y)
+    if wrap and ok.any():
+        y = y.copy()
+        y[ok] = np.degrees(np.unwrap(np.radians(y[ok])))
+    out = np.interp(tg, t[ok], y[ok]) if ok.sum() >= 2 else np.full(len(tg), np.nan)
+    # a grid point is valid only if both neighbouring log samples are valid
+    idx = np.clip(np.searchsorted(t, tg, side="right"), 1, len(t) - 1)
+    near = ok[idx - 1] & ok[idx]
+    inside = (tg >= t[0]) & (tg <= t[-1])
+    return np.where(near & inside, out, np.nan)
+
+
+def grid_targets(logs: Sequence[Log], sample_every_s: float, dt: float,
+                 windows: Sequence[tuple[float, float]], n_samples: int | None = None) -> Grid:
+    """The logs on the grid t_n = n sample_every_s, n < n_samples (default: to cover the longest
+    log). `windows[i]` = (t0, t1) of log i."""
+    steps = int(round(sample_every_s / dt))
+    longest = max(min(lg.duration, w[1]) for lg, w in zip(logs, windows))
+    n = n_samples if n_samples is not None else int(math.floor(longest / sample_every_s + 1e-9)) + 1
+    tg = np.arange(n) * sample_every_s
+    target = np.zeros((len(logs), len(CHANNELS), n))
+    mask = np.zeros_like(target)
+    for i, (lg, (t0, t1)) in enumerate(zip(logs, windows)):
+        in_win = (tg >= t0) & (tg <= t1)
+        for c, name in enumerate(CHANNELS):
+            y = lg.channels.get(name)
+            if y is None:
+                continue
+            v = _interp(tg, lg.t, y, wrap=name == "heading_deg")
+            ok = np.isfinite(v) & in_win
+            target[i, c] = np.where(ok, v, 0.0)
+            mask[i, c] = ok
+    return Grid(tg, target, mask, steps)
+
+
+def log_from_trace(name: str, trace: Mapping[str, np.ndarray], overrides: Mapping[str, object],
+                   every: int = 1, noise: Mapping[str, float] | None = None, rng=None,
+                   path: Path | None = None) -> Log:
+    """A Log made from a simulated trace (channel -> (K,) arrays, `sim.trace` names): every
+    `every`-th sample, plus white noise of standard deviation `noise[channel]` (for tests and
+    studies that fit the simulator's own runs)."""
+    t = np.asarray(trace["t"], float)[::every]
+    t = t - t[0]
+    channels = {}
+    for name_c, (tr, _unit) in CHANNELS.items():
+        y = np.asarray(trace[tr], float)[::every].copy()
+        if noise and noise.get(name_c):
+            y = y + (rng or np.random.default_rng(0)).normal(0.0, noise[name_c], size=y.shape)
+        channels[name_c] = y
+    return Log(name, t, channels, dict(overrides), {}, path)
+
+
+def window_list(spec, logs: Sequence[Log]) -> list[tuple[float, float]]:
+    return [spec.windows.get(lg.name, spec.window) for lg in logs]

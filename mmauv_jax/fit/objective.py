@@ -1,0 +1,164 @@
+"""The fit's loss: the simulated channels on the comparison grid against the logged ones.
+
+`sampled_channels(params, opts, steps_per_sample, n_samples, segment)` runs ONE replay (the same
+step as `rollout.simulate`: `rollout.prepare`, `initial_carry`, `step`) and returns the
+compared channels of `fit.spec.CHANNELS` at t_n = n * steps_per_sample * dt, (C, N). The horizon
+is a nested scan: the outer scan runs over `jax.checkpoint`-ed segments of `segment` samples,
+each a scan over its samples, each sample a loop over its steps that keeps the first step's
+observation. Reverse mode stores one carry per segment and recomputes one segment at a time
+(memory ~ n_samples / segment carries + segment * steps_per_sample steps of residuals).
+
+Loss of one log (padded logs: the mask is 0 beyond a log's end, in gaps and outside its window):
+
+    J_log = sum_c w_c / N_c * sum_n mask_cn (sim_cn - log_cn)^2
+
+with N_c the valid samples of channel c over the whole training batch, so sum over logs of
+J_log is the weighted per-channel mean squared error; heading residuals are wrapped to
+(-180, 180] deg. The parameter priors are added by `fit.optimise`.
+"""
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mmauv_jax.config.options import Options
+from mmauv_jax.config.params import Params
+from mmauv_jax.fit.spec import CHANNELS
+from mmauv_jax.sim import rollout
+from mmauv_jax.sim.trace import sample
+from mmauv_jax.tune.objective import apply_gains
+from mmauv_jax.xla.setup import check_dtype
+
+TRACE_OF = tuple(tr for tr, _unit in CHANNELS.values())
+HEADING = list(CHANNELS).index("heading_deg")
+
+
+def segment_samples(n_samples: int, steps_per_sample: int, segment_steps: int = 0) -> int:
+    """Samples per checkpointed segment: `segment_steps` // steps_per_sample, or (0) about
+    sqrt(total steps) steps, which balances the stored carries against one segment's residuals."""
+    total = n_samples * steps_per_sample
+    steps = segment_steps if segment_steps > 0 else int(np.ceil(np.sqrt(total)))
+    return int(max(1, min(n_samples, round(steps / steps_per_sample))))
+
+
+def sampled_channels(params: Params, opts: Options, steps_per_sample: int, n_samples: int,
+                     segment: int):
+    """The compared channels of one run at the grid times, (C, n_samples), and `diverged`.
+    `opts.n_steps` must cover n_samples * steps_per_sample steps (`fit.run.fit_options`)."""
+    check_dtype(opts)
+    consts = rollout.prepare(params, opts)
+    carry = rollout.initial_carry(params, consts, opts)
+
+    def one_sample(cr, _):
+        cr, obs = rollout.step(cr, params, consts, opts)
+        s = sample(obs, consts.plant)
+        ch = jnp.stack([jnp.asarray(getattr(s, name), opts.jnp_dtype) for name in TRACE_OF])
+
+        def more(_i, c):
+            return rollout.step(c, params, consts, opts)[0]
+
+        cr = jax.lax.fori_loop(1, steps_per_sample, more, cr) if steps_per_sample > 1 else cr
+        return cr, ch
+
+    def seg(cr, _, length):
+        return jax.lax.scan(one_sample, cr, None, length=length)
+
+    n_seg, rem = divmod(n_samples, segment)
+    seg_fn = jax.checkpoint(functools.partial(seg, length=segment), prevent_cse=False)
+    carry, chs = jax.lax.scan(seg_fn, carry, None, length=n_seg)  # (n_seg, segment, C)
+    chs = chs.reshape((n_seg * segment, len(TRACE_OF)))
+    if rem:
+        tail = jax.checkpoint(functools.partial(seg, length=rem), prevent_cse=False)
+        carry, last = tail(carry, None)
+        chs = jnp.concatenate([chs, last], axis=0)
+    return chs.T, carry.diverged
+
+
+def residuals(sim, target):
+    """sim - log per channel, (C, N); the heading's wrapped to (-180, 180] deg."""
+    r = sim - target
+    wrapped = jnp.mod(r[HEADING] + 180.0, 360.0) - 180.0
+    return r.at[HEADING].set(wrapped)
+
+
+class FitProblem:
+    """Compiled loss functions of one fit setup (options, parameter keys and transforms, grid).
+
+    Rows of a batch are (start, log) pairs: `params_b`, `target`, `mask` have a leading row axis,
+    and so do the parameter values / coordinates (one set per row).
+    * `evaluate(values (R, P), ...)` -> (J (R,), sse (R, C), diverged (R,), sim (R, C, N))
+    * `value_and_grad(y (R, P), ...)` -> (J (R,), sse (R, C), diverged (R,), dJ/dy (R, P))
+    * `jacobian(values (R, P), ...)` -> d sim / d values (R, C, N, P) (forward mode)
+    `w_norm` (C,) is w_c / N_c.
+    """
+
+    def __init__(self, opts: Options, gains, steps_per_sample: int, n_samples: int,
+                 segment: int, mode: str = "reverse"):
+        if mode not in ("reverse", "forward"):
+            raise ValueError(f"gradient mode {mode!r}: allowed 'reverse', 'forward'")
+        check_dtype(opts)
+        self.opts, self.gains, self.mode = opts, tuple(gains), mode
+        self.keys = tuple(g.key for g in self.gains)
+        self.sps, self.n, self.segment = steps_per_sample, n_samples, segment
+        self._eval = jax.jit(jax.vmap(self._eval_one, in_axes=(0, 0, 0, 0, None)))
+        self._vg = jax.jit(jax.vmap(self._vg_one, in_axes=(0, 0, 0, 0, None)))
+        self._jac = jax.jit(jax.vmap(self._jac_one))
+
+    def _sim(self, values, params):
+        p = apply_gains(params, self.keys, values)
+        return sampled_channels(p, self.opts, self.sps, self.n, self.segment)
+
+    def _loss(self, values, params, target, mask, w_norm):
+        sim, div = self._sim(values, params)
+        r = residuals(sim, target)
+        sse = jnp.sum(mask * r * r, axis=1)
+        return jnp.sum(w_norm * sse), (sse, div, sim)
+
+    def _to_values(self, y):
+        return jnp.stack([g.to_gain(y[i], jnp) for i, g in enumerate(self.gains)])
+
+    def _eval_one(self, values, params, target, mask, w_norm):
+        j, (sse, div, sim) = self._loss(values, params, target, mask, w_norm)
+        return j, sse, div, sim
+
+    def _vg_one(self, y, params, target, mask, w_norm):
+        def f(yy):
+            j, (sse, div, _sim) = self._loss(self._to_values(yy), params, target, mask, w_norm)
+            return j, (sse, div)
+
+        if self.mode == "forward":
+            def f_aux(yy):
+                j, aux = f(yy)
+                return j, (j, aux)
+
+            g, (j, (sse, div)) = jax.jacfwd(f_aux, has_aux=True)(y)
+            return j, sse, div, g
+        (j, (sse, div)), g = jax.value_and_grad(f, has_aux=True)(y)
+        return j, sse, div, g
+
+    def _jac_one(self, values, params):
+        return jax.jacfwd(lambda v: self._sim(v, params)[0])(values)
+
+    @staticmethod
+    def _np(out, s):
+        return tuple(np.asarray(o)[:s] for o in out)
+
+    def evaluate(self, values, params_b, target, mask, w_norm):
+        (params_b, values, target, mask), s = _pad((params_b, values, target, mask))
+        return self._np(self._eval(values, params_b, target, mask, jnp.asarray(w_norm)), s)
+
+    def value_and_grad(self, y, params_b, target, mask, w_norm):
+        (params_b, y, target, mask), s = _pad((params_b, y, target, mask))
+        return self._np(self._vg(y, params_b, target, mask, jnp.asarray(w_norm)), s)
+
+    def jacobian(self, values, params_b):
+        return np.asarray(self._jac(jnp.asarray(values), params_b))
+
+
+def _pad(trees):
+    """The row-axis inputs as jax arrays, and the number of rows (one device: no padding)."""
+    out = tuple(jax.tree_util.tree_map(jnp.asarray, t) for t in trees)
+    return out, jax.tree_util.tree_leaves(out[1])[0].shape[0]
