@@ -48,7 +48,7 @@ INF = math.inf
 class Field:
     key: str
     default: Any
-    kind: str  # float | vec3 | bool | choice | static_float | static_bool | static_points | static_profile
+    kind: str  # float | vec3 | bool | choice | static_float | static_bool | static_points | static_profile | static_path
     unit: str = "-"
     doc: str = ""
     lo: float = -INF
@@ -68,7 +68,8 @@ class Field:
 
     @property
     def is_static(self) -> bool:
-        return self.kind in ("choice", "static_float", "static_bool", "static_points", "static_profile")
+        return self.kind in ("choice", "static_float", "static_bool", "static_points", "static_profile",
+                             "static_path")
 
     def range_text(self) -> str:
         if self.kind == "choice":
@@ -79,6 +80,8 @@ class Field:
             return "a list of at least 2 [x, y, z] points"
         if self.kind == "static_profile":
             return "a list of [depth, factor] pairs, depth strictly increasing (empty: constant)"
+        if self.kind == "static_path":
+            return "a path to a .parquet or .csv file (empty: none)"
         left = "(" if self.lo_open else "["
         num = (lambda v: f"{v:.0f}") if self.integer else (lambda v: f"{v:g}")
         lo = "-inf" if self.lo == -INF else num(self.lo)
@@ -205,6 +208,25 @@ FIELDS: tuple[Field, ...] = (
       1e-6, 1e4),
     F("vehicle.fin_time_constant", 0.1, "float", "s",
       "REMUS: rudder and stern-plane first-order time constant", 1e-6, 1e4),
+    # Seaglider preset (config/presets.py, model/glider.py, control/glide.py); the other vehicles
+    # read none of the keys below. Defaults: sg195's logs (UWOceanTech/Student-Seaglider-Center).
+    F("vehicle.hd_a", 0.0038, "float", "1/deg",
+      "glider: lift per degree of attack, L = q l^2 hd_a alpha (Eriksen et al. 2001)", 0.0, 1.0, True),
+    F("vehicle.hd_b", 0.01, "float", "Pa^(1/4)",
+      "glider: parasitic drag, D = q l^2 (hd_b q^(-1/4) + hd_c alpha^2)", 0.0, 10.0),
+    F("vehicle.hd_c", 9.85e-6, "float", "1/deg^2", "glider: induced drag hd_c", 0.0, 1.0),
+    F("vehicle.side_force_x", -0.5, "float", "m",
+      "glider: x_b of the side force q l^2 hd_a beta (the vertical tail fin)", -100.0, 100.0),
+    F("vehicle.battery_offset", 0.01, "float", "m",
+      "glider: the battery's CG below the rail (its roll eccentricity e)", 0.0, 1.0),
+    F("vehicle.battery_roll_max_deg", 50.0, "float", "deg", "glider: battery roll limit", 0.0, 180.0),
+    F("vehicle.battery_roll_rate_deg", 18.0, "float", "deg/s", "glider: battery roll motor rate",
+      0.0, INF, True),
+    F("vehicle.vbd_min_cc", -300.0, "float", "cc", "glider: VBD volume change lower limit", -1e5, 0.0),
+    F("vehicle.vbd_max_cc", 540.0, "float", "cc", "glider: VBD volume change upper limit", 0.0, 1e5),
+    F("vehicle.vbd_pump_rate", 1.1, "float", "cc/s", "glider: VBD pump rate (volume up)", 0.0, INF, True),
+    F("vehicle.vbd_bleed_rate", 2.7, "float", "cc/s", "glider: VBD bleed rate (volume down)",
+      0.0, INF, True),
     # --- control (Table 4.3) ---------------------------------------------------------------
     F("control.actuation", "combined", "choice", choices=allowed_values(Actuation),
       doc="dp: dive-planes only; mma: moving mass only; combined; manual: fixed r_px, delta, thrust"),
@@ -311,7 +333,11 @@ FIELDS: tuple[Field, ...] = (
     # --- scenario --------------------------------------------------------------------------
     F("scenario.reference", "depth_steps", "choice", choices=allowed_values(Reference),
       doc="depth_steps: the baseline manoeuvre; pitch_sine / pitch_const: theta_d directly; "
-          "turning_circle / zigzag / survey: standard manoeuvres (depth held by the depth law)"),
+          "turning_circle / zigzag / survey: standard manoeuvres (depth held by the depth law); "
+          "replay: open loop, the actuator histories of scenario.replay_file"),
+    F("scenario.replay_file", "", "static_path", "-",
+      "replay: the log (parquet or CSV: t and the actuator channels; docs/replay.md); relative to "
+      "the working folder, else to the config file"),
     F("scenario.z_step", 10.0, "float", "m", "depth of the dive", -1e4, 1e4),
     F("scenario.t_dive", 50.0, "float", "s", "start of the dive", 0.0, INF),
     F("scenario.t_rise", 300.0, "float", "s", "start of the rise back to 0", 0.0, INF),
@@ -334,6 +360,19 @@ FIELDS: tuple[Field, ...] = (
     F("scenario.dtype", "float64", "choice", choices=allowed_values(Dtype), doc="floating point precision"),
     F("scenario.max_depth_error", 50.0, "float", "m",
       "depth-loss bound: a run whose |e_z| exceeds it is flagged lost_depth (inf: never)", 1e-6, INF),
+    F("scenario.glide_depth", 200.0, "float", "m",
+      "glide: target depth, where the dive turns into the climb (Seaglider $D_TGT)", 0.0, 1e5, True),
+    F("scenario.glide_surface_depth", 3.0, "float", "m",
+      "glide: depth where the climb turns into the next dive (Seaglider $D_SURF)", -1e5, 1e5),
+    F("control.battery_dive_cm", 0.9, "float", "cm",
+      "glide: battery position in the dive (> 0 forward: nose down)", -1e3, 1e3),
+    F("control.battery_climb_cm", -0.8, "float", "cm", "glide: battery position in the climb", -1e3, 1e3),
+    F("control.vbd_dive_cc", -146.6, "float", "cc", "glide: VBD volume change in the dive", -1e5, 1e5),
+    F("control.vbd_climb_cc", 146.6, "float", "cc", "glide: VBD volume change in the climb", -1e5, 1e5),
+    F("control.glide_roll_gain", 2.0, "float", "-",
+      "glide: battery roll per degree of heading error (deg/deg; reversed in the climb)", 0.0, 1e3),
+    F("control.glide_roll_deg", 40.0, "float", "deg",
+      "glide: largest battery roll of the heading law (Seaglider $ROLL_DEG)", 0.0, 180.0),
     F("scenario.heading_cmd_deg", 0.0, "float", "deg", "heading command of control.heading_law = pid or pvs",
       -360.0, 360.0),
     F("scenario.waypoints", ((0.0, 0.0, 0.0), (1000.0, 0.0, 0.0)), "static_points", "m",
@@ -407,6 +446,7 @@ def alias_range_text(key: str) -> str:
 
 
 CONTINUOUS_KEYS = tuple(f.key for f in FIELDS if not f.is_static)
-STATIC_KEYS = tuple(f.key for f in FIELDS if f.is_static)
+# a file path is static (never a leaf) but no Options field: its data are leaves (Params.replay)
+STATIC_KEYS = tuple(f.key for f in FIELDS if f.is_static and f.kind != "static_path")
 assert set(options.OPTION_KEYS.values()) == set(STATIC_KEYS)
 assert set(options.CHOICES) == {f.key for f in FIELDS if f.kind == "choice"}
