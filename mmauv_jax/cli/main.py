@@ -90,6 +90,17 @@ def build_parser() -> argparse.ArgumentParser:
                         "random search over the same gain bounds at the same budget (a baseline)")
     p.set_defaults(func=_lazy("cli.tune", "cmd_tune"))
 
+    p = sub.add_parser("fit", help="identify vehicle parameters from replay logs by gradient",
+                       description="Fit the parameters of the config's [fit] table to replay logs "
+                                   "(every log one run of one batched replay; docs/fit.md): "
+                                   "fitted.toml (only the fitted keys: add it after any config), "
+                                   "history.parquet, summary.json and fit.png in --out.")
+    _add_config_args(p, config_required=True, plan=", the [fit] table and the logs")
+    p.add_argument("--out", required=True, help="output folder (refused if it exists and is not "
+                                                "empty, unless --force)")
+    p.add_argument("--force", action="store_true", help="write into an existing, non-empty --out")
+    p.set_defaults(func=_lazy("cli.fit", "cmd_fit"))
+
     p = sub.add_parser("report", help="run the study configs and write figures and report.md",
                        description="Run the thesis studies (every sweeps/*.toml with a [study] "
                                    "table) and write their figures, tables and report.md, which "

@@ -20,7 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from mmauv_jax.fit.spec import CHANNELS
+from mmauv_jax.config import replay as rpl
+from mmauv_jax.config.errors import ConfigError
+from mmauv_jax.config.loading import Config
+from mmauv_jax.fit.spec import CHANNELS, FitSpec
+
+BASELINE_INPUTS = ("battery_x_cm", "vbd_cc")  # what the field's regressions read (fit.baseline)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,6 +36,7 @@ class Log:
     overrides: Mapping[str, object]  # config values of the run that replays this log
     inputs: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)  # name -> (K,)
     path: Path | None = None
+    replay: object = None  # config.replay.ReplayFile: the actuator histories replayed
 
     @property
     def duration(self) -> float:
@@ -112,3 +118,63 @@ def log_from_trace(name: str, trace: Mapping[str, np.ndarray], overrides: Mappin
 
 def window_list(spec, logs: Sequence[Log]) -> list[tuple[float, float]]:
     return [spec.windows.get(lg.name, spec.window) for lg in logs]
+
+
+def replay_options(cfg: Config, t_end: float | None = None, output_every_s: float | None = None):
+    """The Options of the fit's replays: the config's, open loop on the logs (reference replay),
+    the exact model; `t_end` / `output_every_s` when given."""
+    opts = cfg.options()
+    changes = {"reference": "replay", "smooth": False}
+    if t_end is not None:
+        changes["t_end"] = t_end
+    if output_every_s is not None:
+        changes["output_every_s"] = output_every_s
+    return dataclasses.replace(opts, **changes)
+
+
+def log_from_replay(f, overrides: Mapping[str, object] | None = None) -> Log:
+    """A Log of a replay file (`config.replay.ReplayFile`): its logged outputs by the names of
+    CHANNELS, the baseline's inputs (battery_x_cm from the file's mass column), its histories."""
+    p = Path(f.path)
+    channels = {name: np.asarray(f.columns[tr], float) for name, (tr, _u) in CHANNELS.items()
+                if tr in f.columns}
+    inputs = {}
+    if any(c in f.columns for c in rpl.MASS_COLUMNS):
+        inputs["battery_x_cm"] = 100.0 * rpl.mass_command(f, f.t)
+    if "vbd_cc" in f.columns:
+        inputs["vbd_cc"] = np.asarray(f.columns["vbd_cc"], float)
+    return Log(p.stem, np.asarray(f.t, float), channels, dict(overrides or {}), inputs, p, f)
+
+
+def log_overrides(cfg: Config, spec: FitSpec, f) -> dict:
+    """The log's own vehicle values where its metadata has them and `fit.log_parameters` is on:
+    a Seaglider dive's glider from its .log (`output.seaglider.glider_overrides`: mass, hd_a/b/c,
+    rho, CG height, stroke, VBD range); keys set in the config or fitted keep those values."""
+    if not spec.log_parameters or "seaglider" not in f.metadata or cfg.options().preset.value != "seaglider":
+        return {}
+    from mmauv_jax.output import seaglider
+
+    over = seaglider.glider_overrides(f.metadata)
+    return {k: v for k, v in over.items() if k not in cfg.explicit and k not in spec.keys}
+
+
+def load_logs(cfg: Config, spec: FitSpec) -> tuple[list[Log], list[Log]]:
+    """(training logs, held-out logs) of `spec`, each read and checked against the vehicle: a
+    file the vehicle cannot replay (a missing actuator column, one it lacks) is a ConfigError
+    naming the file, before any compute."""
+    opts = replay_options(cfg)
+    out = []
+    for role, paths in (("fit.logs", spec.logs), ("fit.held_out", spec.held_out)):
+        logs = []
+        for p in paths:
+            try:
+                f = rpl.read_replay_file(p)
+                rpl.check_columns(f, opts)
+            except ConfigError as exc:
+                raise ConfigError(f"{role}: {p} cannot be replayed on this vehicle: {exc}") from None
+            if f.duration < spec.sample_every_s:
+                raise ConfigError(f"{role}: {p} lasts {f.duration:g} s, shorter than "
+                                  f"fit.sample_every_s = {spec.sample_every_s:g} s")
+            logs.append(log_from_replay(f, log_overrides(cfg, spec, f)))
+        out.append(logs)
+    return out[0], out[1]

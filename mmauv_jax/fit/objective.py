@@ -14,7 +14,7 @@ Loss of one log (padded logs: the mask is 0 beyond a log's end, in gaps and outs
 
 with N_c the valid samples of channel c over the whole training batch, so sum over logs of
 J_log is the weighted per-channel mean squared error; heading residuals are wrapped to
-(-180, 180] deg. The parameter priors are added by `fit.optimise`.
+[-180, 180) deg. The parameter priors are added by `fit.optimise`.
 """
 from __future__ import annotations
 
@@ -78,10 +78,10 @@ def sampled_channels(params: Params, opts: Options, steps_per_sample: int, n_sam
 
 
 def residuals(sim, target):
-    """sim - log per channel, (C, N); the heading's wrapped to (-180, 180] deg."""
-    r = sim - target
-    wrapped = jnp.mod(r[HEADING] + 180.0, 360.0) - 180.0
-    return r.at[HEADING].set(wrapped)
+    """sim - log per channel, (..., C, N); the heading's wrapped to [-180, 180) deg."""
+    r = jnp.asarray(sim) - jnp.asarray(target)
+    wrapped = jnp.mod(r[..., HEADING, :] + 180.0, 360.0) - 180.0
+    return r.at[..., HEADING, :].set(wrapped)
 
 
 class FitProblem:

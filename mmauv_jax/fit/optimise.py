@@ -36,9 +36,10 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
+from mmauv_jax.config import replay as rpl
 from mmauv_jax.config.loading import Config
-from mmauv_jax.fit.logs import Grid, Log, grid_targets, window_list
-from mmauv_jax.fit.objective import FitProblem, segment_samples
+from mmauv_jax.fit.logs import Grid, Log, grid_targets, replay_options, window_list
+from mmauv_jax.fit.objective import FitProblem, residuals, segment_samples
 from mmauv_jax.fit.spec import CHANNELS, FitSpec
 from mmauv_jax.tune.optimise import scenario_batch
 from mmauv_jax.xla.setup import check_dtype
@@ -50,6 +51,7 @@ class LogEval:
 
     rms: list[dict]  # per log: channel -> rms (NaN where the channel has no valid sample)
     sse: np.ndarray  # (L, C)
+    resid: np.ndarray  # (L, C, N) simulated minus logged (heading wrapped), 0 where masked
     sim: np.ndarray  # (L, C, N) simulated channels on the grid
     diverged: np.ndarray  # (L,)
 
@@ -74,10 +76,17 @@ class FitResult:
     search_wall_s: float
 
 
-def fit_config(cfg: Config, spec: FitSpec, n_samples: int) -> Config:
-    """The config of every replay of the fit: a horizon that covers the grid, sampled at it."""
+def fit_options(cfg: Config, spec: FitSpec, logs: Sequence[Log], n_samples: int):
+    """The Options of every run of the fit: a horizon that covers the grid, sampled at it; open
+    loop on the logs' histories when they are replay files (`fit.logs.replay_options`)."""
     t_end = n_samples * spec.sample_every_s
-    return cfg.with_values({"scenario.t_end": t_end, "scenario.output_every_s": spec.sample_every_s})
+    if all(lg.replay is not None for lg in logs):
+        return replay_options(cfg, t_end, spec.sample_every_s)
+    if any(lg.replay is not None for lg in logs):
+        raise ValueError("a fit's logs are all replay files or none")
+    opts = cfg.with_values({"scenario.t_end": t_end,
+                            "scenario.output_every_s": spec.sample_every_s}).options()
+    return dataclasses.replace(opts, smooth=False)
 
 
 def _rms(sse, mask) -> list[dict]:
@@ -92,9 +101,12 @@ def _rms(sse, mask) -> list[dict]:
 class _Batch:
     """One batch of logs on the shared grid, as the rows of a FitProblem."""
 
-    def __init__(self, cfg: Config, logs: Sequence[Log], grid: Grid, dtype):
+    def __init__(self, cfg: Config, logs: Sequence[Log], grid: Grid, opts):
         self.logs, self.grid = list(logs), grid
-        self.params = scenario_batch(cfg, [lg.overrides for lg in logs], dtype)
+        self.params = scenario_batch(cfg, [lg.overrides for lg in logs], opts.jnp_dtype)
+        if logs[0].replay is not None:  # the histories on the controller grid (config/replay.py)
+            inputs, _log = rpl.replay_batch([lg.replay for lg in logs], opts, opts.jnp_dtype)
+            self.params = rpl.with_replay(self.params, inputs)
 
     def repeat(self, k: int):
         """The batch repeated k times (rows: start-major)."""
@@ -112,16 +124,14 @@ def run_fit(cfg: Config, spec: FitSpec, train: Sequence[Log], held: Sequence[Log
     n = grid_targets(all_logs, spec.sample_every_s, dt, window_list(spec, all_logs)).n_samples
     gtrain = grid_targets(train, spec.sample_every_s, dt, window_list(spec, train), n)
     gheld = grid_targets(held, spec.sample_every_s, dt, window_list(spec, held), n) if held else None
-    fcfg = fit_config(cfg, spec, n)
-    opts = dataclasses.replace(fcfg.options(), smooth=False)
+    opts = fit_options(cfg, spec, all_logs, n)
     seg = segment_samples(n, gtrain.steps_per_sample, spec.segment_steps)
     prob = FitProblem(opts, spec.gains, gtrain.steps_per_sample, n, seg, spec.gradient)
     counts = gtrain.counts()
     w = spec.channel_weights()
     w_norm = np.where(counts > 0, w / np.maximum(counts, 1.0), 0.0)
-    dtype = opts.jnp_dtype
-    btrain = _Batch(fcfg, train, gtrain, dtype)
-    bheld = _Batch(fcfg, held, gheld, dtype) if held else None
+    btrain = _Batch(cfg, train, gtrain, opts)
+    bheld = _Batch(cfg, held, gheld, opts) if held else None
 
     t0 = time.perf_counter()
     start = spec.start_vector()
@@ -130,14 +140,14 @@ def run_fit(cfg: Config, spec: FitSpec, train: Sequence[Log], held: Sequence[Log
     rows: list[dict] = []
     t1 = time.perf_counter()
     fitted, best_start = _adam(spec, prob, btrain, w_norm, rows, log)
+    fitted, after = _gauss_newton(spec, prob, btrain, fitted, w_norm, rows, t1)
     search_wall = time.perf_counter() - t1
-    after = _evaluate(prob, btrain, fitted, w_norm)
     sigma, corr, s_c = uncertainty(prob, btrain, fitted, after, spec, w_norm)
     heldd = {"logs": [lg.name for lg in held], "grid": gheld}
     if bheld is not None:
         heldd.update(before=_evaluate(prob, bheld, start, w_norm),
                      after=_evaluate(prob, bheld, fitted, w_norm))
-    loss = lambda ev, x: float(np.sum(w_norm * ev.sse.sum(0)) + prior_loss(spec, x))  # noqa: E731
+    loss = lambda ev, x: _loss(ev, spec, x, w_norm)  # noqa: E731
     return FitResult(spec, spec.keys, start, np.asarray(fitted, float), sigma, corr,
                      pd.DataFrame(rows), gtrain.t,
                      {"logs": [lg.name for lg in train], "grid": gtrain, "before": before,
@@ -149,7 +159,8 @@ def _evaluate(prob: FitProblem, batch: _Batch, values, w_norm) -> LogEval:
     vals = np.tile(np.asarray(values, float), (len(batch.logs), 1))
     _j, sse, div, sim = prob.evaluate(vals, batch.params, batch.grid.target, batch.grid.mask,
                                       w_norm)
-    return LogEval(_rms(sse, batch.grid.mask), sse, sim, div)
+    resid = np.where(batch.grid.mask > 0, np.asarray(residuals(sim, batch.grid.target)), 0.0)
+    return LogEval(_rms(sse, batch.grid.mask), sse, resid, sim, div)
 
 
 def prior_loss(spec: FitSpec, x, xp=np):
@@ -214,29 +225,79 @@ def _adam(spec: FitSpec, prob: FitProblem, batch: _Batch, w_norm, rows, log):
     return best[1], best[2]
 
 
-def uncertainty(prob: FitProblem, batch: _Batch, x, ev: LogEval, spec: FitSpec, w_norm):
-    """(sigma (P,), correlation (P, P), residual sigma per channel) at x (module docstring)."""
+def _normal_equations(spec: FitSpec, jac, ev: LogEval, mask, w_norm, x):
+    """(A, g, B) of the weighted least squares at x: A = sum_c W_c J_c^T J_c + diag(w_prior),
+    g = the loss gradient / 2, B = sum_c W_c^2 s_c^2 J_c^T J_c; and s_c per channel."""
     P = len(x)
-    jac = prob.jacobian(np.tile(np.asarray(x, float), (len(batch.logs), 1)), batch.params)
-    mask = batch.grid.mask
     counts = mask.sum(axis=(0, 2))
     A = np.diag([p.weight for p in spec.params]).astype(float)
+    g = np.array([p.weight * (x[i] - p.prior) for i, p in enumerate(spec.params)], float)
     B = np.zeros((P, P))
     s_c = {}
     for k, c in enumerate(CHANNELS):
         if w_norm[k] <= 0 or counts[k] <= 0:
             continue
-        Jc = jac[:, k][mask[:, k] > 0]  # (M, P)
+        sel = mask[:, k] > 0
+        Jc = jac[:, k][sel]  # (M, P)
+        rc = ev.resid[:, k][sel]
         JtJ = Jc.T @ Jc
         var = float(ev.sse[:, k].sum() / max(counts[k] - P, 1.0))
         s_c[c] = math.sqrt(var)
         A += w_norm[k] * JtJ
+        g += w_norm[k] * Jc.T @ rc
         B += w_norm[k] ** 2 * var * JtJ
+    return A, g, B, s_c
+
+
+def _gauss_newton(spec: FitSpec, prob: FitProblem, batch: _Batch, x, w_norm, rows, t0):
+    """`spec.polish` Gauss-Newton steps from Adam's best iterate, each halved until the loss
+    falls (and kept inside the bounds): Adam's constant step circles the optimum; Gauss-Newton
+    converges there in a few steps. Returns (x, LogEval at x)."""
+    lo = np.array([g.lo for g in spec.gains])
+    hi = np.array([g.hi for g in spec.gains])
+    x = np.asarray(x, float)
+    ev = _evaluate(prob, batch, x, w_norm)
+    loss = _loss(ev, spec, x, w_norm)
+    for it in range(spec.polish):
+        jac = prob.jacobian(np.tile(x, (len(batch.logs), 1)), batch.params)
+        A, g, _B, _s = _normal_equations(spec, jac, ev, batch.grid.mask, w_norm, x)
+        try:
+            step = -np.linalg.solve(A, g)
+        except np.linalg.LinAlgError:
+            break
+        accepted = False
+        for _half in range(6):
+            xn = np.clip(x + step, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+            evn = _evaluate(prob, batch, xn, w_norm)
+            ln = _loss(evn, spec, xn, w_norm)
+            if np.isfinite(ln) and ln <= loss:
+                accepted = True
+                break
+            step = step / 2.0
+        if not accepted:
+            break
+        x, ev, loss = xn, evn, ln
+        row = {"iteration": spec.iterations + it, "start": -1, "loss": loss}
+        row.update({k: float(v) for k, v in zip(spec.keys, x)})
+        row.update(grad_norm=float(np.linalg.norm(2 * g)), dropped_runs=0,
+                   wall_s=time.perf_counter() - t0)
+        rows.append(row)
+    return x, ev
+
+
+def _loss(ev: LogEval, spec: FitSpec, x, w_norm) -> float:
+    return float(np.sum(w_norm * ev.sse.sum(0)) + prior_loss(spec, np.asarray(x, float)))
+
+
+def uncertainty(prob: FitProblem, batch: _Batch, x, ev: LogEval, spec: FitSpec, w_norm):
+    """(sigma (P,), correlation (P, P), residual sigma per channel) at x (module docstring)."""
+    jac = prob.jacobian(np.tile(np.asarray(x, float), (len(batch.logs), 1)), batch.params)
+    A, _g, B, s_c = _normal_equations(spec, jac, ev, batch.grid.mask, w_norm, np.asarray(x, float))
     try:
         Ainv = np.linalg.inv(A)
         cov = Ainv @ B @ Ainv
     except np.linalg.LinAlgError:
-        cov = np.full((P, P), np.nan)
+        cov = np.full(A.shape, np.nan)
     sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sigma, sigma)

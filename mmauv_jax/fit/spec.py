@@ -14,6 +14,9 @@ compute; every error is a ConfigError naming the key (and the log file).
     sample_every_s = 5.0     # the comparison grid (a multiple of scenario.dt)
     window = [0.0, 1e9]      # the part of every log compared (s from its start)
     gradient = "auto"        # reverse | forward | auto (forward up to 8 parameters)
+    polish = 5               # Gauss-Newton steps after Adam (from its best iterate)
+    log_parameters = true    # each log's own vehicle values from its metadata (a Seaglider
+                             # dive's .log: mass, hd_a/b/c, rho, ...) unless set or fitted
 
     [fit.params]             # the form of [tune.gains]; any continuous (batchable) float key
     "vehicle.hd_a" = { lo = 0.001, hi = 0.02 }
@@ -27,7 +30,7 @@ compute; every error is a ConfigError naming the key (and the log file).
     [fit.windows]            # optional: the window of one log (file stem) = [t0, t1] s
     p1950105 = [600.0, 9000.0]
 
-Paths are relative to the current folder. Priors: `weight` w adds w (x - prior)^2 to the loss
+Relative paths: from the working folder, else from the config file's folder. Priors: `weight` w adds w (x - prior)^2 to the loss
 (loss units per unit of the key squared); `prior` defaults to the start value.
 """
 from __future__ import annotations
@@ -47,14 +50,15 @@ from mmauv_jax.tune.spec import AUTO_FORWARD_MAX_GAINS, GAIN_FIELDS, GainSpec, f
     number, parse_bounds
 
 # The compared channels: name -> (trace channel of the simulator, unit). `heading_deg` residuals
-# are wrapped to (-180, 180].
+# are wrapped to [-180, 180).
 CHANNELS = {"pitch_deg": ("theta_deg", "deg"), "depth_m": ("z", "m"), "zdot": ("zdot", "m/s"),
             "roll_deg": ("phi_deg", "deg"), "heading_deg": ("psi_deg", "deg")}
 DEFAULT_CHANNELS = {"pitch_deg": 1.0, "zdot": 1e4}
 LOG_SUFFIXES = (".parquet", ".csv")
 TOP_KEYS = {"logs": None, "held_out": [], "iterations": 40, "learning_rate": 0.05, "starts": 1,
             "seed": 0, "clip_norm": 1.0, "segment_steps": 0, "sample_every_s": 5.0,
-            "window": None, "gradient": "auto"}
+            "window": None, "gradient": "auto", "log_parameters": True,
+            "polish": 5}
 SUB_TABLES = ("params", "channels", "windows")
 PRIOR_FIELDS = ("prior", "weight")
 
@@ -89,6 +93,8 @@ class FitSpec:
     segment_steps: int  # 0: chosen from the horizon
     sample_every_s: float
     gradient: str  # "reverse" | "forward"
+    log_parameters: bool = True  # each log's own vehicle values from its metadata (fit.logs)
+    polish: int = 5  # Gauss-Newton steps after Adam
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -143,14 +149,18 @@ def _parse_param(key: str, body, cfg: Config) -> FitParam:
     return FitParam(g, prior, weight)
 
 
-def expand_logs(where: str, value) -> tuple[Path, ...]:
-    """Files and folders (their *.parquet / *.csv, sorted) -> the log files; errors name them."""
+def expand_logs(where: str, value, beside: Path | None = None) -> tuple[Path, ...]:
+    """Files and folders (their *.parquet / *.csv, sorted) -> the log files; errors name them. A
+    relative path is taken from the working folder, else from `beside` (the config's folder), as
+    scenario.replay_file is."""
     items = [value] if isinstance(value, str) else value
     if not isinstance(items, list) or not all(isinstance(v, str) for v in items):
         raise ConfigError(f"{where} = {value!r} must be a list of replay files or folders")
     out: list[Path] = []
     for item in items:
         p = Path(item)
+        if not p.is_absolute() and not p.exists() and beside is not None and (beside / p).exists():
+            p = beside / p
         if p.is_dir():
             found = sorted(q for q in p.iterdir() if q.suffix in LOG_SUFFIXES and q.is_file())
             if not found:
@@ -213,7 +223,7 @@ def _parse_fit(cfg: Config) -> FitSpec:
     top = {k: raw.get(k, d) for k, d in TOP_KEYS.items()}
     for k in ("iterations", "starts"):
         top[k] = _positive_int(f"fit.{k}", top[k])
-    for k in ("seed", "segment_steps"):
+    for k in ("seed", "segment_steps", "polish"):
         top[k] = _positive_int(f"fit.{k}", top[k], zero_ok=True)
     for k in ("learning_rate", "clip_norm", "sample_every_s"):
         v = number(f"fit.{k}", top[k])
@@ -225,6 +235,8 @@ def _parse_fit(cfg: Config) -> FitSpec:
     if abs(ratio - round(ratio)) > 1e-6 * ratio or round(ratio) < 1:
         raise ConfigError(f"fit.sample_every_s = {top['sample_every_s']:g} must be a whole "
                           f"multiple of scenario.dt = {opts.dt:g}")
+    if not isinstance(top["log_parameters"], bool):
+        raise ConfigError(f"fit.log_parameters = {top['log_parameters']!r} must be true or false")
     if top["gradient"] not in ("auto", "reverse", "forward"):
         raise ConfigError(f"fit.gradient = {top['gradient']!r}: allowed 'auto', 'reverse', "
                           "'forward'")
@@ -253,8 +265,9 @@ def _parse_fit(cfg: Config) -> FitSpec:
 
     if top["logs"] is None:
         raise ConfigError("fit.logs: missing: the replay files to fit (a list of files or folders)")
-    logs = expand_logs("fit.logs", top["logs"])
-    held = expand_logs("fit.held_out", top["held_out"]) if top["held_out"] else ()
+    beside = Path(cfg.source.split(" + ")[0]).parent if cfg.source else None
+    logs = expand_logs("fit.logs", top["logs"], beside)
+    held = expand_logs("fit.held_out", top["held_out"], beside) if top["held_out"] else ()
     fitted = {p.resolve(): p for p in logs}
     fitted_stems = {p.stem: p for p in logs}
     for p in held:
@@ -281,5 +294,6 @@ def _parse_fit(cfg: Config) -> FitSpec:
                    windows=windows, iterations=top["iterations"],
                    learning_rate=top["learning_rate"], starts=top["starts"], seed=top["seed"],
                    clip_norm=top["clip_norm"], segment_steps=top["segment_steps"],
-                   sample_every_s=top["sample_every_s"], gradient=gradient)
+                   sample_every_s=top["sample_every_s"], gradient=gradient,
+                   log_parameters=top["log_parameters"], polish=top["polish"])
 

@@ -17,12 +17,12 @@ import pytest
 import mmauv_jax
 
 PKG = Path(mmauv_jax.__file__).resolve().parent
-LAYERS = ("config", "model", "control", "sim", "xla", "sweep", "tune", "cli", "output", "studies")
+LAYERS = ("config", "model", "control", "sim", "xla", "sweep", "tune", "fit", "cli", "output", "studies")
 FORBIDDEN = {
-    "model": {"control", "sim", "sweep", "tune", "cli", "output", "studies"},
-    "control": {"sim", "sweep", "tune", "cli", "studies"},
-    "config": {"model", "control", "sim", "sweep", "tune", "cli", "studies"},
-    "xla": {"model", "control", "sim", "sweep", "tune", "cli", "studies"},
+    "model": {"control", "sim", "sweep", "tune", "fit", "cli", "output", "studies"},
+    "control": {"sim", "sweep", "tune", "fit", "cli", "studies"},
+    "config": {"model", "control", "sim", "sweep", "tune", "fit", "cli", "studies"},
+    "xla": {"model", "control", "sim", "sweep", "tune", "fit", "cli", "studies"},
 }
 ROOT = "<root>"
 

@@ -1,0 +1,126 @@
+"""`mmauv fit CONFIG.toml --out DIR`: identify a vehicle's parameters from replay logs.
+
+Writes
+* DIR/fitted.toml: only the fitted keys (by table), so it drops into any config as a second file;
+* DIR/history.parquet: one row per iteration and start: loss, per-channel mse, every parameter,
+  gradient norm, dropped rows, wall time;
+* DIR/summary.json: params[KEY] = {start, fitted, sigma, lo, hi, config}; held_out[LOG] (LOG the
+  file's stem) = {before, after, baseline}, each with rms_pitch_deg, rms_depth_m, rms_zdot (and
+  rms_roll_deg, rms_heading_deg); train[LOG] likewise; correlations; the residual sigmas;
+* DIR/fit.png: loss history; logged vs simulated per channel for a few logs, fitted and held out.
+An existing, non-empty DIR is refused (exit 2) unless --force.
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+from mmauv_jax.config.loading import ConfigError, load_config
+
+RMS_NAMES = {"pitch_deg": "rms_pitch_deg", "depth_m": "rms_depth_m", "zdot": "rms_zdot",
+             "roll_deg": "rms_roll_deg", "heading_deg": "rms_heading_deg"}
+
+
+def check_out(out: Path, force: bool) -> None:
+    """An existing non-empty output folder is an error naming --force."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {str(out)!r} is a file, not a folder")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise ConfigError(f"--out {str(out)!r} exists and is not empty: choose another folder, or "
+                          "pass --force to write into it")
+
+
+def _rms_dict(d: dict) -> dict:
+    return {RMS_NAMES[c]: (None if not math.isfinite(v) else v) for c, v in d.items()}
+
+
+def fitted_toml_dict(keys, values) -> dict:
+    out: dict = {}
+    for k, v in zip(keys, values):
+        section, name = k.split(".", 1)
+        out.setdefault(section, {})[name] = float(v)
+    return out
+
+
+def summary_dict(result, baseline=None) -> dict:
+    """summary.json's content (module docstring)."""
+    spec = result.spec
+    s = {"params": {}, "held_out": {}, "train": {},
+         "loss": {"before": result.loss_before, "after": result.loss_after},
+         "best_start": result.best_start, "starts": spec.starts, "iterations": spec.iterations,
+         "channels": dict(spec.channels), "sample_every_s": spec.sample_every_s,
+         "residual_sigma": result.residual_sigma, "gradient": spec.gradient,
+         "compile_s": result.compile_s, "search_wall_s": result.search_wall_s}
+    for i, p in enumerate(spec.params):
+        g = p.bounds
+        s["params"][p.key] = {"start": float(result.start[i]), "fitted": float(result.fitted[i]),
+                              "sigma": float(result.sigma[i]), "lo": g.lo, "hi": g.hi,
+                              "config": g.config_value, "transform": g.transform,
+                              "prior": p.prior if p.weight > 0 else None, "weight": p.weight}
+    s["correlations"] = {a: {b: (float(result.correlation[i, j])
+                                 if math.isfinite(result.correlation[i, j]) else None)
+                             for j, b in enumerate(result.keys)} for i, a in enumerate(result.keys)}
+    for part in ("train", "held_out"):
+        d = getattr(result, part)
+        for k, name in enumerate(d["logs"]):
+            entry = {"before": _rms_dict(d["before"].rms[k]), "after": _rms_dict(d["after"].rms[k]),
+                     "diverged_after": bool(d["after"].diverged[k])}
+            if baseline is not None:
+                entry["baseline"] = baseline.get(part, {}).get(name)
+            s[part][name] = entry
+    if baseline is not None:
+        s["baseline_model"] = baseline.get("model")
+    return s
+
+
+def cmd_fit(args) -> int:
+    from mmauv_jax.fit.logs import load_logs
+    from mmauv_jax.fit.spec import parse_fit
+    from mmauv_jax.output import io
+
+    cfg = load_config(args.config, args.overrides)
+    spec = parse_fit(cfg)
+    out = Path(args.out)
+    check_out(out, args.force)
+    train, held = load_logs(cfg, spec)
+    if args.check:
+        print(f"fit: config OK: {', '.join(spec.keys)} on {len(train)} log(s), {len(held)} held "
+              "out; nothing written (--check)")
+        return 0
+    from mmauv_jax.fit.baseline import run_baseline
+    from mmauv_jax.fit.figure import write_figure
+    from mmauv_jax.fit.optimise import run_fit
+
+    print(f"fitting {', '.join(spec.keys)} on {len(train)} log(s) ({len(held)} held out): "
+          f"{spec.iterations} iterations x {spec.starts} start(s), gradient {spec.gradient}")
+    t0 = time.perf_counter()
+    result = run_fit(cfg, spec, train, held)
+    baseline = run_baseline(cfg, train, held, spec)
+    wall = time.perf_counter() - t0
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summary_dict(result, baseline)
+    summary.update({"wall_s": wall, "logs": [str(p) for p in spec.logs],
+                    "held_out_files": [str(p) for p in spec.held_out],
+                    "config": cfg.to_toml_dict(), "versions": io.versions()})
+    meta = {"config": cfg.to_toml_dict(), **io.versions()}
+    io.write_parquet(result.history, out / "history.parquet", meta)
+    header = (f"# written by `mmauv fit` from {' '.join(args.config)}: only the fitted keys; use it "
+              "after any config, e.g.\n#   mmauv simulate dive.toml " + str(out / "fitted.toml") + "\n")
+    io.atomic_write_bytes(out / "fitted.toml", (header + io.dumps_toml(
+        fitted_toml_dict(result.keys, result.fitted))).encode())
+    io.write_json(summary, out / "summary.json")
+    write_figure(result, out / "fit.png")
+
+    for i, k in enumerate(result.keys):
+        print(f"  {k:24s} {result.start[i]:11.5g} -> {result.fitted[i]:11.5g} +- "
+              f"{result.sigma[i]:.3g}")
+    for name, e in summary["held_out"].items():
+        row = ", ".join(f"{m} {e['before'][m]:.4g} -> {e['after'][m]:.4g}"
+                        for m in ("rms_pitch_deg", "rms_depth_m", "rms_zdot")
+                        if e["before"].get(m) is not None)
+        print(f"  held out {name}: {row}")
+    print(f"fit: wrote fitted.toml, history.parquet ({len(result.history)} rows), summary.json, "
+          f"fit.png to {out}/ in {wall:.1f} s")
+    return 0
+
