@@ -227,6 +227,12 @@ FIELDS: tuple[Field, ...] = (
     F("vehicle.vbd_pump_rate", 1.1, "float", "cc/s", "glider: VBD pump rate (volume up)", 0.0, INF, True),
     F("vehicle.vbd_bleed_rate", 2.7, "float", "cc/s", "glider: VBD bleed rate (volume down)",
       0.0, INF, True),
+    F("vehicle.vbd_neutral_cc", 0.0, "float", "cc",
+      "glider replay: the logged VBD volume at neutral buoyancy (the plant sees vbd_cc minus it)",
+      -1e4, 1e4),
+    F("vehicle.battery_zero_cm", 0.0, "float", "cm",
+      "glider replay: the logged battery position of the rail centre (the plant sees "
+      "battery_x_cm minus it)", -100.0, 100.0),
     # --- control (Table 4.3) ---------------------------------------------------------------
     F("control.actuation", "combined", "choice", choices=allowed_values(Actuation),
       doc="dp: dive-planes only; mma: moving mass only; combined; manual: fixed r_px, delta, thrust"),

@@ -33,7 +33,12 @@ def replay_control_step(t, x, m, cs, params, c, k, opts, sens_next):
     zero = 0.0 * x.z
     r_d = at_step(rp.r_d, idx) + zero
     if opts.glider:  # the Seaglider: battery through its PD, VBD volume and battery roll as logged
-        u = glide.glider_controls(r_d, at_step(rp.vbd, idx) + zero, at_step(rp.battery_roll, idx) + zero,
+        # the logs' zeros (C_PITCH, C_VBD) need not be the rail centre and the neutral point: the
+        # offsets vehicle.battery_zero_cm and vbd_neutral_cc (fitted by `mmauv fit`; 0 by default)
+        vp = params.vehicle
+        r_d = r_d - 0.01 * vp.battery_zero_cm
+        vbd = at_step(rp.vbd, idx) - vp.vbd_neutral_cc + zero
+        u = glide.glider_controls(r_d, vbd, at_step(rp.battery_roll, idx) + zero,
                                   x, m, c, k.kp_mm, k.kd_mm)
         out = ControlOutput(x.z, x.z, zero, x.theta, k.theta_cap + zero, r_d, zero, None, None)
         return u, cs._replace(sens=sens_next), out

@@ -39,15 +39,20 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from mmauv_jax.config import schema
 from mmauv_jax.config.errors import naming_source
 from mmauv_jax.config.loading import Config, ConfigError
-from mmauv_jax.tune.spec import AUTO_FORWARD_MAX_GAINS, GAIN_FIELDS, GainSpec, flatten_specs, \
-    number, parse_bounds
+from mmauv_jax.tune.spec import (
+    AUTO_FORWARD_MAX_GAINS,
+    GAIN_FIELDS,
+    GainSpec,
+    flatten_specs,
+    number,
+    parse_bounds,
+)
 
 # The compared channels: name -> (trace channel of the simulator, unit). `heading_deg` residuals
 # are wrapped to [-180, 180).

@@ -76,8 +76,9 @@ def initial_carry(params: Params, consts: Consts, opts: Options) -> Carry:
     rp = params.replay
     if rp is not None:  # a replay starts at rest in the log's first pose (config/replay.py)
         zero_x = dyn.batched_zero(z0, dtype)
+        r0 = rp.r_px0 - 0.01 * params.vehicle.battery_zero_cm if opts.glider else rp.r_px0
         x = x._replace(z=rp.z0 + zero_x, phi=rp.phi0 + zero_x, theta=rp.theta0 + zero_x,
-                       psi=rp.psi0 + zero_x, r_px=rp.r_px0 + zero_x)
+                       psi=rp.psi0 + zero_x, r_px=r0 + zero_x)
         if cs.remus is not None:
             cs = cs._replace(remus=replay_step.initial_remus_state(rp))
     # Every part but the step index is batched like z0 under vmap (batched_zero): the scan

@@ -1,0 +1,147 @@
+"""`mmauv fit` bad input: every class is refused with exit 2 before any compute, naming the key or
+the log; the [fit] table's parsing (folders, windows, priors, channels)."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mmauv_jax.cli.main import main
+from mmauv_jax.config.loading import ConfigError, load_config
+from mmauv_jax.fit.logs import load_logs
+from mmauv_jax.fit.spec import parse_fit
+
+REMUS_HEAD = '[vehicle]\npreset = "remus100"\n[scenario]\ndt = 0.05\n'
+
+
+def remus_log(path, rpm=True, n=41):
+    t = np.arange(n) * 0.5
+    df = pd.DataFrame({"t": t, "delta_dp_deg": 2.0 + 0 * t, "delta_rudder_deg": 0 * t,
+                       "z": 0.05 * t, "theta_deg": -1.0 + 0 * t, "zdot": 0.05 + 0 * t})
+    if rpm:
+        df["rpm"] = 1000.0
+    df.to_csv(path, index=False)
+    return path
+
+
+def write_cfg(tmp_path, fit_body, head=REMUS_HEAD):
+    logs = tmp_path / "logs"
+    logs.mkdir(exist_ok=True)
+    for name in ("a", "b"):
+        remus_log(logs / f"{name}.csv")
+    remus_log(tmp_path / "held.csv")
+    cfg = tmp_path / "fit.toml"
+    cfg.write_text(head + fit_body.format(logs=logs, held=tmp_path / "held.csv"))
+    return cfg
+
+
+GOOD = '''[fit]
+logs = ["{logs}"]
+held_out = ["{held}"]
+iterations = 2
+sample_every_s = 0.5
+[fit.params]
+"vehicle.T_heave" = {{ lo = 2.0, hi = 100.0 }}
+"vehicle.zeta_pitch" = {{ init = 0.5, lo = 0.1, hi = 3.0, prior = 0.8, weight = 2.0 }}
+[fit.channels]
+pitch_deg = 1.0
+zdot = 100.0
+[fit.windows]
+a = [1.0, 15.0]
+'''
+
+
+def run_cli(cfg, tmp_path, *extra, out="out"):
+    return main(["fit", str(cfg), "--out", str(tmp_path / out), *extra])
+
+
+def test_good_config_parses_and_checks(tmp_path, capsys):
+    cfg = write_cfg(tmp_path, GOOD)
+    spec = parse_fit(load_config(cfg))
+    assert [p.name for p in spec.logs] == ["a.csv", "b.csv"]  # a folder: its files, sorted
+    assert spec.keys == ("vehicle.T_heave", "vehicle.zeta_pitch")
+    assert spec.params[0].bounds.init == 20.0  # the REMUS preset's value is the start
+    assert (spec.params[1].prior, spec.params[1].weight) == (0.8, 2.0)
+    assert spec.window_of(spec.logs[0]) == (1.0, 15.0) and spec.window_of(spec.logs[1])[1] == np.inf
+    assert spec.channels == {"pitch_deg": 1.0, "depth_m": 0.0, "zdot": 100.0, "roll_deg": 0.0,
+                             "heading_deg": 0.0}
+    assert spec.gradient == "forward"  # auto: 2 parameters
+    train, held = load_logs(load_config(cfg), spec)
+    assert [lg.name for lg in train] == ["a", "b"] and [lg.name for lg in held] == ["held"]
+    assert set(train[0].channels) == {"pitch_deg", "depth_m", "zdot"}
+    assert run_cli(cfg, tmp_path, "--check") == 0
+    assert "config OK" in capsys.readouterr().out
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("change, needle", [
+    # a parameter that is not a batchable key
+    (('"vehicle.T_heave" = {{ lo = 2.0, hi = 100.0 }}', '"scenario.integrator" = {{ lo = 0, hi = 1 }}'),
+     "'scenario.integrator' is a static setting"),
+    (('"vehicle.T_heave" = {{ lo = 2.0, hi = 100.0 }}', '"vehicle.r_bg" = {{ lo = 0, hi = 1 }}'),
+     "'vehicle.r_bg' is of kind vec3, not a batchable float key"),
+    (('"vehicle.T_heave" = {{ lo = 2.0, hi = 100.0 }}', '"vehicle.T_heav" = {{ lo = 2.0, hi = 100.0 }}'),
+     "unknown key 'vehicle.T_heav' (did you mean 'vehicle.T_heave'?)"),
+    # bounds that exclude the start (the config value, or init)
+    (('"vehicle.T_heave" = {{ lo = 2.0, hi = 100.0 }}', '"vehicle.T_heave" = {{ lo = 30.0, hi = 100.0 }}'),
+     "fit.params.vehicle.T_heave: start value 20 (the config value of vehicle.T_heave) is outside"),
+    (("init = 0.5", "init = 5.0"), "start value 5 (init) is outside the bounds [lo, hi] = [0.1, 3]"),
+    (("prior = 0.8, weight = 2.0", "prior = 0.8"), "has no effect with weight = 0"),
+    (("pitch_deg = 1.0\nzdot = 100.0", "pitch = 1.0"), "fit.channels.pitch: unknown channel"),
+    (("pitch_deg = 1.0\nzdot = 100.0", "pitch_deg = 0.0"), "every weight is 0"),
+    (("a = [1.0, 15.0]", "c = [1.0, 15.0]"), "fit.windows.c: no log of that name"),
+    (("a = [1.0, 15.0]", "a = [15.0, 1.0]"), "need 0 <= t0 < t1"),
+    (("sample_every_s = 0.5", "sample_every_s = 0.07"), "must be a whole multiple of scenario.dt"),
+    (("iterations = 2", "iterations = 0"), "fit.iterations = 0 must be a positive integer"),
+    (("iterations = 2", "iteration = 2"), "fit.iteration: unknown key (did you mean 'iterations'?)"),
+])
+def test_bad_config_exits_2_naming_it(tmp_path, capsys, change, needle):
+    cfg = write_cfg(tmp_path, GOOD.replace(*change))
+    assert run_cli(cfg, tmp_path) == 2
+    err = capsys.readouterr().err
+    assert needle in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_held_out_log_also_fitted_is_refused(tmp_path, capsys):
+    cfg = write_cfg(tmp_path, GOOD.replace('held_out = ["{held}"]', 'held_out = ["{logs}/b.csv"]'))
+    assert run_cli(cfg, tmp_path) == 2
+    err = capsys.readouterr().err
+    assert "fit.held_out" in err and "b.csv" in err and "is also a fitted log" in err
+
+
+def test_log_the_vehicle_cannot_replay_is_refused(tmp_path, capsys):
+    cfg = write_cfg(tmp_path, GOOD)
+    remus_log(tmp_path / "logs" / "b.csv", rpm=False)  # the REMUS needs its propeller's rpm
+    assert run_cli(cfg, tmp_path) == 2
+    err = capsys.readouterr().err
+    assert "b.csv cannot be replayed on this vehicle" in err and "no column 'rpm'" in err
+    # a thesis-vehicle log has no glider actuators
+    cfg2 = write_cfg(tmp_path, GOOD.replace('"vehicle.T_heave"', '"vehicle.hd_a"').replace(
+        "lo = 2.0, hi = 100.0", "lo = 0.001, hi = 0.01"), head='[vehicle]\npreset = "seaglider"\n'
+        '[scenario]\ndt = 0.05\nreference = "glide"\n')
+    assert run_cli(cfg2, tmp_path) == 2
+    assert "cannot be replayed on this vehicle" in capsys.readouterr().err
+
+
+def test_missing_log_and_empty_folder(tmp_path, capsys):
+    cfg = write_cfg(tmp_path, GOOD.replace('held_out = ["{held}"]', 'held_out = ["nowhere.csv"]'))
+    assert run_cli(cfg, tmp_path) == 2
+    assert "fit.held_out: replay file 'nowhere.csv' not found" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    cfg = write_cfg(tmp_path, GOOD.replace('held_out = ["{held}"]', f'held_out = ["{tmp_path / "empty"}"]'))
+    assert run_cli(cfg, tmp_path) == 2
+    assert "holds no replay files" in capsys.readouterr().err
+
+
+def test_existing_output_folder_needs_force(tmp_path, capsys):
+    cfg = write_cfg(tmp_path, GOOD)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "old.txt").write_text("x")
+    assert run_cli(cfg, tmp_path, "--check") == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "is not empty" in err and "--force" in err
+    assert run_cli(cfg, tmp_path, "--check", "--force") == 0
+    with pytest.raises(ConfigError, match="fit.logs: missing"):
+        parse_fit(load_config(write_cfg(tmp_path, "[fit]\n[fit.params]\n"
+                                        '"vehicle.T_heave" = {{ lo = 2.0, hi = 100.0 }}\n')))
