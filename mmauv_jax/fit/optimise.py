@@ -98,7 +98,7 @@ def _rms(sse, mask) -> list[dict]:
     return out
 
 
-class _Batch:
+class LogBatch:
     """One batch of logs on the shared grid, as the rows of a FitProblem."""
 
     def __init__(self, cfg: Config, logs: Sequence[Log], grid: Grid, opts):
@@ -130,8 +130,8 @@ def run_fit(cfg: Config, spec: FitSpec, train: Sequence[Log], held: Sequence[Log
     counts = gtrain.counts()
     w = spec.channel_weights()
     w_norm = np.where(counts > 0, w / np.maximum(counts, 1.0), 0.0)
-    btrain = _Batch(cfg, train, gtrain, opts)
-    bheld = _Batch(cfg, held, gheld, opts) if held else None
+    btrain = LogBatch(cfg, train, gtrain, opts)
+    bheld = LogBatch(cfg, held, gheld, opts) if held else None
 
     t0 = time.perf_counter()
     start = spec.start_vector()
@@ -155,7 +155,7 @@ def run_fit(cfg: Config, spec: FitSpec, train: Sequence[Log], held: Sequence[Log
                      loss(after, fitted), compile_s, search_wall)
 
 
-def _evaluate(prob: FitProblem, batch: _Batch, values, w_norm) -> LogEval:
+def _evaluate(prob: FitProblem, batch: LogBatch, values, w_norm) -> LogEval:
     vals = np.tile(np.asarray(values, float), (len(batch.logs), 1))
     _j, sse, div, sim = prob.evaluate(vals, batch.params, batch.grid.target, batch.grid.mask,
                                       w_norm)
@@ -182,7 +182,7 @@ def _starts(spec: FitSpec) -> np.ndarray:
     return np.stack(ys)
 
 
-def _adam(spec: FitSpec, prob: FitProblem, batch: _Batch, w_norm, rows, log):
+def _adam(spec: FitSpec, prob: FitProblem, batch: LogBatch, w_norm, rows, log):
     import optax
 
     gains = spec.gains
@@ -249,7 +249,7 @@ def _normal_equations(spec: FitSpec, jac, ev: LogEval, mask, w_norm, x):
     return A, g, B, s_c
 
 
-def _gauss_newton(spec: FitSpec, prob: FitProblem, batch: _Batch, x, w_norm, rows, t0):
+def _gauss_newton(spec: FitSpec, prob: FitProblem, batch: LogBatch, x, w_norm, rows, t0):
     """`spec.polish` Gauss-Newton steps from Adam's best iterate, each halved until the loss
     falls (and kept inside the bounds): Adam's constant step circles the optimum; Gauss-Newton
     converges there in a few steps. Returns (x, LogEval at x)."""
@@ -289,7 +289,7 @@ def _loss(ev: LogEval, spec: FitSpec, x, w_norm) -> float:
     return float(np.sum(w_norm * ev.sse.sum(0)) + prior_loss(spec, np.asarray(x, float)))
 
 
-def uncertainty(prob: FitProblem, batch: _Batch, x, ev: LogEval, spec: FitSpec, w_norm):
+def uncertainty(prob: FitProblem, batch: LogBatch, x, ev: LogEval, spec: FitSpec, w_norm):
     """(sigma (P,), correlation (P, P), residual sigma per channel) at x (module docstring)."""
     jac = prob.jacobian(np.tile(np.asarray(x, float), (len(batch.logs), 1)), batch.params)
     A, _g, B, s_c = _normal_equations(spec, jac, ev, batch.grid.mask, w_norm, np.asarray(x, float))
