@@ -6,7 +6,10 @@ compared channels of `fit.spec.CHANNELS` at t_n = n * steps_per_sample * dt, (C,
 is a nested scan: the outer scan runs over `jax.checkpoint`-ed segments of `segment` samples,
 each a scan over its samples, each sample a loop over its steps that keeps the first step's
 observation. Reverse mode stores one carry per segment and recomputes one segment at a time
-(memory ~ n_samples / segment carries + segment * steps_per_sample steps of residuals).
+(memory ~ n_samples / segment carries + segment * steps_per_sample steps of residuals). The
+loss, the forward-mode gradient and the Jacobian use it; the reverse-mode gradient uses
+`loss_sums` (the same sums as a per-step integrand of `sim.checkpointed.rollout_sums`, whose
+short segments keep the backward pass's residuals in cache).
 
 Loss of one log (padded logs: the mask is 0 beyond a log's end, in gaps and outside its window):
 
@@ -27,6 +30,7 @@ import numpy as np
 from mmauv_jax.config.options import Options
 from mmauv_jax.config.params import Params
 from mmauv_jax.fit.spec import CHANNELS
+from mmauv_jax.sim import checkpointed as ck
 from mmauv_jax.sim import rollout
 from mmauv_jax.sim.trace import sample
 from mmauv_jax.tune.objective import apply_gains
@@ -75,6 +79,29 @@ def sampled_channels(params: Params, opts: Options, steps_per_sample: int, n_sam
         carry, last = tail(carry, None)
         chs = jnp.concatenate([chs, last], axis=0)
     return chs.T, carry.diverged
+
+
+def loss_sums(params: Params, opts: Options, steps_per_sample: int, target, mask):
+    """Per-channel sums of mask (sim - log)^2 over the grid of ONE run, (C,), and `diverged`,
+    by `sim.checkpointed.rollout_sums` (short checkpointed segments: the cheap reverse mode).
+    The integrand is nonzero at the grid steps k = n steps_per_sample only, where it reads the
+    log's sample n; it equals the sums over `sampled_channels`."""
+    n = target.shape[-1]
+
+    def integrand(carry, obs, _params, consts):
+        s = sample(obs, consts.plant)
+        sim = jnp.stack([jnp.asarray(getattr(s, name), opts.jnp_dtype) for name in TRACE_OF])
+        i = carry.k // steps_per_sample
+        on = (carry.k % steps_per_sample == 0) & (i < n)
+        i = jnp.minimum(i, n - 1)
+        tgt = jax.lax.dynamic_index_in_dim(target, i, axis=1, keepdims=False)
+        msk = jax.lax.dynamic_index_in_dim(mask, i, axis=1, keepdims=False)
+        r = residuals(sim[:, None], tgt[:, None])[:, 0]
+        return jnp.where(on, msk * r * r, 0.0)
+
+    zeros = jnp.zeros((len(TRACE_OF),), opts.jnp_dtype)
+    sums, carry = ck.rollout_sums(params, opts, integrand, zeros)
+    return sums, carry.diverged
 
 
 def residuals(sim, target):
@@ -126,6 +153,10 @@ class FitProblem:
 
     def _vg_one(self, y, params, target, mask, w_norm):
         def f(yy):
+            if self.mode == "reverse":  # short checkpointed segments (sim.checkpointed)
+                p = apply_gains(params, self.keys, self._to_values(yy))
+                sse, div = loss_sums(p, self.opts, self.sps, target, mask)
+                return jnp.sum(w_norm * sse), (sse, div)
             j, (sse, div, _sim) = self._loss(self._to_values(yy), params, target, mask, w_norm)
             return j, (sse, div)
 
