@@ -62,7 +62,8 @@ def analyse(ctx):
     spec = parse_fit(cfg)
     train, held = load_logs(cfg, spec)
     result = run_fit(cfg, spec, train, held, log=lambda s: None)
-    base = run_baseline(cfg, train, held, spec)
+    base = run_baseline(cfg, train, held, spec, {"train": result.train["grid"],
+                                                  "held_out": result.held_out["grid"]})
     from mmauv_jax.cli.fit import summary_dict
 
     summary = summary_dict(result, base)

@@ -96,7 +96,8 @@ def cmd_fit(args) -> int:
           f"{spec.iterations} iterations x {spec.starts} start(s), gradient {spec.gradient}")
     t0 = time.perf_counter()
     result = run_fit(cfg, spec, train, held)
-    baseline = run_baseline(cfg, train, held, spec)
+    baseline = run_baseline(cfg, train, held, spec, {"train": result.train["grid"],
+                                                  "held_out": result.held_out["grid"]})
     wall = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
     summary = summary_dict(result, baseline)

@@ -108,9 +108,26 @@ def _rms(a, b) -> float:
     return float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() else math.nan
 
 
-def run_baseline(cfg: Config, train: Sequence[Log], held: Sequence[Log], spec: FitSpec) -> dict:
+def _grid_rms(pred, lg: Log, grid, i: int, channel: str) -> float:
+    """rms of the prediction (at the log's times) against the log on the fit's comparison grid
+    (the same samples and mask as the fitted model's errors)."""
+    from mmauv_jax.fit.spec import CHANNELS
+
+    c = list(CHANNELS).index(channel)
+    ok = np.isfinite(pred)
+    if ok.sum() < 2:
+        return math.nan
+    p = np.interp(grid.t, lg.t[ok], pred[ok])
+    m = grid.mask[i, c] > 0
+    return float(np.sqrt(np.mean((p[m] - grid.target[i, c][m]) ** 2))) if m.any() else math.nan
+
+
+def run_baseline(cfg: Config, train: Sequence[Log], held: Sequence[Log], spec: FitSpec,
+                 grids: dict | None = None) -> dict:
     """{"model": {pitch regression coefficients, hd_a/b/c, samples, or "skipped": reason},
-    "train"|"held_out": {LOG: {rms_pitch_deg, rms_depth_m, rms_zdot}}}."""
+    "train"|"held_out": {LOG: {rms_pitch_deg, rms_depth_m, rms_zdot}}}. With `grids`
+    ({"train"|"held_out": fit.logs.Grid}), the errors are on the fit's comparison grid, else on
+    the log's own samples within its window."""
     need = ("battery_x_cm", "vbd_cc")
     if not train or not all(all(k in lg.inputs for k in need) for lg in list(train) + list(held)):
         return {"model": {"skipped": "the field's baseline needs the glider's battery_x_cm and "
@@ -129,7 +146,7 @@ def run_baseline(cfg: Config, train: Sequence[Log], held: Sequence[Log], spec: F
                             "c2_deg_per_cc": float(coef[2])},
              "hd": dict(zip(HD_KEYS, map(float, hd))), "steady_samples": int(n_steady)}
     out = {"model": model, "train": {}, "held_out": {}}
-    for part, logs in (("train", train), ("held_out", held)):
+    for part, logs in (("train", list(train)), ("held_out", list(held))):
         for lg in logs:
             w = _in_window(lg, spec)
             pitch_hat = coef[0] + coef[1] * lg.inputs["battery_x_cm"] + coef[2] * lg.inputs["vbd_cc"]
@@ -144,9 +161,16 @@ def run_baseline(cfg: Config, train: Sequence[Log], held: Sequence[Log], spec: F
             depth0 = lg.channels.get("depth_m", np.zeros(len(lg.t)))[0]
             depth_hat = depth0 + np.concatenate([[0.0], np.cumsum(0.5 * (zd[1:] + zd[:-1])
                                                                   * np.diff(lg.t))])
-            out[part][lg.name] = {
-                "rms_pitch_deg": _rms(pitch_hat[w], lg.channels["pitch_deg"][w]),
-                "rms_depth_m": _rms(depth_hat[w], lg.channels.get("depth_m", np.nan * lg.t)[w]),
-                "rms_zdot": _rms(zdot_hat[w], lg.channels.get("zdot", np.nan * lg.t)[w]),
-                "zdot_unsolved": int(np.sum(~np.isfinite(zdot_hat[w])))}
+            grid = (grids or {}).get(part)
+            if grid is not None:
+                i = logs.index(lg)
+                entry = {"rms_pitch_deg": _grid_rms(pitch_hat, lg, grid, i, "pitch_deg"),
+                         "rms_depth_m": _grid_rms(depth_hat, lg, grid, i, "depth_m"),
+                         "rms_zdot": _grid_rms(zdot_hat, lg, grid, i, "zdot")}
+            else:
+                entry = {"rms_pitch_deg": _rms(pitch_hat[w], lg.channels["pitch_deg"][w]),
+                         "rms_depth_m": _rms(depth_hat[w], lg.channels.get("depth_m", np.nan * lg.t)[w]),
+                         "rms_zdot": _rms(zdot_hat[w], lg.channels.get("zdot", np.nan * lg.t)[w])}
+            entry["zdot_unsolved"] = int(np.sum(~np.isfinite(zdot_hat[w])))
+            out[part][lg.name] = entry
     return out
