@@ -142,7 +142,10 @@ def run_fit(cfg: Config, spec: FitSpec, train: Sequence[Log], held: Sequence[Log
     fitted, best_start = _adam(spec, prob, btrain, w_norm, rows, log)
     fitted, after = _gauss_newton(spec, prob, btrain, fitted, w_norm, rows, t1)
     search_wall = time.perf_counter() - t1
-    sigma, corr, s_c = uncertainty(prob, btrain, fitted, after, spec, w_norm)
+    sigma, corr, s_c, inert = uncertainty(prob, btrain, fitted, after, spec, w_norm)
+    for key in inert:
+        log(f"warning: fit.params.{key} has no effect on the compared channels of these logs "
+            "(its Jacobian is 0: a key this vehicle or replay does not read?)")
     heldd = {"logs": [lg.name for lg in held], "grid": gheld}
     if bheld is not None:
         heldd.update(before=_evaluate(prob, bheld, start, w_norm),
@@ -290,8 +293,11 @@ def _loss(ev: LogEval, spec: FitSpec, x, w_norm) -> float:
 
 
 def uncertainty(prob: FitProblem, batch: LogBatch, x, ev: LogEval, spec: FitSpec, w_norm):
-    """(sigma (P,), correlation (P, P), residual sigma per channel) at x (module docstring)."""
+    """(sigma (P,), correlation (P, P), residual sigma per channel, the keys whose Jacobian is
+    0 on every valid sample) at x (module docstring)."""
     jac = prob.jacobian(np.tile(np.asarray(x, float), (len(batch.logs), 1)), batch.params)
+    live = batch.grid.mask[..., None] * np.nan_to_num(jac)
+    inert = [k for i, k in enumerate(spec.keys) if not np.any(live[..., i])]
     A, _g, B, s_c = _normal_equations(spec, jac, ev, batch.grid.mask, w_norm, np.asarray(x, float))
     try:
         Ainv = np.linalg.inv(A)
@@ -301,4 +307,4 @@ def uncertainty(prob: FitProblem, batch: LogBatch, x, ev: LogEval, spec: FitSpec
     sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sigma, sigma)
-    return sigma, corr, s_c
+    return sigma, corr, s_c, inert
