@@ -129,9 +129,10 @@ def run_baseline(cfg: Config, train: Sequence[Log], held: Sequence[Log], spec: F
     ({"train"|"held_out": fit.logs.Grid}), the errors are on the fit's comparison grid, else on
     the log's own samples within its window."""
     need = ("battery_x_cm", "vbd_cc")
-    if not train or not all(all(k in lg.inputs for k in need) for lg in list(train) + list(held)):
-        return {"model": {"skipped": "the field's baseline needs the glider's battery_x_cm and "
-                                     "vbd_cc histories"}, "train": {}, "held_out": {}}
+    if cfg.options().preset.value != "seaglider" or not train or not all(
+            all(k in lg.inputs for k in need) for lg in list(train) + list(held)):
+        return {"model": {"skipped": "the field's baseline is a glider's (a Seaglider with "
+                                     "battery_x_cm and vbd_cc histories)"}, "train": {}, "held_out": {}}
     values = cfg.resolved()
     wins = [_in_window(lg, spec) for lg in train]
     X = np.concatenate([np.stack([np.ones(w.sum()), lg.inputs["battery_x_cm"][w],

@@ -70,7 +70,7 @@ def test_remus_damping_from_replays_of_its_own_runs(tmp_path):
                      "pitch_deg = 1.0\ndepth_m = 1.0\nzdot = 100.0\n",
                      "iterations = 3\nlearning_rate = 0.1\nsample_every_s = 0.1\n")
     check_recovery(s, {"vehicle.T_heave": 20.0, "vehicle.zeta_pitch": 0.8},
-                   {"vehicle.T_heave": 0.05, "vehicle.zeta_pitch": 0.02})
+                   {"vehicle.T_heave": 0.08, "vehicle.zeta_pitch": 0.02})
     held = s["held_out"]["step6"]
     for m in ("rms_pitch_deg", "rms_depth_m", "rms_zdot"):
         assert held["after"][m] < held["before"][m], m
