@@ -14,7 +14,7 @@ folder): 3 h of dive cycles (battery +-1 cm and VBD -+150 cc every 25 min, a bat
 +-10 deg every 10 min), logged outputs from a replay of the preset itself. Parameters: hd_a, hd_b,
 hd_c, zeta_pitch. Times are the second call (the first compiles); wall and process CPU time.
 
-    python benchmarks/fit_memory.py                       # 8 logs x 3 h at dt = 0.1 s
+    python benchmarks/fit_memory.py                       # 8 logs x 3 h at dt = 0.05 s (the largest dt allowed)
     python benchmarks/fit_memory.py --hours 0.5 --logs 4  # quicker
 """
 from __future__ import annotations
@@ -114,7 +114,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--logs", type=int, default=8)
     ap.add_argument("--hours", type=float, default=3.0)
-    ap.add_argument("--dt", type=float, default=0.1)
+    ap.add_argument("--dt", type=float, default=0.05)
     ap.add_argument("--segment", type=int, default=0, help="steps per segment (0: ~sqrt(steps))")
     ap.add_argument("--modes", nargs="+", default=["replay", "forward", "vg", "vg_forward"])
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)

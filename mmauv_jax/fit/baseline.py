@@ -68,7 +68,7 @@ def flight_model_zdot(pitch_deg, vbd_cc, values, hd) -> np.ndarray:
             continue
         try:
             U, _alpha, gamma = glider.flight_model_solve(w_net, th, rho, length, *hd, tol=1e-10)
-        except ValueError:
+        except (ValueError, TypeError, ZeroDivisionError, OverflowError):  # no steady glide there
             continue
         out[i] = U * math.sin(math.radians(gamma))  # gamma > 0 below the horizontal: down
     return out
