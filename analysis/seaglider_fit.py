@@ -100,7 +100,7 @@ def analyse(ctx):
                 ("vertical speed", zdot_ok, a["rms_zdot"],
                  f"preset {_fmt(b['rms_zdot'])}, steady flight model {_fmt(bl.get('rms_zdot'))} m/s "
                  "(must be within 10 %)")):
-            checks.append({"claim": f"seaglider_fit {what}, held-out {name}", "section": "-",
+            checks.append({"claim": f"seaglider_fit {what}, held-out {name}", "section": "-", "figure": "-",
                            "quote": "rms error below the preset's and the baseline's"
                            if what == "pitch" else "below the preset's, within 10 % of the flight model's",
                            "measure": f"rms {what} error of the fitted model", "thesis": ref,

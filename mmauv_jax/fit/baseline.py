@@ -83,15 +83,20 @@ def _regress_hd(logs, masks, values, start, iterations=30):
         return np.asarray(start, float), 0
 
     def resid(logp):
+        # a sample without a steady solution counts as predicting 0 (not as no error: else the
+        # regression drifts to coefficients that solve nothing)
         r = flight_model_zdot(pitch, vbd, values, np.exp(logp)) - w_log
-        return np.where(np.isfinite(r), r, 0.0)
+        return np.where(np.isfinite(r), r, -w_log)
 
     p = np.log(np.asarray(start, float))
+    # within a decade of the start: hd_a and hd_c are nearly degenerate when the flight model is
+    # fed the logged pitch (the glide angle ~ the pitch), and drifted to 1e3 and 1e-11 unbounded
+    lo, hi = p - math.log(10.0), p + math.log(10.0)
     lam, r = 1e-2, resid(p)
     for _ in range(iterations):
         J = np.stack([(resid(p + h) - r) / 1e-6 for h in np.eye(3) * 1e-6], axis=1)
         A, grad = J.T @ J, J.T @ r
-        step = -np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), grad)
+        step = np.clip(p - np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), grad), lo, hi) - p
         r_new = resid(p + step)
         if r_new @ r_new < r @ r:
             p, r, lam = p + step, r_new, lam / 3
