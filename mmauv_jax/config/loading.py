@@ -35,7 +35,7 @@ from mmauv_jax.config.options import (
 )
 from mmauv_jax.config.params import Params, default_values, params_from_values, resolve_derived
 
-EXTRA_TABLES = ("sweep", "tune", "design", "study", "output")
+EXTRA_TABLES = ("sweep", "tune", "design", "fit", "study", "output")
 ALLOWED_WIDTH = 50  # `mmauv keys`: the widest "allowed" column before it wraps
 MIN_ALLOWED_WIDTH = 20  # ... and the narrowest (narrower, the allowed values go below the key)
 MIN_ALLOWED_INLINE = 24  # ... beside a "meaning" column, which is at least

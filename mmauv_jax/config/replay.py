@@ -358,5 +358,13 @@ def with_replay(params, inputs: ReplayInputs):
 
 
 def options_for(files, opts):
-    """`opts` with t_end the batch's horizon (`horizon`) and scenario.reference = 'replay'."""
-    return dataclasses.replace(opts, reference="replay", t_end=horizon(files, opts.output_every_s))
+    """`opts` with t_end the batch's horizon (`horizon`) and scenario.reference = 'replay' (and
+    `open_loop_laws`)."""
+    return dataclasses.replace(opts, reference="replay", t_end=horizon(files, opts.output_every_s),
+                               **open_loop_laws(opts))
+
+
+def open_loop_laws(opts) -> dict:
+    """The law fields a replay of `opts` takes: a preset's autopilot (the REMUS's pvs, which
+    follows depth_steps) becomes the schema's laws, which an open-loop replay does not run either."""
+    return {"depth_law": "pi_sat", "heading_law": "none"} if opts.depth_law == "pvs" else {}

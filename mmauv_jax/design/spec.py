@@ -43,10 +43,10 @@ from mmauv_jax.tune.spec import (
     AUTO_FORWARD_MAX_GAINS,
     GainSpec,
     _check_gain_key,
-    _flatten_specs,
-    _number,
     _parse_scenarios,
     _unknown_key,
+    flatten_specs,
+    number,
     parse_bounded,
     parse_objective,
 )
@@ -167,14 +167,14 @@ def _check_hardware_key(where: str, key: str, cfg: Config) -> None:
 def _bounded_table(where: str, raw) -> dict:
     if not isinstance(raw, Mapping):
         raise ConfigError(f"{where} must be a table of key = {{lo = ..., hi = ...}}")
-    return _flatten_specs(raw, "", lambda v: bool(set(v) & set(_BOUND_FIELDS)))
+    return flatten_specs(raw, "", lambda v: bool(set(v) & set(_BOUND_FIELDS)))
 
 
 def _float_list(where: str, v, positive=False) -> tuple[float, ...]:
     vals = v if isinstance(v, (list, tuple)) else [v]
     if not vals:
         raise ConfigError(f"{where} = []: give at least one value")
-    out = tuple(_number(where, x) for x in vals)
+    out = tuple(number(where, x) for x in vals)
     if positive and any(x <= 0 for x in out):
         raise ConfigError(f"{where} = {list(out)}: every value must be > 0")
     return out
@@ -198,7 +198,7 @@ def _parse_cost(raw, cfg: Config, keys: tuple[str, ...]) -> tuple[tuple[CostTerm
             raise ConfigError(f"{where}.form = {form!r}: allowed {', '.join(COST_FORMS)}")
         if "coef" not in body:
             raise ConfigError(f"{where}: missing 'coef' (the term's weight in cost units)")
-        coef = _number(f"{where}.coef", body["coef"])
+        coef = number(f"{where}.coef", body["coef"])
         if coef < 0:
             raise ConfigError(f"{where}.coef = {coef:g} must be >= 0")
         if form == "energy":
@@ -211,8 +211,8 @@ def _parse_cost(raw, cfg: Config, keys: tuple[str, ...]) -> tuple[tuple[CostTerm
         if not isinstance(of, Mapping) or not of:
             raise ConfigError(f"{where}.of must be a non-empty table of key = "
                               + ("power" if form == "power" else "centre"))
-        of = _flatten_specs(of, "", lambda v: False)
-        scale = _flatten_specs(body.get("scale", {}), "", lambda v: False)
+        of = flatten_specs(of, "", lambda v: False)
+        scale = flatten_specs(body.get("scale", {}), "", lambda v: False)
         if form == "power" and scale:
             raise ConfigError(f"{where}.scale: only form 'quadratic' takes a scale")
         for k in list(of) + list(scale):
@@ -231,8 +231,8 @@ def _parse_cost(raw, cfg: Config, keys: tuple[str, ...]) -> tuple[tuple[CostTerm
             if k not in of:
                 raise ConfigError(f"{where}.scale: {k!r} is not one of the term's keys (of)")
         ks = tuple(of)
-        vals = tuple(_number(f"{where}.of.{k}", of[k]) for k in ks)
-        scales = tuple(_number(f"{where}.scale.{k}", scale.get(k, 1.0)) for k in ks)
+        vals = tuple(number(f"{where}.of.{k}", of[k]) for k in ks)
+        scales = tuple(number(f"{where}.scale.{k}", scale.get(k, 1.0)) for k in ks)
         if any(s <= 0 for s in scales):
             raise ConfigError(f"{where}.scale: every scale must be > 0")
         terms.append(CostTerm(name, form, coef, ks, vals, scales))
@@ -246,9 +246,9 @@ def _parse_constraints(raw, cfg: Config, keys) -> tuple[Constraints, tuple, tupl
         if k not in CONSTRAINT_KEYS:
             raise ConfigError(f"design.constraints.{k}: unknown key; allowed "
                               + ", ".join(CONSTRAINT_KEYS))
-    div = _number("design.constraints.divergence", raw.get("divergence", 10.0))
-    smax = _number("design.constraints.saturation_max", raw.get("saturation_max", 0.25))
-    sw = _number("design.constraints.saturation_weight", raw.get("saturation_weight", 10.0))
+    div = number("design.constraints.divergence", raw.get("divergence", 10.0))
+    smax = number("design.constraints.saturation_max", raw.get("saturation_max", 0.25))
+    sw = number("design.constraints.saturation_weight", raw.get("saturation_weight", 10.0))
     if div < 0 or sw < 0:
         raise ConfigError("design.constraints: divergence and saturation_weight must be >= 0")
     if not 0 < smax <= 2:
@@ -274,10 +274,10 @@ def _parse_constraints(raw, cfg: Config, keys) -> tuple[Constraints, tuple, tupl
         u = _float_list(f"{w}.{speed}", body.get(speed, [float(cfg.resolved()[f"control.{speed}"])]))
         fs = Failsafe(stuck_dp_deg=_float_list(f"{w}.stuck_dp_deg", body.get("stuck_dp_deg",
                                                                            [-10.0, 10.0])),
-                      from_s=_number(f"{w}.from_s", body["from_s"]), u_ref=u,
+                      from_s=number(f"{w}.from_s", body["from_s"]), u_ref=u,
                       holdout_u_ref=_float_list(f"{w}.holdout_{speed}", body.get(f"holdout_{speed}", u)),
-                      e_z_max=_number(f"{w}.e_z_max", body["e_z_max"]),
-                      weight=_number(f"{w}.weight", body.get("weight", 10.0)))
+                      e_z_max=number(f"{w}.e_z_max", body["e_z_max"]),
+                      weight=number(f"{w}.weight", body.get("weight", 10.0)))
         if fs.e_z_max <= 0 or fs.weight < 0:
             raise ConfigError(f"{w}: e_z_max must be > 0 and weight >= 0")
         t_end = cfg.options().t_end
@@ -319,7 +319,7 @@ def _top(raw: Mapping[str, Any]) -> dict:
     if top["grid_points"] == 1:
         raise ConfigError("design.grid_points = 1: give 0 (no grid check) or at least 2")
     for k in ("learning_rate", "clip_norm", "restart_spread"):
-        top[k] = _number(f"design.{k}", top[k])
+        top[k] = number(f"design.{k}", top[k])
         if top[k] <= 0:
             raise ConfigError(f"design.{k} = {top[k]:g} must be > 0")
     if top["gradient"] not in ("auto", "reverse", "forward"):

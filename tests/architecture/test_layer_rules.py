@@ -18,13 +18,14 @@ import pytest
 import mmauv_jax
 
 PKG = Path(mmauv_jax.__file__).resolve().parent
-LAYERS = ("config", "model", "control", "sim", "xla", "sweep", "tune", "design", "cli", "output", "studies")
+LAYERS = ("config", "model", "control", "sim", "xla", "sweep", "tune", "design", "fit", "cli", "output",
+          "studies")
 FORBIDDEN = {
-    "model": {"control", "sim", "sweep", "tune", "design", "cli", "output", "studies"},
-    "control": {"sim", "sweep", "tune", "design", "cli", "studies"},
-    "config": {"model", "control", "sim", "sweep", "tune", "design", "cli", "studies"},
-    "xla": {"model", "control", "sim", "sweep", "tune", "design", "cli", "studies"},
-    "tune": {"design"},
+    "model": {"control", "sim", "sweep", "tune", "design", "fit", "cli", "output", "studies"},
+    "control": {"sim", "sweep", "tune", "design", "fit", "cli", "studies"},
+    "config": {"model", "control", "sim", "sweep", "tune", "design", "fit", "cli", "studies"},
+    "xla": {"model", "control", "sim", "sweep", "tune", "design", "fit", "cli", "studies"},
+    "tune": {"design", "fit"},
 }
 ROOT = "<root>"
 
