@@ -35,10 +35,11 @@ from mmauv_jax.sim import rollout
 PLANT_NAMES = ("P_p,x", "P_p,y", "P_p,z", "P_v,x", "P_v,y", "P_v,z", "H_x", "H_y", "H_z",
                "r_bp,x", "x_n", "y_n", "z", "phi", "theta", "psi")
 _PLANT_LABEL = dict(zip(PlantState._fields, PLANT_NAMES))
-# the heading loop's, actuator, sensor, manoeuvre and REMUS actuator states and the pvs
-# autopilot's (None without them) are not part of the linearised pitch/heave map
+# the heading loop's, actuator, sensor, manoeuvre and REMUS actuator states, the pvs
+# autopilot's and the glide cycle's (None without them) are not part of the linearised
+# pitch/heave map
 CTRL_NAMES = tuple(n for n in ControllerState._fields
-                   if n not in ("heading", "act", "sens", "man", "remus", "pvs"))
+                   if n not in ("heading", "act", "sens", "man", "remus", "pvs", "glide"))
 _KEEP = tuple(f for f in PlantState._fields if f not in ("x_n", "y_n", "psi"))
 
 
