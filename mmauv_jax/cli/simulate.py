@@ -14,7 +14,12 @@ def run_title(cfg, overrides=()) -> str:
     speed = (f"rpm = {values['control.rpm']:g}" if str(values["vehicle.preset"]).startswith("remus100")
              else f"u_ref = {values['control.u_ref']:g} m/s")  # a REMUS's speed is its propeller's
     title = f"{o.actuation} actuation, depth law {o.depth_law}, {speed}"
-    if o.heading_law.value != "none" or o.reference.value != "depth_steps":
+    if values["vehicle.preset"] == "seaglider":  # no thruster, no depth law: its own actuators
+        title = f"Seaglider, reference {o.reference.value}"
+        if o.reference.value == "glide":
+            title += (f": dive to {values['scenario.glide_depth']:g} m, heading "
+                      f"{values['scenario.heading_cmd_deg']:g} deg")
+    elif o.heading_law.value != "none" or o.reference.value != "depth_steps":
         title += f", heading law {o.heading_law.value}, reference {o.reference.value}"
     if cfg.source:
         title += f"  [{Path(cfg.source.split(' + ')[-1]).name}" + (

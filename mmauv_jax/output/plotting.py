@@ -35,6 +35,17 @@ REMUS_PANELS = (
                                          ("dp_drag_N", "plane drag", "--")], "force [N]"),
     ("Propeller speed", [("rpm", "rpm", "-")], "rpm [1/min]"),
 )
+# the Seaglider's own actuators and what they move (no planes, no thruster)
+GLIDER_PANELS = (
+    ("Depth", [("z", "z", "-"), ("z_d", "target depth (dive, then climb)", "--")], "depth z [m] (down)"),
+    ("Pitch", [("theta_deg", "theta", "-")], "pitch [deg]"),
+    ("Vertical speed", [("zdot", "zdot (down)", "-")], "[m/s]"),
+    ("Battery position", [("battery_x_cm", "battery x (> 0 forward: nose down)", "-")], "[cm]"),
+    ("Battery roll and vehicle roll", [("battery_roll_deg", "battery roll", "-"),
+                                       ("phi_deg", "vehicle roll phi", "--")], "[deg]"),
+    ("Heading", [("psi_deg", "psi", "-")], "heading [deg]"),
+    ("Buoyancy engine", [("vbd_cc", "VBD volume change (> 0: buoyant)", "-")], "[cc]"),
+)
 
 # the replay figure (`mmauv simulate` on scenario.reference = "replay"): logged vs simulated
 REPLAY_PANELS = (
@@ -49,12 +60,15 @@ def simulate_panels(values: Mapping) -> tuple:
     """The panels of `mmauv simulate`'s figure for a resolved config (`Config.resolved()`): the
     thesis's five; with a rudder (a heading law or manoeuvre needs one) the x-y track, heading
     and rudder; for a REMUS preset its stern planes, propeller thrust and rpm, and no moving-mass
-    panel while m_p is the preset's own negligible mass."""
+    panel while m_p is the preset's own negligible mass; for the Seaglider its battery, roll,
+    heading, buoyancy engine and vertical speed (`GLIDER_PANELS`)."""
     from mmauv_jax.config.presets import preset_values
 
+    preset = str(values.get("vehicle.preset", "lovdal2021"))
+    if preset == "seaglider":
+        return GLIDER_PANELS
     by_title = {p[0]: p for p in SIMULATE_PANELS}
     panels = [by_title["Depth"], by_title["Pitch"]]
-    preset = str(values.get("vehicle.preset", "lovdal2021"))
     remus = preset.startswith("remus100")
     if not (remus and values.get("vehicle.m_p") == preset_values(preset).get("vehicle.m_p")):
         panels.append(by_title["Moving mass"])

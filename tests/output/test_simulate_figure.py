@@ -42,6 +42,16 @@ def test_the_remus_shows_rpm_and_propeller_thrust_and_hides_its_negligible_mass(
     assert "u_ref = 1 m/s" in run_title(mm.load_config(None, []))
 
 
+def test_the_glider_shows_its_battery_buoyancy_and_heading_not_planes_or_thrust():
+    sets = ["vehicle.preset=seaglider", "scenario.reference=glide", "scenario.glide_depth=80"]
+    panels = plotting.simulate_panels(mm.load_config(None, sets).resolved())
+    drawn = {c for p in panels for c, _, _ in p[1]}
+    assert {"battery_x_cm", "battery_roll_deg", "vbd_cc", "psi_deg", "zdot"} <= drawn
+    assert not drawn & {"delta_dp_deg", "thrust_N", "r_px", "theta_d_deg"}
+    title = run_title(mm.load_config(None, sets))
+    assert title.startswith("Seaglider, reference glide: dive to 80 m") and "u_ref" not in title
+
+
 def _drawn(monkeypatch, trace, **kw):
     """The figure time_series_panels draws (captured before it is written)."""
     got = {}
