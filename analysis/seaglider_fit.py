@@ -1,7 +1,7 @@
 """Study seaglider_fit: `mmauv fit` on the sample Seaglider dives (fit / held out as
 mmauv_jax/data/seaglider/README.md marks them); the fitted values against the gliders' logs; the
-held-out errors of the fitted model, the unfitted preset and the field's baseline; the checks of
-the study's claim, per dive."""
+held-out errors of the fitted model, the unfitted preset and the field's baseline; the study's
+criteria per held-out dive (a table: they are not claims of the thesis)."""
 from __future__ import annotations
 
 import dataclasses
@@ -87,7 +87,7 @@ def analyse(ctx):
                "assumes independent residuals: optimistic for model error correlated in time) and "
                "the gliders' own log values",
                ["key", "start (preset)", "fitted", "sigma", "the gliders' logs"], rows)]
-    held_rows, checks, sentences = [], [], []
+    held_rows, criteria, sentences = [], [], []
     for name, e in summary["held_out"].items():
         b, a, bl = e["before"], e["after"], e["baseline"] or {}
         held_rows.append([name] + [_fmt(x.get(m)) for m in ("rms_pitch_deg", "rms_zdot", "rms_depth_m")
@@ -100,11 +100,10 @@ def analyse(ctx):
                 ("vertical speed", zdot_ok, a["rms_zdot"],
                  f"preset {_fmt(b['rms_zdot'])}, steady flight model {_fmt(bl.get('rms_zdot'))} m/s "
                  "(must be within 10 %)")):
-            checks.append({"claim": f"seaglider_fit {what}, held-out {name}", "section": "-", "figure": "-",
-                           "quote": "rms error below the preset's and the baseline's"
+            # the study's own criterion, not a claim of the thesis: a table row, not a check
+            criteria.append([name, what, "rms error below the preset's and the baseline's"
                            if what == "pitch" else "below the preset's, within 10 % of the flight model's",
-                           "measure": f"rms {what} error of the fitted model", "thesis": ref,
-                           "ours": _fmt(ours), "verdict": "Agrees" if ok else "Disagrees"})
+                           ref, _fmt(ours), "holds" if ok else "fails"])
         sentences.append(f"Held-out {name}: rms pitch {_fmt(b['rms_pitch_deg'])} (preset) -> "
                          f"{_fmt(a['rms_pitch_deg'])} deg (fitted), baseline {_fmt(bl.get('rms_pitch_deg'))}; "
                          f"rms vertical speed {_fmt(b['rms_zdot'])} -> {_fmt(a['rms_zdot'])} m/s, "
@@ -117,5 +116,7 @@ def analyse(ctx):
                         f"({spec.iterations} Adam iterations, {spec.polish} Gauss-Newton steps, "
                         f"{result.search_wall_s:.0f} s); training loss {result.loss_before:.4g} -> "
                         f"{result.loss_after:.4g}.")
+    tables.append(("The study's criteria on the held-out dives (ours: the fitted model's rms error)",
+                   ["dive", "channel", "criterion", "reference", "ours", "verdict"], criteria))
     return {"figures": [(fig, "Seaglider fit: loss, logged vs simulated (fitted and held-out dives)")],
-            "tables": tables, "sentences": sentences, "checks": checks}
+            "tables": tables, "sentences": sentences}
