@@ -45,6 +45,7 @@ from mmauv_jax.tune.spec import (
     _check_gain_key,
     _parse_scenarios,
     _unknown_key,
+    command_table,
     flatten_specs,
     number,
     parse_bounded,
@@ -335,19 +336,7 @@ def _top(raw: Mapping[str, Any]) -> dict:
 
 
 def _parse_design(cfg: Config) -> DesignSpec:
-    raw = cfg.tables.get("design")
-    if raw is None:
-        raise ConfigError("the config has no [design] table (docs/design.md gives the format)")
-    if not isinstance(raw, Mapping):
-        raise ConfigError("[design] must be a table")
-    for k in raw:
-        if k not in TOP_KEYS and k not in SUB_TABLES:
-            import difflib
-
-            close = difflib.get_close_matches(k, list(TOP_KEYS) + list(SUB_TABLES), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ConfigError(f"design.{k}: unknown key{hint}; allowed "
-                              + ", ".join(list(TOP_KEYS) + list(SUB_TABLES)))
+    raw = command_table(cfg, "design", list(TOP_KEYS) + list(SUB_TABLES), "docs/design.md")
     top = _top(raw)
     if "hardware" not in raw:
         raise ConfigError("design.hardware: missing: give at least one hardware key with bounds, "

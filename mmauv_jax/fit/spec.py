@@ -49,6 +49,7 @@ from mmauv_jax.tune.spec import (
     AUTO_FORWARD_MAX_GAINS,
     GAIN_FIELDS,
     GainSpec,
+    command_table,
     flatten_specs,
     number,
     parse_bounded,
@@ -212,19 +213,7 @@ def parse_fit(cfg: Config) -> FitSpec:
 
 
 def _parse_fit(cfg: Config) -> FitSpec:
-    raw = cfg.tables.get("fit")
-    if raw is None:
-        raise ConfigError("the config has no [fit] table (docs/fit.md gives the format)")
-    if not isinstance(raw, Mapping):
-        raise ConfigError("[fit] must be a table")
-    for k in raw:
-        if k not in TOP_KEYS and k not in SUB_TABLES:
-            import difflib
-
-            close = difflib.get_close_matches(k, list(TOP_KEYS) + list(SUB_TABLES), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ConfigError(f"fit.{k}: unknown key{hint}; allowed "
-                              + ", ".join(list(TOP_KEYS) + list(SUB_TABLES)))
+    raw = command_table(cfg, "fit", list(TOP_KEYS) + list(SUB_TABLES), "docs/fit.md")
     top = {k: raw.get(k, d) for k, d in TOP_KEYS.items()}
     for k in ("iterations", "starts"):
         top[k] = _positive_int(f"fit.{k}", top[k])

@@ -51,7 +51,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -301,6 +301,25 @@ def _parse_scenarios(where: str, table, cfg: Config, gain_keys) -> tuple[dict, .
     return tuple(scenarios)
 
 
+def command_table(cfg: Config, name: str, allowed: Sequence[str], doc: str) -> Mapping:
+    """The config's [NAME] table of a command (tune, design, fit); ConfigError when it is missing,
+    not a table, or holds a key outside `allowed` (with the nearest one); `doc` names the page
+    that gives its format."""
+    raw = cfg.tables.get(name)
+    if raw is None:
+        raise ConfigError(f"the config has no [{name}] table ({doc} gives the format)")
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"[{name}] must be a table")
+    for k in raw:
+        if k not in allowed:
+            import difflib
+
+            close = difflib.get_close_matches(k, list(allowed), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(f"{name}.{k}: unknown key{hint}; allowed " + ", ".join(allowed))
+    return raw
+
+
 def parse_objective(where: str, obj) -> tuple[dict, bool]:
     """A {term = weight, normalise = bool} table -> ({term: weight} over TERMS, normalise)."""
     if not isinstance(obj, Mapping):
@@ -335,20 +354,8 @@ def _parse_tune(cfg: Config, method: str | None) -> TuneSpec:
     if cfg.values.get("scenario.reference") == "replay":
         raise ConfigError("scenario.reference = 'replay' is open loop: there are no gains to tune "
                           "(fit a vehicle to logs with the Python API, docs/replay.md)")
-    raw = cfg.tables.get("tune")
-    if raw is None:
-        raise ConfigError("the config has no [tune] table (docs/guide.md, section 1, `[tune]`, gives "
-                          "the format)")
-    if not isinstance(raw, Mapping):
-        raise ConfigError("[tune] must be a table")
-    for k in raw:
-        if k not in TOP_KEYS and k not in SUB_TABLES:
-            import difflib
-
-            close = difflib.get_close_matches(k, list(TOP_KEYS) + list(SUB_TABLES), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ConfigError(f"tune.{k}: unknown key{hint}; allowed "
-                              + ", ".join(list(TOP_KEYS) + list(SUB_TABLES)))
+    raw = command_table(cfg, "tune", list(TOP_KEYS) + list(SUB_TABLES),
+                        "docs/guide.md, section 1, `[tune]`,")
     top = {k: raw.get(k, d) for k, d in TOP_KEYS.items()}
     if top["segment_steps"] == "auto":
         top["segment_steps"] = None
