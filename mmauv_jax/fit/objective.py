@@ -33,7 +33,7 @@ from mmauv_jax.fit.spec import CHANNELS
 from mmauv_jax.sim import checkpointed as ck
 from mmauv_jax.sim import rollout
 from mmauv_jax.sim.trace import sample
-from mmauv_jax.tune.objective import apply_gains
+from mmauv_jax.tune.objective import apply_gains, value_and_grad_aux
 from mmauv_jax.xla.setup import check_dtype
 
 TRACE_OF = tuple(tr for tr, _unit in CHANNELS.values())
@@ -160,14 +160,7 @@ class FitProblem:
             j, (sse, div, _sim) = self._loss(self._to_values(yy), params, target, mask, w_norm)
             return j, (sse, div)
 
-        if self.mode == "forward":
-            def f_aux(yy):
-                j, aux = f(yy)
-                return j, (j, aux)
-
-            g, (j, (sse, div)) = jax.jacfwd(f_aux, has_aux=True)(y)
-            return j, sse, div, g
-        (j, (sse, div)), g = jax.value_and_grad(f, has_aux=True)(y)
+        j, (sse, div), g = value_and_grad_aux(f, y, self.mode)
         return j, sse, div, g
 
     def _jac_one(self, values, params):

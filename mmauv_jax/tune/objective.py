@@ -130,6 +130,20 @@ def weighted(terms, weights, scales):
     return jnp.sum(weights * terms / scales)
 
 
+
+def value_and_grad_aux(f, y, mode: str):
+    """(J, aux, dJ/dy) of `f(y) -> (J, aux)` (J a scalar, y (G,)): `mode` "forward" takes one
+    tangent per coordinate and stores no trajectory (memory O(1) in time), else reverse mode."""
+    if mode == "forward":
+        def f_aux(yy):
+            j, aux = f(yy)
+            return j, (j, aux)
+
+        g, (j, aux) = jax.jacfwd(f_aux, has_aux=True)(y)
+        return j, aux, g
+    (j, aux), g = jax.value_and_grad(f, has_aux=True)(y)
+    return j, aux, g
+
 class Problem:
     """Compiled loss functions for fixed static choices (options, gain keys, transforms).
 
@@ -179,15 +193,7 @@ class Problem:
 
     def _vg_one(self, y, params, weights, scales):
         f = lambda yy: self._loss_values(self._to_values(yy), params, weights, scales)
-        if self.mode == "forward":
-            # forward mode: one tangent per gain, no stored trajectory (memory O(1) in time)
-            def f_aux(yy):
-                j, aux = f(yy)
-                return j, (j, aux)
-
-            g, (j, (terms, div)) = jax.jacfwd(f_aux, has_aux=True)(y)
-            return j, terms, div, g
-        (j, (terms, div)), g = jax.value_and_grad(f, has_aux=True)(y)
+        j, (terms, div), g = value_and_grad_aux(f, y, self.mode)
         return j, terms, div, g
 
     # batch ----------------------------------------------------------------------------------
