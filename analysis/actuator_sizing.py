@@ -1,4 +1,4 @@
-"""Actuator sizing (issue 18): the smallest moving-mass force or rail speed limit that keeps the
+"""Actuator sizing: the smallest moving-mass force or rail speed limit that keeps the
 baseline manoeuvre's rms e_z within 110 % of the ideal actuator's.
 
 The swept limit is the one of `vehicle.mma_force_max` / `vehicle.mma_speed_max` in the sweep;

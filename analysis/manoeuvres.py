@@ -1,4 +1,4 @@
-"""Standard manoeuvres (issue 19, control/manoeuvres.py): x-y tracks of the turning circles, heading
+"""Standard manoeuvres (control/manoeuvres.py): x-y tracks of the turning circles, heading
 of the zig-zags, and the top view and depth of the survey, from the study's traces."""
 import matplotlib
 

@@ -1,4 +1,4 @@
-"""Sensor noise (issue 18): Monte Carlo over sensors.seed of rms e_z, plane activity (mean
+"""Sensor noise: Monte Carlo over sensors.seed of rms e_z, plane activity (mean
 |delta rate|) and moving-mass use (mean |tau_p,x|, peak |v_p,x|) over the depth and pitch sensor
 sigmas: mean and 5-95 % band over the seeds."""
 import matplotlib

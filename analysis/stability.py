@@ -1,4 +1,4 @@
-"""Issue 6a: linearised closed-loop stability map over u_ref vs simulated divergence times."""
+"""Linearised closed-loop stability map over u_ref vs simulated divergence times."""
 import matplotlib
 
 matplotlib.use("Agg")

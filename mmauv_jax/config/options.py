@@ -336,7 +336,7 @@ class Options:
     rudder: bool = False  # vertical tail fins (model/hydrodynamics.rudder_force)
     heading_law: HeadingLaw = HeadingLaw.NONE
     waypoints: tuple = ((0.0, 0.0, 0.0), (1000.0, 0.0, 0.0))  # m, NED: LOS path (static)
-    # Static switches of the actuator and sensor models (issue 18), not config keys: derived
+    # Static switches of the actuator and sensor models, not config keys: derived
     # from the values (`model_switches`), on where any run of a variant has the model on, so
     # that a sweep over e.g. vehicle.mma_force_max = [inf, 5, 10] compiles one program that
     # limits with jnp.minimum(., inf) in its first run. All off: the thesis's program (but
@@ -349,7 +349,7 @@ class Options:
     sensor_noise: bool = False  # any sensors.* sigma or bias nonzero
     munk_moment: bool = True
     depth_loss_time: bool = True  # scenario.max_depth_error finite (default 50 m): t_lost_depth
-    imu_drift: bool = False  # sensors.q_drift_sigma_deg or u_drift_sigma nonzero (issue 18)
+    imu_drift: bool = False  # sensors.q_drift_sigma_deg or u_drift_sigma nonzero
     depth_force_sign: DepthForceSign = DepthForceSign.CORRECTED
     rudder_servo: bool = False  # vehicle.rudder_time_constant > 0 or rudder_rate_max_deg finite
     current_profile: tuple = ()  # ((depth m, factor), ...): environment.current_profile (static)

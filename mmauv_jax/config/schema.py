@@ -152,7 +152,7 @@ FIELDS: tuple[Field, ...] = (
     F("vehicle.rudder_max_deg", 30.0, "float", "deg", "rudder deflection limit", 0.0, 90.0, True),
     F("vehicle.A_rudder", 0.3, "float", "m^2", "rudder (vertical fin) area; its coefficient is C_dp",
       0.0, 100.0),
-    # --- actuator limits (issue 18; inf / 0: off, the thesis's ideal actuators) ----------------
+    # --- actuator limits (inf / 0: off, the thesis's ideal actuators) ----------------
     F("vehicle.mma_force_max", INF, "float", "N",
       "moving-mass motor force limit |tau_p,x| (inf: none)", 0.0, INF, True),
     F("vehicle.mma_speed_max", INF, "float", "m/s",
@@ -395,7 +395,7 @@ FIELDS: tuple[Field, ...] = (
       "zig-zag: heading change that reverses the rudder", 0.0, 90.0, True),
     F("scenario.depth_cmd", 0.0, "float", "m", "depth command of control.depth_law = pvs (PVS's z_d)",
       -1e4, 1e4),
-    # --- sensors (issue 18): what the controllers read; the plant stays true (0: ideal) --------
+    # --- sensors: what the controllers read; the plant stays true (0: ideal) --------
     F("sensors.depth_sigma", 0.0, "float", "m", "depth sensor white-noise sigma", 0.0, 100.0),
     F("sensors.depth_bias", 0.0, "float", "m", "depth sensor constant bias", -100.0, 100.0),
     F("sensors.pitch_sigma_deg", 0.0, "float", "deg", "pitch sensor white-noise sigma", 0.0, 45.0),

@@ -1,4 +1,4 @@
-"""Real actuators (issue 18): moving-mass force limit, dive-plane servo, thruster limits and lag.
+"""Real actuators: moving-mass force limit, dive-plane servo, thruster limits and lag.
 
 Each model is a static switch of `Options` (mma_force_limit, dp_servo, thrust_limit,
 thrust_lag): off, its code is not traced and the thesis's program is compiled unchanged. The

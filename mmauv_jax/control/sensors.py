@@ -1,4 +1,4 @@
-"""Sensor models (issue 18): what the controllers read of depth, pitch, pitch rate and surge speed.
+"""Sensor models: what the controllers read of depth, pitch, pitch rate and surge speed.
 
 measured = true + bias + Gauss-Markov drift + white noise, sampled at the controller rate (every
 step dt); the plant stays true. The noise of step k is drawn from jax.random with the key

@@ -1,4 +1,4 @@
-"""Rail speed limit of the moving-mass drive (issue 18): |v_bp,x| <= v_p,max.
+"""Rail speed limit of the moving-mass drive: |v_bp,x| <= v_p,max.
 
 A velocity clamp applied after each step, like the end stops (`dynamics.end_stop`): where the
 mass would move faster than v_max, an internal impulse on the mass (P_v and H unchanged) sets

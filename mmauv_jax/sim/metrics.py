@@ -18,6 +18,7 @@ import jax.numpy as jnp
 from mmauv_jax.config.options import MANOEUVRES, HeadingLaw, Options, Reference
 from mmauv_jax.config.params import Params
 from mmauv_jax.control.controller import ControlOutput, Gains
+from mmauv_jax.model import remus100
 from mmauv_jax.model.dynamics import Controls, Measurement, Plant
 from mmauv_jax.model.state import PlantState
 from mmauv_jax.sim.trace import RAD2DEG, Sample
@@ -30,7 +31,7 @@ METRICS = (
     "diverged", "t_diverged", "lost_depth",
     # heading loop (control/heading.py; NaN without the law that defines them)
     "final_psi_err_deg", "max_abs_cross_track", "mean_abs_cross_track", "max_abs_rudder_deg",
-    # actuator use (issue 18): the moving-mass motor along the rail, the plane rate, time at limits
+    # actuator use: the moving-mass motor along the rail, the plane rate, time at limits
     "max_abs_tau_p", "mean_abs_tau_p", "max_abs_v_px", "max_mma_power_W", "mean_mma_power_W",
     "mma_energy_J", "max_abs_delta_rate_deg_s", "mean_abs_delta_rate_deg_s",
     "mma_force_limit_s", "mma_speed_limit_s", "dp_rate_limit_s", "thrust_limit_s",
@@ -131,6 +132,16 @@ def _at_limit(value, limit):
     return value >= limit * (1.0 - 1e-6)
 
 
+def _thrust(u: Controls, m: Measurement, c: Plant):
+    """Thrust along x_b, N: the thruster force F_u, or for the REMUS (whose F_u is 0: the
+    propeller is in the plant) the propeller's (1 - t) T from the applied rpm (Fossen 2021 §9.1)."""
+    if u.rpm is None:  # static: the thesis's thruster
+        return u.thrust
+    v = m.vel.nu1
+    speed = jnp.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])  # as the plant's and the trace's
+    return c.remus.thrust_factor * remus100.propeller(c.remus, u.rpm, speed)[0]
+
+
 def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out: ControlOutput,
                c: Plant, k: Gains, sp, dt, vp, delta_prev, opts: Options) -> Acc:
     """The accumulators after the step at t_k (counted where `live`, else unchanged); `vp` (the
@@ -170,7 +181,7 @@ def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out:
         max_abs_theta=jnp.where(live, jnp.maximum(a.max_abs_theta, jnp.abs(theta)), a.max_abs_theta),
         max_abs_rpx=jnp.where(live, jnp.maximum(a.max_abs_rpx, jnp.abs(x.r_px)), a.max_abs_rpx),
         sum_dp_drag=a.sum_dp_drag + w * dp_drag,
-        sum_thrust=a.sum_thrust + w * u.thrust,
+        sum_thrust=a.sum_thrust + w * _thrust(u, m, c),
         mma_work=a.mma_work + w * dt * jnp.abs(
             u.tau_p[0] * m.vel.v_bp[0] + u.tau_p[1] * m.vel.v_bp[1] + u.tau_p[2] * m.vel.v_bp[2]),
         sum_abs_eth=a.sum_abs_eth + w * jnp.abs(e_th),

@@ -36,7 +36,7 @@ import numpy as np
 
 from mmauv_jax.config import schema
 from mmauv_jax.config.loading import ConfigError
-from mmauv_jax.sweep.grid import _flatten_axes
+from mmauv_jax.sweep.grid import flatten_axes
 
 # markers of the runs that left their bounds (metric panels, heatmaps, scatter plots)
 DIVERGED = dict(marker="x", ls="none", ms=7, mew=1.6)
@@ -106,7 +106,7 @@ def log_axes(result) -> set[str]:
     values are positive (a log range may also run over negative values: drawn linear)."""
     axes = result.meta.get("config", {}).get("sweep", {}).get("axes", {})
     s = result.summary
-    return {k for k, spec in _flatten_axes(axes).items() if isinstance(spec, Mapping)
+    return {k for k, spec in flatten_axes(axes).items() if isinstance(spec, Mapping)
             and spec.get("log") is True and k in s and bool((s[k].to_numpy(float) > 0).all())}
 
 

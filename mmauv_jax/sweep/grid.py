@@ -290,7 +290,7 @@ class SweepPlan:
         actually swept (overrides applied), in order: what DIR/config.toml holds."""
         d = self.config.to_toml_dict()
         sweep = dict(d.get("sweep", {}))
-        sweep["axes"] = _flatten_axes(self.config.tables["sweep"]["axes"])
+        sweep["axes"] = flatten_axes(self.config.tables["sweep"]["axes"])
         d["sweep"] = sweep
         return d
 
@@ -323,7 +323,7 @@ def _known_axis_key(key: str) -> bool:
     return bool(m) and m.group("base") in schema.FIELD_BY_KEY
 
 
-def _flatten_axes(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+def flatten_axes(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     """Nested TOML tables (`control.u_ref = ...` inside [sweep.axes]) to flat axis keys.
 
     Descends until the key so far is a known axis key; whatever sits there is its spec. The
@@ -333,7 +333,7 @@ def _flatten_axes(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     for k, v in table.items():
         key = f"{prefix}{k}"
         if not _known_axis_key(key) and isinstance(v, Mapping) and not (_RANGE_KEYS | _DIST_KEYS) & set(v):
-            out.update(_flatten_axes(v, key + "."))
+            out.update(flatten_axes(v, key + "."))
         else:
             out[key] = v
     return out
@@ -528,7 +528,7 @@ def _parse_cases(cfg: Config, raw: Any, axes: Sequence[Axis]
     for i, table in enumerate(raw):
         where = f"[[sweep.cases]] {i + 1} of {len(raw)}"
         parsed = {}
-        for key, v in _flatten_axes(table).items():
+        for key, v in flatten_axes(table).items():
             if not _known_axis_key(key):
                 raise ConfigError(f"{where}: unknown key {key!r}{suggest_key(key.split('[')[0])}")
             base, comp, f = _parse_key(key)
@@ -732,7 +732,7 @@ def _build_plan(cfg: Config, yes: bool) -> SweepPlan:
     if not isinstance(raw_axes, Mapping) or not raw_axes:
         raise ConfigError("[sweep.axes] is missing or empty: name at least one axis, e.g. "
                           '"control.u_ref" = [0.5, 1.0, 2.0]')
-    flat = _flatten_axes(raw_axes)
+    flat = flatten_axes(raw_axes)
     axes = tuple(_parse_axis(k, v, mode) for k, v in flat.items())
     cases, case_axes = _parse_cases(cfg, table.get("cases"), axes)
     _check_axis_set(cfg, axes + case_axes)

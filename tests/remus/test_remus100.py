@@ -123,3 +123,16 @@ def test_a_sweep_over_the_preset_exits_2(tmp_path, capsys):
     cfg.write_text('[sweep.axes]\n"vehicle.preset" = ["lovdal2021", "remus100"]\n')
     assert main(["sweep", str(cfg), "--check", "--out", str(tmp_path / "o")]) == 2
     assert "vehicle.preset" in capsys.readouterr().err
+
+
+def test_mean_thrust_is_the_propellers_thrust():
+    """The REMUS's mean_thrust metric is the mean of the propeller's (1 - t) T (its F_u is 0): on
+    the step input at steady rpm it equals the trace's thrust_N averaged over the same steps."""
+    cfg = load_config(None, ["vehicle.preset=remus100", "scenario.reference=step_input",
+                             "scenario.dt=0.02", "scenario.t_end=20", "scenario.output_every_s=0.02",
+                             "scenario.integrator=semi_implicit_euler"])
+    trace, met = SIMULATE(cfg.params(), cfg.options())
+    thrust = np.asarray(trace["thrust_N"])
+    assert float(met["mean_thrust"]) > 10.0
+    # each step's thrust is counted from the state at its start: the samples t_0..t_(N-1)
+    np.testing.assert_allclose(float(met["mean_thrust"]), thrust[:-1].mean(), rtol=1e-12)

@@ -11,7 +11,7 @@ from mmauv_jax.cli import main as cli
 from mmauv_jax.config import schema
 from mmauv_jax.config.loading import ConfigError, config_from_dict, load_config
 from mmauv_jax.studies.report import load_study
-from mmauv_jax.sweep.grid import _flatten_axes, build_plan
+from mmauv_jax.sweep.grid import flatten_axes, build_plan
 from mmauv_jax.sweep.run import load_sweep, run_sweep
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -26,7 +26,7 @@ def expanded(plan_cfg) -> dict:
     """The zip a user wrote before cases: every case key an axis, the axes' lists repeated once
     per case (the config's value where a case does not set a key)."""
     sweep = plan_cfg.tables["sweep"]
-    axes, cases = _flatten_axes(sweep["axes"]), sweep["cases"]
+    axes, cases = flatten_axes(sweep["axes"]), sweep["cases"]
     res = plan_cfg.resolved()
     cont = {k: v for k, v in axes.items() if not schema.FIELD_BY_KEY[k].is_static}
     n = len(next(iter(cont.values())))
