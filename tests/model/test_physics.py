@@ -34,13 +34,14 @@ def _float64(x):
     return jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), x)
 
 
-def _rk4_run(c, x0, dt, t_end, controls):
-    """Integrate the plant alone with RK4; `controls(x)` gives the inputs at a stage."""
+def _rk4_runs(c, x0, dts, t_end, controls):
+    """Integrate the plant alone with RK4 to t_end, once per step dt in `dts` (one compiled loop:
+    dt and the step count are its arguments); `controls(x)` gives the inputs at a stage."""
 
     def f(x):
         return dyn.plant_rhs(c, x, controls(x)).xdot
 
-    def rk4(x):
+    def rk4(x, dt):
         k1 = f(x)
         k2 = f(st.tree_axpy(dt / 2, k1, x))
         k3 = f(st.tree_axpy(dt / 2, k2, x))
@@ -48,8 +49,8 @@ def _rk4_run(c, x0, dt, t_end, controls):
         return jax.tree_util.tree_map(lambda xi, a, b, cc, d: xi + dt * (a + 2 * b + 2 * cc + d) / 6,
                                       x, k1, k2, k3, k4)
 
-    n = int(round(t_end / dt))
-    return jax.jit(lambda x: jax.lax.fori_loop(0, n, lambda i, x: rk4(x), x))(x0)
+    run = jax.jit(lambda x, dt, n: jax.lax.fori_loop(0, n, lambda i, x: rk4(x, dt), x))
+    return [run(x0, jnp.float64(dt), int(round(t_end / dt))) for dt in dts]
 
 
 def _spring(x):
@@ -76,8 +77,7 @@ def test_energy_and_ned_momentum_conserved_without_damping_and_hydrodynamics():
     x0 = _x0(c)
     e0, p0 = _energy_and_momentum(c, x0)
     errors = []
-    for dt in (0.01, 0.005):
-        x = _rk4_run(c, x0, dt, 10.0, _spring)
+    for x in _rk4_runs(c, x0, (0.01, 0.005), 10.0, _spring):
         e, p = _energy_and_momentum(c, x)
         errors.append(abs(e - e0))
         # no external force on a neutrally buoyant hull: R_b^n P_v is constant
