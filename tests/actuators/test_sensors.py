@@ -171,11 +171,12 @@ def test_imu_drift_switch_follows_its_keys_and_keeps_other_runs_bit_identical():
     opts = _opts(vals, t_end=5.0)
     assert not opts.imu_drift
     a, _ = jax.jit(lambda p: simulate(p, opts))(_params(vals))
-    b, _ = jax.jit(lambda p: simulate(p, dataclasses.replace(opts, imu_drift=True)))(_params(vals))
+    with_drift = jax.jit(lambda p: simulate(p, dataclasses.replace(opts, imu_drift=True)))  # one compile
+    b, _ = with_drift(_params(vals))
     for ch in ("z", "z_meas", "theta_deg", "delta_dp_deg"):
         np.testing.assert_array_equal(np.asarray(a[ch]), np.asarray(b[ch]), err_msg=ch)
     drift = dict(vals, **{"sensors.u_drift_sigma": 0.2})  # the surge PI reads u
-    c, _ = jax.jit(lambda p: simulate(p, dataclasses.replace(opts, imu_drift=True)))(_params(drift))
+    c, _ = with_drift(_params(drift))
     assert np.any(np.asarray(c["thrust_N"]) != np.asarray(a["thrust_N"]))
     with pytest.raises(ConfigError, match="Options.imu_drift"):
         default_options(imu_drift=True)
