@@ -6,9 +6,10 @@
 
 Each iteration is ONE batched value-and-grad over (cost weights x restarts) design points x
 the training runs (mission and failsafe scenarios), with the optimiser's model
-(`design.smooth`); Adam (optax) steps every point at once (per-point gradient clipping, so the
-points stay independent). Restart 0 starts at the configured start design, the others at
-random starts around it (`design.restart_spread` in the unbounded coordinates, `design.seed`).
+(`design.smooth`); every point takes its own normalised gradient step (accepted or rejected
+per point, `_gradient`), so the points stay independent. Restart 0 starts at the configured start design, the others with
+their sizes spread over the box (a Latin hypercube, `design.seed`) and their gains around the
+start (`design.restart_spread` in the unbounded coordinates).
 Each point keeps its iterate with the lowest smooth objective; the exact model then picks,
 per weight, the best restart on the training runs, and checks it on the held-out runs with the
 hard limits (design.checks). Runs with a non-finite gradient, or diverged, are left out of that
@@ -95,7 +96,8 @@ class Designer:
         c = spec.constraints
         fs = c.failsafe
         self.lw = Weights(c.divergence, c.saturation_max, c.saturation_weight,
-                          fs.weight if fs else 0.0, fs.e_z_max if fs else 1.0, energy_coef(spec))
+                          fs.weight if fs else 0.0, fs.e_z_max if fs else 1.0, energy_coef(spec),
+                          fs.e_z_train if fs else 1.0, c.force_margin)
         self.train = make_batch(cfg, spec.train, spec.failsafe_train, dtype)
         self.holdout = (make_batch(cfg, spec.holdout, spec.failsafe_holdout, dtype)
                         if spec.holdout else None)
@@ -217,20 +219,38 @@ def run_design(cfg: Config, spec: DesignSpec | None = None, log=print, grid: boo
 
 
 def _starts(d: Designer) -> np.ndarray:
+    """(P, D) start coordinates: restart 0 at the configured start; restarts 1.. with their
+    hardware keys spread over the box (a Latin hypercube over 10-90 % of each key's range in
+    its transform, `design.seed`; the same starts for every weight) and their gains at the
+    start plus `design.restart_spread` x a standard normal."""
     spec = d.spec
     y0 = np.array([g.to_unbounded(g.init) for g in spec.params], float)
     rng = np.random.default_rng(spec.seed)
-    ys = []
-    for _w in spec.cost_weights:
-        for r in range(spec.restarts):
-            ys.append(y0 if r == 0 else y0 + spec.restart_spread * rng.standard_normal(len(y0)))
-    return np.array(ys)
+    n, nh = spec.restarts - 1, len(spec.hardware)
+    extra = np.repeat(y0[None], n, axis=0)
+    if n:
+        unit = np.stack([(rng.permutation(n) + rng.uniform(size=n)) / n for _ in range(nh)], 1)
+        s = 0.1 + 0.8 * unit
+        extra[:, :nh] = np.log(s) - np.log1p(-s)
+        extra[:, nh:] += spec.restart_spread * rng.standard_normal((n, len(y0) - nh))
+    one = np.concatenate([y0[None], extra])
+    return np.tile(one, (len(spec.cost_weights), 1))
 
 
 def _gradient(d: Designer, log):
-    """Adam on every (weight, restart) point at once; returns each point's best iterate."""
-    import optax
+    """Normalised gradient steps with a per-point step that grows on an accepted step and halves
+    on a rejected one, on every (weight, restart) point at once; returns each point's best
+    iterate.
 
+    Each iteration evaluates every point's trial design; a trial that lowers the point's
+    objective is accepted (the step grows by 1.25, up to `design.clip_norm`), one that does not is rejected: the point
+    returns to its best design and its step halves (`design.learning_rate` is the first step, a
+    length in the unbounded coordinates). The step follows the gradient's direction (not
+    Adam's per-coordinate scaling, which moves a key whose gradient is only the cost as far as
+    the key that matters): a size whose cost grows while the mission stops gaining (a motor
+    force above what the loop uses) sits at the edge of a cliff (the loop saturating), and a
+    point approaches that edge without stepping over it.
+    """
     spec = d.spec
     P, S, D = d.n_points, d.train.n, len(spec.params)
     w_pt = np.repeat(np.array(spec.cost_weights), spec.restarts)
@@ -238,9 +258,8 @@ def _gradient(d: Designer, log):
     params, is_fs, coef = tile(d.train, P)
     w_run = np.repeat(w_pt, S)
     y = _starts(d)
-    opt = optax.adam(spec.learning_rate)
-    state = opt.init(jnp.asarray(y))
-    best_j, best_x = np.full(P, np.inf), d.to_values(y)
+    lr = np.full(P, spec.learning_rate)
+    best_j, best_y, best_g = np.full(P, np.inf), y.copy(), np.zeros((P, D))
     rows = []
     t0 = time.perf_counter()
     for it in range(spec.iterations):
@@ -253,24 +272,28 @@ def _gradient(d: Designer, log):
         jp = j.sum(axis=1) + w_pt * hc
         grad = np.where(ok[..., None], g, 0.0).sum(axis=1) + w_pt[:, None] * hg
         norm = np.linalg.norm(grad, axis=1)
-        grad = grad * np.minimum(1.0, spec.clip_norm / np.maximum(norm, 1e-300))[:, None]
         if it == 0 and not ok.any():
             log("design: every training run's gradient was dropped at the start (diverged in the "
                 "optimiser's model, or not finite): only the hardware cost moves the design; try "
                 "design.smooth = false or a shorter horizon")
         finite = np.all(np.isfinite(j), axis=1)
         better = finite & (jp < best_j)
-        best_j, best_x = np.where(better, jp, best_j), np.where(better[:, None], x, best_x)
+        best_j = np.where(better, jp, best_j)
+        best_y = np.where(better[:, None], y, best_y)
+        best_g = np.where(better[:, None], grad, best_g)
+        if it:
+            lr = np.where(better, np.minimum(1.25 * lr, spec.clip_norm), 0.5 * lr)
         for p in range(P):
             r = {"iteration": it, "weight": w_pt[p], "restart": int(r_pt[p]),
                  "objective": float(jp[p]) if finite[p] else math.inf, "cost": float(hc[p]),
                  "grad_norm": float(norm[p]), "dropped_runs": int(np.sum(~ok[p])),
+                 "accepted": bool(better[p]), "step": float(lr[p]),
                  "runs": (it + 1) * spec.restarts * S}
             r.update({k: float(v) for k, v in zip(spec.keys, x[p])})
             r["wall_s"] = time.perf_counter() - t0
             rows.append(r)
-        updates, state = opt.update(jnp.asarray(grad), state, jnp.asarray(y))
-        y = np.asarray(optax.apply_updates(jnp.asarray(y), updates))
+        gn = np.linalg.norm(best_g, axis=1, keepdims=True)
+        y = best_y - lr[:, None] * best_g / np.maximum(gn, 1e-300)
     if not np.all(np.isfinite(best_j)):
         log("design: a point had no iterate with a finite objective; it keeps its start")
-    return best_x, pd.DataFrame(rows)
+    return d.to_values(best_y), pd.DataFrame(rows)

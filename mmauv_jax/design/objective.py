@@ -6,21 +6,25 @@ One run is the tuning loss rollout (`tune.objective.rollout_terms`) with four mo
 * ``sat_hard``   time with |delta| >= 0.95 delta_max plus time with |r_x| >= 0.95 r_max plus
                  time with |tau_p,x| >= 0.95 mma_force_max (s): the hard count of the smooth
                  `saturation` term and `sat_force` (the constraint's check)
-* ``sat_force``  the smooth count of the motor-force part (the sigmoid of `step_terms`'
-                 saturation term), so the penalty sees the motor saturate before the loop fails
-* ``fs_excess``  1[t >= failure.stuck_from_s] max(0, |e_z| - e_z_max)^2 (m^2 s): the failsafe's
-                 smooth stand-in (0 for mission runs, which never stick)
+* ``sat_force``  the motor-force margin: max(0, (|tau_p,x| / mma_force_max - 0.8) / 0.2)^2
+                 (s; 1 at the limit, 0 below 80 % of it): a smooth count of the motor's
+                 saturation that starts before the limit, so the gradient sees a motor that is
+                 about to saturate (a cliff in the exact objective: the loop fails past it)
+* ``fs_excess``  1[t >= failure.stuck_from_s] max(0, |e_z| - e_z_train)^2 (m^2 s): the
+                 failsafe's smooth stand-in, e_z_train = margin x e_z_max (0 for mission runs,
+                 which never stick)
 * ``fs_hard``    1[t >= failure.stuck_from_s] 1[|e_z| > e_z_max] (s): the failsafe's hard check
 * ``power``      dive-plane drag power + MMA power (W s, = dp_drag + mma_work; the energy cost)
 
 The loss of a run r of design point p (cost weight w_p), with a_r = 1 / (number of runs of its
 kind):
 
-    mission run:  a_r [sum_i w_i T_i / s_i + P_sat + P_div + w_p c_E (T_dp + T_mma) / t_end]
-    failsafe run: a_r [W_fs fs_excess / (e_z_max^2 (t_end - t_stuck)) + P_div]
+    mission run:  a_r [sum_i w_i T_i / s_i + P_sat + P_F + P_div + w_p c_E (T_dp + T_mma) / t_end]
+    failsafe run: a_r [W_fs fs_excess / (e_z_train^2 (t_end - t_stuck)) + P_div]
 
 with P_sat = W_sat max(0, T_sat / t_end - f_max)^2 / f_max^2 (T_sat the smooth `saturation`
-term plus `sat_force`), P_div = W_div sum_i w_i x (lost fraction of the horizon) (the tuning's divergence charge
+term plus `sat_force`), P_F = W_F sat_force / t_end (the motor's margin, W_F =
+`design.constraints.force_margin`), P_div = W_div sum_i w_i x (lost fraction of the horizon) (the tuning's divergence charge
 with the weight of `design.constraints.divergence`). A design point's objective is the sum over
 its runs plus w_p times the analytic hardware cost (design.cost).
 """
@@ -46,7 +50,7 @@ I_SAT_HARD, I_FS_EXCESS, I_FS_HARD, I_POWER, I_SAT_FORCE = range(N_TERMS, N_ALL)
 
 
 def design_step_terms(carry: rollout.Carry, obs, params, consts: rollout.Consts, opts: Options,
-                      e_z_max: float):
+                      e_z_max: float, e_z_train: float):
     """The five tuning integrands of `step_terms` and the four of EXTRA, times dt."""
     base = step_terms(carry, obs, params, consts, opts)
     z = obs.x.z
@@ -58,10 +62,10 @@ def design_step_terms(carry: rollout.Carry, obs, params, consts: rollout.Consts,
     hard = ((jnp.abs(obs.u.delta) >= 0.95 * k.delta_max).astype(z.dtype)
             + (jnp.abs(obs.x.r_px) >= 0.95 * c.r_max).astype(z.dtype)
             + (f_ratio >= 0.95).astype(z.dtype))
-    soft_force = jax.nn.sigmoid((f_ratio - 0.95) / 0.01)
+    soft_force = jnp.square(jnp.maximum(f_ratio - 0.8, 0.0) / 0.2)
     after = (obs.t >= params.failure.stuck_from_s).astype(z.dtype)
     ez = jnp.abs(obs.out.e_z)
-    exc = jnp.maximum(ez - e_z_max, 0.0)
+    exc = jnp.maximum(ez - e_z_train, 0.0)
     return base + (live * hard, live * after * exc * exc,
                    live * after * (ez > e_z_max).astype(z.dtype), base[I_DP] + base[I_MMA],
                    live * soft_force)
@@ -73,8 +77,10 @@ class Weights(NamedTuple):
     saturation_max: float
     saturation_weight: float
     failsafe_weight: float
-    e_z_max: float
+    e_z_max: float  # m, the hard check
     energy_coef: float
+    e_z_train: float  # m, where the smooth stand-in starts (margin x e_z_max)
+    force_margin: float  # weight of the motor-force margin term
 
 
 def run_loss(terms, diverged, t_div, params, is_fs, coef, w, term_w, scales, lw: Weights,
@@ -85,10 +91,11 @@ def run_loss(terms, diverged, t_div, params, is_fs, coef, w, term_w, scales, lw:
     frac = (terms[I_SAT] + terms[I_SAT_FORCE]) / t_end
     p_sat = lw.saturation_weight * jnp.maximum(frac - lw.saturation_max, 0.0) ** 2 \
         / lw.saturation_max ** 2
-    mission = (jnp.sum(term_w * terms[:N_TERMS] / scales) + p_sat + p_div
+    p_force = lw.force_margin * terms[I_SAT_FORCE] / t_end
+    mission = (jnp.sum(term_w * terms[:N_TERMS] / scales) + p_sat + p_force + p_div
                + w * lw.energy_coef * terms[I_POWER] / t_end)
     window = jnp.maximum(t_end - params.failure.stuck_from_s, 1e-9)
-    fs = lw.failsafe_weight * terms[I_FS_EXCESS] / (lw.e_z_max ** 2 * window) + p_div
+    fs = lw.failsafe_weight * terms[I_FS_EXCESS] / (lw.e_z_train ** 2 * window) + p_div
     return coef * jnp.where(is_fs > 0.5, fs, mission)
 
 
@@ -117,7 +124,8 @@ class DesignProblem:
 
     def _loss(self, values, params, is_fs, coef, w, term_w, scales):
         p = apply_gains(params, self.keys, values, self.tie)
-        fn = functools.partial(design_step_terms, e_z_max=self.lw.e_z_max)
+        fn = functools.partial(design_step_terms, e_z_max=self.lw.e_z_max,
+                               e_z_train=self.lw.e_z_train)
         terms, div, t_div = rollout_terms(p, self.opts, self.segment_steps, fn, N_ALL)
         j = run_loss(terms, div, t_div, p, is_fs, coef, w, term_w, scales, self.lw,
                      self.opts.t_end)

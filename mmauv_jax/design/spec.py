@@ -4,8 +4,8 @@ Validated before any compute; every error is a ConfigError naming the key.
 
     [design]
     iterations = 30            # Adam steps (one batched value-and-grad each)
-    learning_rate = 0.1
-    clip_norm = 1.0            # per design point (global norm of its gradient)
+    learning_rate = 0.1        # the first step of each design point (length, unbounded coordinates)
+    clip_norm = 1.0            # the largest step (a step grows 1.25x when accepted, halves when not)
     segment_steps = "auto"     # checkpointed segments (sim.checkpointed.segment_plan), or steps
     smooth = true              # smooth actuator models while optimising; checks use the exact ones
     gradient = "reverse"       # "reverse" (checkpointed scan), "forward" (jacfwd), "auto"
@@ -63,9 +63,9 @@ _BOUND_FIELDS = ("init", "lo", "hi", "transform")
 # "energy" c x (mean actuator power of the mission runs: dive-plane drag + MMA power, W).
 COST_FORMS = ("power", "quadratic", "energy")
 COST_FIELDS = ("coef", "form", "of", "scale")
-CONSTRAINT_KEYS = ("divergence", "saturation_max", "saturation_weight", "failsafe")
+CONSTRAINT_KEYS = ("divergence", "saturation_max", "saturation_weight", "force_margin", "failsafe")
 FAILSAFE_KEYS = ("stuck_dp_deg", "from_s", "u_ref", "holdout_u_ref", "rpm", "holdout_rpm",
-                 "e_z_max", "weight")
+                 "e_z_max", "weight", "margin")
 # derived defaults that do not follow a hardware key inside the loss (config.params.resolve_derived)
 _DERIVES = {"vehicle.length": ("vehicle.r_max", "vehicle.r_bdp")}
 
@@ -82,13 +82,23 @@ class CostTerm:
 
 @dataclasses.dataclass(frozen=True)
 class Failsafe:
-    """The moving mass alone holds depth with the planes stuck: |e_z| <= e_z_max from from_s on."""
+    """The moving mass alone holds depth with the planes stuck: |e_z| <= e_z_max from from_s on.
+
+    The stuck-plane runs hold the dive depth to the end (no rise: `scenario.t_rise` = inf for
+    them): the requirement is holding depth, not tracking a new step with the planes stuck.
+    The smooth stand-in penalises |e_z| above margin x e_z_max, so that the optimiser keeps
+    off the hard limit and the held-out runs (other speeds) keep it too."""
     stuck_dp_deg: tuple[float, ...]
     from_s: float
     u_ref: tuple[float, ...]  # the speeds of the stuck-plane runs (control.rpm for the REMUS)
     holdout_u_ref: tuple[float, ...]
-    e_z_max: float  # m
+    e_z_max: float  # m, the hard limit (checks)
     weight: float  # penalty weight of the smooth stand-in
+    margin: float = 0.8  # the stand-in penalises |e_z| above margin x e_z_max
+
+    @property
+    def e_z_train(self) -> float:
+        return self.margin * self.e_z_max
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,6 +107,7 @@ class Constraints:
     saturation_max: float  # hard: time with an actuator within 5 % of its limit / horizon
     saturation_weight: float  # penalty weight of relu(fraction - max)^2 / max^2
     failsafe: Failsafe | None
+    force_margin: float = 10.0  # weight of the motor-force margin (design.objective)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -250,8 +261,10 @@ def _parse_constraints(raw, cfg: Config, keys) -> tuple[Constraints, tuple, tupl
     div = number("design.constraints.divergence", raw.get("divergence", 10.0))
     smax = number("design.constraints.saturation_max", raw.get("saturation_max", 0.25))
     sw = number("design.constraints.saturation_weight", raw.get("saturation_weight", 10.0))
-    if div < 0 or sw < 0:
-        raise ConfigError("design.constraints: divergence and saturation_weight must be >= 0")
+    fm = number("design.constraints.force_margin", raw.get("force_margin", 10.0))
+    if div < 0 or sw < 0 or fm < 0:
+        raise ConfigError("design.constraints: divergence, saturation_weight and force_margin "
+                          "must be >= 0")
     if not 0 < smax <= 2:
         raise ConfigError(f"design.constraints.saturation_max = {smax:g}: allowed (0, 2] (the "
                           "fraction of the horizon with the planes or the mass within 5 % of a "
@@ -278,22 +291,26 @@ def _parse_constraints(raw, cfg: Config, keys) -> tuple[Constraints, tuple, tupl
                       from_s=number(f"{w}.from_s", body["from_s"]), u_ref=u,
                       holdout_u_ref=_float_list(f"{w}.holdout_{speed}", body.get(f"holdout_{speed}", u)),
                       e_z_max=number(f"{w}.e_z_max", body["e_z_max"]),
-                      weight=number(f"{w}.weight", body.get("weight", 10.0)))
+                      weight=number(f"{w}.weight", body.get("weight", 10.0)),
+                      margin=number(f"{w}.margin", body.get("margin", 0.8)))
         if fs.e_z_max <= 0 or fs.weight < 0:
             raise ConfigError(f"{w}: e_z_max must be > 0 and weight >= 0")
+        if not 0 < fs.margin <= 1:
+            raise ConfigError(f"{w}.margin = {fs.margin:g}: allowed (0, 1] (the fraction of "
+                              "e_z_max the smooth stand-in keeps |e_z| below)")
         t_end = cfg.options().t_end
         if not 0 <= fs.from_s < t_end:
             raise ConfigError(f"{w}.from_s = {fs.from_s:g} must lie in [0, scenario.t_end = "
                               f"{t_end:g})")
         for name, us in ((speed, fs.u_ref), (f"holdout_{speed}", fs.holdout_u_ref)):
             grid = {f"control.{speed}": list(us), "failure.stuck_dp_deg": list(fs.stuck_dp_deg),
-                    "failure.stuck_from_s": [fs.from_s]}
+                    "failure.stuck_from_s": [fs.from_s], "scenario.t_rise": [math.inf]}
             scen = _parse_scenarios(f"{w}.{name}", grid, cfg, keys)
             if name == speed:
                 fs_train = scen
             else:
                 fs_hold = scen
-    return Constraints(div, smax, sw, fs), fs_train, fs_hold
+    return Constraints(div, smax, sw, fs, fm), fs_train, fs_hold
 
 
 def parse_design(cfg: Config) -> DesignSpec:
