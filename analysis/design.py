@@ -54,11 +54,16 @@ def analyse(ctx):
     if res.check:
         gaps = [c["gap_pct"] for c in res.check]
         n_ok = sum(c["within_2pct"] for c in res.check)
+        same = ("the gradient and the grid search the same sizes" if not spec.gains else
+                "the gradient tunes the gains too, while the grid's designs keep them at their start "
+                "values: this compares the co-design with a sizes-only search, and a negative gap is "
+                "what tuning the gains adds")
         sent.append(f"Grid check: the gradient's design is within 2 % of the grid's best (or below it) at "
                     f"{n_ok} of {len(res.check)} weights (gaps {', '.join(f'{g:+.2f}' for g in gaps)} %; "
-                    "negative: better than the grid, whose gains stay at their start) with "
-                    f"{res.check[0]['gradient_runs']} simulated runs per weight against the grid's "
-                    f"{res.check[0]['grid_runs']} ({res.check[0]['runs_ratio']:.1f}x fewer).")
+                    f"{same}) with {res.check[0]['gradient_runs']} simulated runs per weight against the "
+                    f"grid's {res.check[0]['grid_runs']} ({res.check[0]['runs_ratio']:.1f}x fewer); "
+                    f"{int(res.grid['feasible'].sum())} of {len(res.grid)} grid designs meet every hard "
+                    "constraint on the training runs.")
         drop = res.history.groupby("iteration")["dropped_runs"].sum()
         if len(drop) and int(drop.iloc[0]) == spec.restarts * len(spec.cost_weights) * (
                 len(spec.train) + len(spec.failsafe_train)):
@@ -66,7 +71,9 @@ def analyse(ctx):
                         "finite): only the hardware cost moved the design, so the front is not a result.")
     feas = f["feasible_held_out"] if "feasible_held_out" in f else f["feasible"]
     sent.append(f"{int(feas.sum())} of {len(f)} front points respect every hard constraint on the held-out runs "
-                f"(no divergence, actuator limits, failsafe).")
+                "(no divergence, actuator limits, failsafe); the chosen design is picked among them"
+                + (" (none does: best.toml is the lowest training objective, and violates a constraint)."
+                   if not bool(feas.sum()) else "."))
     if b.get("train"):
         ho = "holdout" if "holdout" in b else "train"
         sent.append(

@@ -115,3 +115,40 @@ def test_cli_bad_design_input_exits_2_before_compute(case, tmp_path, capsys):
     assert cli.main(["design", str(p), "--out", str(tmp_path / "out")]) == 2
     assert needle in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+REMUS = {
+    "vehicle": {"preset": "remus100", "m_p": 1.5, "r_max": 0.2, "mma_force_max": 0.3,
+                "mma_speed_max": 0.05},
+    "control": {"actuation": "mma", "depth_law": "pi_sat"},
+    "scenario": {"t_end": 3.0, "t_dive": 0.5, "dt": 0.05, "integrator": "semi_implicit_euler"},
+    "design": {"hardware": {"vehicle.m_p": {"lo": 0.2, "hi": 4.0},
+                            "vehicle.mma_force_max": {"lo": 0.2, "hi": 20.0}},
+               "train": {"control.rpm": [900.0]},
+               "constraints": {"failsafe": {"from_s": 1.0, "rpm": [900.0], "stuck_dp_deg": [10.0],
+                                            "e_z_max": 0.01}}},
+}
+
+
+def test_remus_forward_mode_is_finite_and_equals_central_differences():
+    """The REMUS 100's tangents w.r.t. its moving mass and motor force (runs start at rest,
+    where sqrt and atan2 are guarded): forward mode is finite, non-zero and equals central
+    differences of the loss, on a mission run and a stuck-plane run."""
+    from mmauv_jax.design import front
+
+    cfg = config_from_dict(REMUS)
+    spec = parse_design(cfg)
+    d = front.Designer(cfg, spec)
+    params, is_fs, coef = front.tile(d.train, 1)
+    n = d.train.n
+    y0 = np.array([g.to_unbounded(g.init) for g in spec.params])
+    prob = front.get_problem(d.opts, spec.params, d.lw, spec.tie_lookahead, spec.segment_steps,
+                             1, "forward")
+    args = (params, is_fs, coef, np.ones(n), d.term_w, np.ones(5))
+    g = prob.value_and_grad(np.repeat(y0[None], n, axis=0), *args)[-1]
+    assert np.all(np.isfinite(g)) and np.all(np.abs(g) > 1e-6), g
+    h = 1e-5
+    for i in range(len(y0)):
+        ys = [y0 + s * h * np.eye(len(y0))[i] for s in (1.0, -1.0)]
+        jp, jm = (prob.evaluate(np.repeat(d.to_values(y), n, axis=0), *args)[0] for y in ys)
+        np.testing.assert_allclose(g[:, i], (jp - jm) / (2 * h), rtol=1e-4, atol=1e-9)
