@@ -71,7 +71,8 @@ def analyse(ctx):
                         "finite): only the hardware cost moved the design, so the front is not a result.")
     feas = f["feasible_held_out"] if "feasible_held_out" in f else f["feasible"]
     sent.append(f"{int(feas.sum())} of {len(f)} front points respect every hard constraint on the held-out runs "
-                "(no divergence, actuator limits, failsafe); the chosen design is picked among them"
+                f"(no divergence, actuator limits, failsafe; {int(f['feasible'].sum())} on the training runs); "
+                "the chosen design is picked among them"
                 + (" (none does: best.toml is the lowest training objective, and violates a constraint)."
                    if not bool(feas.sum()) else "."))
     if b.get("train"):

@@ -55,12 +55,13 @@ def front_table(d, values, ev_tr, ev_ho, weights) -> pd.DataFrame:
 
 def choose(front: pd.DataFrame) -> int:
     """The chosen point: the largest cost weight (cheapest hardware) whose design respects every
-    hard constraint on the held-out runs (on the training runs without a held-out set); else
-    the point with the lowest training objective."""
+    hard constraint on the held-out and the training runs; else the largest weight whose design
+    respects them on the held-out runs (on the training runs without a held-out set); else the
+    point with the lowest training objective (summary.json says it is not feasible)."""
     col = "feasible_held_out" if "feasible_held_out" in front else "feasible"
-    ok = front[front[col] & front["feasible"]]
-    if len(ok):
-        return int(ok["weight"].idxmax())
+    for ok in (front[front[col] & front["feasible"]], front[front[col]]):
+        if len(ok):
+            return int(ok["weight"].idxmax())
     return int(front["total"].idxmin())
 
 

@@ -105,14 +105,18 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
     ax = axes[1, 1]
     h = res.history
     for (w, r), d in h.groupby(["weight", "restart"]):
-        ax.plot(d["iteration"], d["objective"], "-", lw=1,
+        ax.plot(d["iteration"], d["objective"].cummin(), "-", lw=1,
                 color=f"C{list(spec.cost_weights).index(w)}", alpha=1.0 if r == 0 else 0.5,
                 label=f"w={w:g}" if r == 0 else None)
     for c in res.check:
         ax.axhline(c["grid_objective"], ls=":", lw=1,
                    color=f"C{list(spec.cost_weights).index(c['weight'])}")
+    best = h["objective"].to_numpy(float)
+    best = best[np.isfinite(best) & (best > 0)]
+    if len(best) and best.max() > 30 * best.min():
+        ax.set_yscale("log")
     ax.set_xlabel("iteration")
-    ax.set_ylabel("objective (optimiser's model; dotted: grid's best, exact)")
+    ax.set_ylabel("best objective so far (optimiser's model; dotted: grid's best, exact)")
     ax.set_title("Every weight and restart in one batched call per iteration", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)

@@ -38,7 +38,7 @@ def test_gradient_lands_within_one_grid_step_of_the_grids_unique_best(designed):
     # the bowl's centre is the middle grid point; the simulated objective does not move the best
     assert c["grid_best_unique"]
     assert c["grid_design"]["vehicle.m_p"] == pytest.approx(1.0)
-    assert c["grid_design"]["vehicle.r_max"] == pytest.approx(0.7)
+    assert c["grid_design"]["vehicle.mma_force_max"] == pytest.approx(4.0)
     assert max(c["grid_steps"]) < 1.0, c  # within the grid spacing in every size
     g = pd.read_parquet(designed / "grid.parquet")
     assert len(g) == 25 and s["grid_best"]["runs"] == 25 * 2
@@ -46,20 +46,20 @@ def test_gradient_lands_within_one_grid_step_of_the_grids_unique_best(designed):
 
 def test_outputs_have_the_names_of_the_issue(designed):
     front = pd.read_parquet(designed / "designs.parquet")
-    for col in ("vehicle.m_p", "vehicle.r_max", "cost", "objective", "objective_held_out", "weight"):
+    for col in ("vehicle.m_p", "vehicle.mma_force_max", "cost", "objective", "objective_held_out", "weight"):
         assert col in front.columns
     s = json.loads((designed / "summary.json").read_text())
     for k in ("grid_best", "gradient_best"):
         assert set(s[k]) >= {"objective", "runs", "design"}
-        assert set(s[k]["design"]) == {"vehicle.m_p", "vehicle.r_max"}
-    assert s["gradient_best"]["runs"] == (20 + 1) * 1 * 2  # (iterations + the pick) x runs
+        assert set(s[k]["design"]) == {"vehicle.m_p", "vehicle.mma_force_max"}
+    assert s["gradient_best"]["runs"] == (12 + 1) * 1 * 2  # (iterations + the pick) x runs
     best = tomllib.loads((designed / "best.toml").read_text())
     assert best["vehicle"]["m_p"] == pytest.approx(front.loc[0, "vehicle.m_p"])
     assert (designed / "design.png").stat().st_size > 10_000
     # the cost column is the configured bowl at the front's design
     spec = parse_design(load_config(str(OPTIMUM)))
-    x = front.loc[0, ["vehicle.m_p", "vehicle.r_max"]].to_numpy(float)
-    assert front.loc[0, "cost"] == pytest.approx(2.0 * (((x[0] - 1.0) / 0.5) ** 2 + ((x[1] - 0.7) / 0.15) ** 2))
+    x = front.loc[0, ["vehicle.m_p", "vehicle.mma_force_max"]].to_numpy(float)
+    assert front.loc[0, "cost"] == pytest.approx(20.0 * (((x[0] - 1.0) / 0.5) ** 2 + ((x[1] - 4.0) / 2.0) ** 2))
     assert front.loc[0, "cost"] == pytest.approx(float(hardware_cost(spec, x)))
 
 
@@ -70,10 +70,11 @@ def test_existing_out_is_refused_without_force(designed, capsys):
 
 def test_power_cost_is_the_product_of_powers():
     raw = _raw()
-    raw["design"]["cost"] = {"motor": {"coef": 2.0, "of": {"vehicle.m_p": 1.0, "vehicle.r_max": 2.0}},
-                             "fixed": {"coef": 0.5, "of": {"vehicle.m_v": 1.0}}}
+    raw["design"]["cost"] = {"motor": {"coef": 2.0, "of": {"vehicle.m_p": 1.0, "vehicle.mma_force_max": 2.0}},
+                             "fixed": {"coef": 0.5, "of": {"vehicle.r_max": 1.0}}}
     spec = parse_design(config_from_dict(raw))
-    assert float(hardware_cost(spec, np.array([1.5, 0.8]))) == pytest.approx(2.0 * 1.5 * 0.64 + 0.5 * 80.0)
+    # r_max is not designed: its config value (0.2 m) enters the fixed term
+    assert float(hardware_cost(spec, np.array([1.5, 0.8]))) == pytest.approx(2.0 * 1.5 * 0.64 + 0.5 * 0.2)
 
 
 def _set(path, value):
@@ -94,8 +95,8 @@ BAD = {
                              "design.hardware.vehicle.m_p.lo: vehicle.m_p = -1"),
     "cost names unknown key": (_set(["design", "cost", "bowl", "of"], {"vehicle.m_pp": 1.0}),
                                "design.cost.bowl.of: unknown key 'vehicle.m_pp'"),
-    "cost key inf in the config": (_set(["design", "cost", "motor"], {"coef": 1.0, "of": {"vehicle.mma_force_max": 1.0}}),
-                                   "design.cost.motor.of: vehicle.mma_force_max = inf"),
+    "cost key inf in the config": (_set(["design", "cost", "servo"], {"coef": 1.0, "of": {"vehicle.dp_rate_max_deg": 1.0}}),
+                                   "design.cost.servo.of: vehicle.dp_rate_max_deg = inf"),
     "unknown constraint": (_set(["design", "constraints", "stall"], 1.0), "design.constraints.stall: unknown key"),
     "failsafe time past the horizon": (_set(["design", "constraints", "failsafe"], {"from_s": 50.0, "e_z_max": 1.0}),
                                        "design.constraints.failsafe.from_s = 50 must lie in [0, scenario.t_end = 20)"),
@@ -117,36 +118,26 @@ def test_cli_bad_design_input_exits_2_before_compute(case, tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
-REMUS = {
-    "vehicle": {"preset": "remus100", "m_p": 1.5, "r_max": 0.2, "mma_force_max": 0.3,
-                "mma_speed_max": 0.05},
-    "control": {"actuation": "mma", "depth_law": "pi_sat"},
-    "scenario": {"t_end": 3.0, "t_dive": 0.5, "dt": 0.05, "integrator": "semi_implicit_euler"},
-    "design": {"hardware": {"vehicle.m_p": {"lo": 0.2, "hi": 4.0},
-                            "vehicle.mma_force_max": {"lo": 0.2, "hi": 20.0}},
-               "train": {"control.rpm": [900.0]},
-               "constraints": {"failsafe": {"from_s": 1.0, "rpm": [900.0], "stuck_dp_deg": [10.0],
-                                            "e_z_max": 0.01}}},
-}
-
-
-def test_remus_forward_mode_is_finite_and_equals_central_differences():
+def test_remus_forward_mode_is_finite_and_equals_central_differences(designed):
     """The REMUS 100's tangents w.r.t. its moving mass and motor force (runs start at rest,
     where sqrt and atan2 are guarded): forward mode is finite, non-zero and equals central
-    differences of the loss, on a mission run and a stuck-plane run."""
+    differences of the loss, on two mission runs (the design case's compiled problem, after
+    the `designed` run; away from the saturations, where the exact model is smooth)."""
     from mmauv_jax.design import front
 
-    cfg = config_from_dict(REMUS)
+    cfg = load_config(str(OPTIMUM))
     spec = parse_design(cfg)
     d = front.Designer(cfg, spec)
     params, is_fs, coef = front.tile(d.train, 1)
     n = d.train.n
-    y0 = np.array([g.to_unbounded(g.init) for g in spec.params])
-    prob = front.get_problem(d.opts, spec.params, d.lw, spec.tie_lookahead, spec.segment_steps,
-                             1, "forward")
-    args = (params, is_fs, coef, np.ones(n), d.term_w, np.ones(5))
+    y0 = np.array([g.to_unbounded(g.init) for g in spec.params])  # 1.7 kg, 10 N: no saturation
+    prob = d.tuning
+    assert prob.mode == "forward"
+    args = (params, is_fs, coef, np.ones(n), d.term_w, np.ones(5), d.chunk)
     g = prob.value_and_grad(np.repeat(y0[None], n, axis=0), *args)[-1]
-    assert np.all(np.isfinite(g)) and np.all(np.abs(g) > 1e-6), g
+    # finite in both keys (a NaN at rest would spread to every tangent); the mass matters, the
+    # unsaturated motor's limit does not (0 on both sides)
+    assert np.all(np.isfinite(g)) and np.all(np.abs(g[:, 0]) > 1e-3), g
     h = 1e-5
     for i in range(len(y0)):
         ys = [y0 + s * h * np.eye(len(y0))[i] for s in (1.0, -1.0)]
