@@ -143,3 +143,35 @@ def test_remus_forward_mode_is_finite_and_equals_central_differences(designed):
         ys = [y0 + s * h * np.eye(len(y0))[i] for s in (1.0, -1.0)]
         jp, jm = (prob.evaluate(np.repeat(d.to_values(y), n, axis=0), *args)[0] for y in ys)
         np.testing.assert_allclose(g[:, i], (jp - jm) / (2 * h), rtol=1e-4, atol=1e-9)
+
+
+def test_step_rule_approaches_a_cliff_edge_without_stepping_over():
+    """The optimiser's step rule on an objective that falls linearly towards a cliff (where it
+    jumps to 100 with a zero gradient, as the exact objective past a motor's saturation): the
+    point ends just above the edge, never on the cliff, and every trial past it was rejected."""
+    import types
+
+    from mmauv_jax.design import front
+    from mmauv_jax.tune.spec import GainSpec
+
+    g = GainSpec("vehicle.m_p", 1.0, -10.0, 10.0, "sigmoid", 1.0)
+    y0 = float(g.to_unbounded(1.0))
+    edge = y0 - 1.0
+
+    class Problem:
+        def value_and_grad(self, y, *args):
+            y = np.asarray(y)[:, 0]
+            on = y >= edge
+            return (np.where(on, y - edge, 100.0), None, np.zeros(len(y)), None,
+                    np.where(on, 1.0, 0.0)[:, None])
+
+    spec = types.SimpleNamespace(cost_weights=(0.0,), restarts=1, params=(g,), hardware=(g,),
+                                 keys=(g.key,), learning_rate=0.3, clip_norm=1.0, iterations=25,
+                                 seed=0, restart_spread=1.0)
+    d = types.SimpleNamespace(spec=spec, n_points=1, tuning=Problem(), to_values=lambda y: np.asarray(y),
+                              train=front.Batch({"a": np.zeros(1)}, np.zeros(1), np.ones(1), ()),
+                              _hw=lambda y: (np.zeros(1), np.zeros((1, 1))), term_w=None,
+                              scales=None, chunk=1)
+    best, hist = front._gradient(d, log=lambda *a: None)
+    assert 0.0 <= best[0, 0] - edge < 0.05, best
+    assert (hist["objective"] >= 100).any() and not hist.loc[hist["objective"] >= 100, "accepted"].any()

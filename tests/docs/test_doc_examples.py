@@ -31,7 +31,8 @@ SHORT = ["--set", "scenario.t_end=20"]
 DESIGN_SHORT = [a for kv in ("scenario.t_end=20", "scenario.t_dive=2", "scenario.t_rise=12",
                              "design.iterations=2", "design.restarts=1", "design.grid_points=3",
                              "design.cost_weights=[1.0]", "design.constraints.failsafe.from_s=8.0",
-                             'design.gradient="forward"') for a in ("--set", kv)]
+                             'design.gradient="forward"', "scenario.dt=0.05",
+                             "scenario.integrator=semi_implicit_euler") for a in ("--set", kv)]
 
 
 def blocks(path: Path):
@@ -44,7 +45,7 @@ def run_cli(line: str) -> None:
     argv = argv[1:]
     if argv[0] in ("simulate", "sweep") and "--check" not in argv:
         argv += SHORT
-    if argv[0] == "design":  # a 20 s horizon, two iterations, a 3 x 3 grid
+    if argv[0] == "design":  # a 20 s horizon, two iterations, a 3 x 3 grid, a small step (compiles fast)
         argv += DESIGN_SHORT
     if argv[0] == "tune":  # the gradient path compiles for ~1.5 min: tests/tune runs it; here the
         argv += ["--method", "random"]  # same command with the random-search baseline (seconds)
