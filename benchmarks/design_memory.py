@@ -46,7 +46,8 @@ def _child(mode: str, t_end: float, points: int, segment: int) -> dict:
     cfg = load_config(str(CONFIG), [f"scenario.t_end={t_end}", f"scenario.t_rise={0.6 * t_end}",
                                     f"design.constraints.failsafe.from_s={0.3 * t_end}"]
                       + ([f"design.segment_steps={segment}"] if segment > 0 else []))
-    spec = dataclasses.replace(parse_design(cfg), cost_weights=(1.0,) * points, restarts=1)
+    spec = dataclasses.replace(parse_design(cfg), cost_weights=(1.0,) * points, restarts=1,
+                               gradient="reverse")  # the many-parameter case (the study: "auto")
     d = Designer(cfg, spec)
     prob = d.tuning
     P, S = points, d.train.n
