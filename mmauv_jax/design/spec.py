@@ -3,7 +3,7 @@ constraints, the mission scenarios, the cost weights of the front and the grid c
 Validated before any compute; every error is a ConfigError naming the key.
 
     [design]
-    iterations = 30            # Adam steps (one batched value-and-grad each)
+    iterations = 30            # steps (one batched value-and-grad each; design.front._gradient)
     learning_rate = 0.1        # the first step of each design point (length, unbounded coordinates)
     clip_norm = 1.0            # the largest step (a step grows 1.25x when accepted, halves when not)
     segment_steps = "auto"     # checkpointed segments (sim.checkpointed.segment_plan), or steps
@@ -13,7 +13,7 @@ Validated before any compute; every error is a ConfigError naming the key.
     seed = 0                   # restarts' random starts
     cost_weights = [0.0, 0.3, 1.0, 3.0]   # the front: one optimisation per weight, all in one call
     restarts = 2               # per weight: the start design and restarts - 1 random starts
-    restart_spread = 1.0       # std of the random starts in the optimiser's unbounded coordinates
+    restart_spread = 1.0       # std of the restarts' gains (unbounded coordinates); their sizes span the box
     grid_points = 8            # per hardware key: the brute-force grid (0: no grid check)
 
     [design.hardware]          # continuous vehicle.* keys, {lo, hi, init, transform} as [tune.gains]
