@@ -14,13 +14,13 @@ from mmauv_jax.fit.logs import load_logs
 from mmauv_jax.fit.optimise import run_fit
 from mmauv_jax.fit.spec import parse_fit
 from mmauv_jax.output import io
-from mmauv_jax.output import seaglider as sg
 
 LOG_KEYS = {"vehicle.hd_a": "HD_A", "vehicle.hd_b": "HD_B", "vehicle.hd_c": "HD_C"}
 ZERO_OF = {"vehicle.battery_zero_cm": "C_PITCH", "vehicle.vbd_neutral_cc": "C_VBD"}
 
 
 def validate_study(study, source):
+    """The [fit] table's logs exist (paths relative to the working folder or sweeps/)."""
     import tomllib
     from pathlib import Path
 
@@ -29,27 +29,16 @@ def validate_study(study, source):
     if path.is_file():
         fit = tomllib.loads(path.read_text()).get("fit", {})
         for name in list(fit.get("logs", [])) + list(fit.get("held_out", [])):
-            if name not in sg.SAMPLE_DIVES:
-                raise ConfigError(f"{source}: fit: {name!r} is not a sample dive (allowed "
-                                  f"{', '.join(sg.SAMPLE_DIVES)})")
-
-
-def _write_dives(folder, names):
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name in names:
-        df, meta, _assumed = sg.import_dive(*sg.sample_dive(name))
-        paths.append(str(sg.write_dive(df, meta, folder / f"{name}.parquet")))
-    return paths
+            if not (Path(name).exists() or (path.parent / name).exists()):
+                raise ConfigError(f"{source}: fit: log {name!r} not found")
 
 
 def _config(ctx):
     cfg = load_config(str(ctx.path), allowed_tables=("study", "fit"))
     fit = dict(cfg.tables["fit"])
-    fit["logs"] = _write_dives(ctx.out_dir / "dives", fit["logs"])
-    fit["held_out"] = _write_dives(ctx.out_dir / "dives", fit["held_out"])
-    if ctx.quick:  # the pipeline on the first 400 s: one iteration, one Gauss-Newton step
-        fit.update(iterations=1, polish=1, window=[200.0, 400.0])
+    if ctx.quick:  # the pipeline on 200 s of two fitted dives and one held out, one iteration
+        fit.update(iterations=1, polish=1, window=[200.0, 400.0], logs=fit["logs"][:2],
+                   held_out=fit["held_out"][:1])
     return dataclasses.replace(cfg, tables={**cfg.tables, "fit": fit})
 
 
@@ -57,36 +46,34 @@ def _fmt(v, digits=4):
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{digits}g}"
 
 
-def analyse(ctx):
-    cfg = _config(ctx)
-    spec = parse_fit(cfg)
-    train, held = load_logs(cfg, spec)
-    result = run_fit(cfg, spec, train, held, log=lambda s: None)
-    base = run_baseline(cfg, train, held, spec, {"train": result.train["grid"],
-                                                  "held_out": result.held_out["grid"]})
-    from mmauv_jax.cli.fit import summary_dict
+def _own(key, group, logs_meta):
+    """The gliders' own value of a fitted key, as their logs give it."""
+    metas = {n: m for n, m in logs_meta.items() if group is None or m.get("ID") == int(group[2:])}
+    base = key.split("@")[0]
+    if base in LOG_KEYS:
+        vals = sorted({_fmt(m.get(LOG_KEYS[base])) for m in metas.values()})
+        return ", ".join(vals)
+    if base in ZERO_OF:
+        vals = sorted({_fmt(m.get(ZERO_OF[base])) for m in metas.values()})
+        return f"0 (at ${ZERO_OF[base]} = {', '.join(vals)})"
+    if base == "vehicle.r_bg[2]":
+        vals = sorted({_fmt(m.get("PITCH_GAIN")) for m in metas.values()})
+        return f"the start, from $PITCH_GAIN = {', '.join(vals)} deg/cm"
+    return "none (estimated in the preset)"
 
-    summary = summary_dict(result, base)
-    io.write_json(summary, ctx.out_dir / "summary.json")
-    fig = write_figure(result, ctx.out_dir / "fit.png")
 
-    logs = {lg.name: lg.replay.metadata["seaglider"]["log"] for lg in train + held}
+def _param_rows(summary, logs_meta):
     rows = []
     for key, p in summary["params"].items():
-        own = ", ".join(f"{n.split('_')[0]} {_fmt(v.get(LOG_KEYS[key]))}" for n, v in logs.items()
-                        ) if key in LOG_KEYS else (f"0 (at ${ZERO_OF[key]})" if key in ZERO_OF else
-                                                    "none (estimated in the preset)")
-        rows.append([key, _fmt(p["start"]), _fmt(p["fitted"]), _fmt(p["sigma"], 2), own])
-    if base["model"].get("hd"):
-        for key, v in base["model"]["hd"].items():
-            rows.append([f"{key} (baseline: steady flight model on the training logs' steady "
-                         f"segments, {base['model']['steady_samples']} samples)", "-", _fmt(v), "-",
-                         ", ".join(f"{n.split('_')[0]} {_fmt(lv.get(LOG_KEYS[key]))}"
-                                   for n, lv in logs.items())])
-    tables = [("Fitted parameters (start: the preset; sigma: Gauss-Newton at the optimum, which "
-               "assumes independent residuals: optimistic for model error correlated in time) and "
-               "the gliders' own log values",
-               ["key", "start (preset)", "fitted", "sigma", "the gliders' logs"], rows)]
+        groups = p.get("groups") or {None: p}
+        for g, e in groups.items():
+            name = key if g is None else f"{key} ({g})"
+            rows.append([name, _fmt(e["start"]), _fmt(e["fitted"]), _fmt(e["sigma"], 2),
+                         _own(key, g, logs_meta)])
+    return rows
+
+
+def _held_rows(summary):
     held_rows, criteria, sentences = [], [], []
     for name, e in summary["held_out"].items():
         b, a, bl = e["before"], e["after"], e["baseline"] or {}
@@ -102,12 +89,49 @@ def analyse(ctx):
                  "(must be within 10 %)")):
             # the study's own criterion, not a claim of the thesis: a table row, not a check
             criteria.append([name, what, "rms error below the preset's and the baseline's"
-                           if what == "pitch" else "below the preset's, within 10 % of the flight model's",
-                           ref, _fmt(ours), "holds" if ok else "fails"])
+                             if what == "pitch" else "below the preset's, within 10 % of the flight model's",
+                             ref, _fmt(ours), "holds" if ok else "fails"])
         sentences.append(f"Held-out {name}: rms pitch {_fmt(b['rms_pitch_deg'])} (preset) -> "
                          f"{_fmt(a['rms_pitch_deg'])} deg (fitted), baseline {_fmt(bl.get('rms_pitch_deg'))}; "
                          f"rms vertical speed {_fmt(b['rms_zdot'])} -> {_fmt(a['rms_zdot'])} m/s, "
                          f"flight model {_fmt(bl.get('rms_zdot'))}.")
+    return held_rows, criteria, sentences
+
+
+def _phase_rows(summary):
+    rows = []
+    for part in ("held_out", "train"):
+        for ph, e in summary["phases"].get(part, {}).items():
+            rows.append([part.replace("_", " "), ph, str(e["samples"])]
+                        + [_fmt(e[c][m]) for c in ("pitch_deg", "zdot") for m in ("before", "after", "baseline")])
+    return rows
+
+
+def analyse(ctx):
+    cfg = _config(ctx)
+    spec = parse_fit(cfg)
+    train, held = load_logs(cfg, spec)
+    result = run_fit(cfg, spec, train, held, log=lambda s: None)
+    base = run_baseline(cfg, train, held, spec, {"train": result.train["grid"],
+                                                  "held_out": result.held_out["grid"]})
+    from mmauv_jax.cli.fit import summary_dict
+
+    summary = summary_dict(result, base)
+    io.write_json(summary, ctx.out_dir / "summary.json")
+    fig = write_figure(result, ctx.out_dir / "fit.png")
+
+    logs_meta = {lg.name: lg.replay.metadata["seaglider"]["log"] for lg in train + held}
+    rows = _param_rows(summary, logs_meta)
+    if base["model"].get("hd"):
+        for key, v in base["model"]["hd"].items():
+            rows.append([f"{key} (baseline: steady flight model on the training logs' steady "
+                         f"segments, {base['model']['steady_samples']} samples)", "-", _fmt(v), "-",
+                         _own(key, None, logs_meta)])
+    tables = [("Fitted parameters (start: the preset, or for a per-glider key that glider's own "
+               "log; sigma: Gauss-Newton at the optimum, which assumes independent residuals: "
+               "optimistic for model error correlated in time) and the gliders' own log values",
+               ["key", "start", "fitted", "sigma", "the gliders' logs"], rows)]
+    held_rows, criteria, sentences = _held_rows(summary)
     tables.append(("Held-out dives: rms errors of the preset (before), the fitted model (after) "
                    "and the field's baseline",
                    ["dive", "pitch deg before", "after", "baseline", "zdot m/s before", "after",
@@ -118,5 +142,10 @@ def analyse(ctx):
                         f"{result.loss_after:.4g}.")
     tables.append(("The study's criteria on the held-out dives (ours: the fitted model's rms error)",
                    ["dive", "channel", "criterion", "reference", "ours", "verdict"], criteria))
+    tables.append(("Where the fit gains: rms errors by phase of the flight (surface: shallower "
+                   "than 20 m; apogee: within 300 s of the deepest sample; after a battery move: "
+                   "within 120 s of it; steady: the rest), pooled over the dives",
+                   ["dives", "phase", "samples", "pitch deg before", "after", "baseline",
+                    "zdot m/s before", "after", "baseline"], _phase_rows(summary)))
     return {"figures": [(fig, "Seaglider fit: loss, logged vs simulated (fitted and held-out dives)")],
             "tables": tables, "sentences": sentences}

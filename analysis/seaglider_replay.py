@@ -56,7 +56,7 @@ def at(t, ts, values):
 
 
 def analyse(ctx):
-    names = [n for n in sg.SAMPLE_DIVES if not (ctx.quick and n == "sg195_tropics_d041_descent")]
+    names = [n for n in sg.SAMPLE_DIVES if not (ctx.quick and n.startswith("sg195_tropics"))]
     dives, cfgs, files = {}, [], []
     for n in names:
         df, meta, _ = sg.import_dive(*sg.sample_dive(n))

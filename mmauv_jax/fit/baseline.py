@@ -113,6 +113,12 @@ def _rms(a, b) -> float:
     return float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() else math.nan
 
 
+def _on_grid(pred, lg: Log, grid) -> np.ndarray:
+    """A prediction at the log's times on the grid's times (NaN where it has none)."""
+    ok = np.isfinite(pred)
+    return np.interp(grid.t, lg.t[ok], pred[ok]) if ok.sum() >= 2 else np.full(len(grid.t), np.nan)
+
+
 def _grid_rms(pred, lg: Log, grid, i: int, channel: str) -> float:
     """rms of the prediction (at the log's times) against the log on the fit's comparison grid
     (the same samples and mask as the fitted model's errors)."""
@@ -132,7 +138,8 @@ def run_baseline(cfg: Config, train: Sequence[Log], held: Sequence[Log], spec: F
     """{"model": {pitch regression coefficients, hd_a/b/c, samples, or "skipped": reason},
     "train"|"held_out": {LOG: {rms_pitch_deg, rms_depth_m, rms_zdot}}}. With `grids`
     ({"train"|"held_out": fit.logs.Grid}), the errors are on the fit's comparison grid, else on
-    the log's own samples within its window."""
+    the log's own samples within its window; with grids, "grid": {LOG: {channel: (N,)}} holds the
+    predictions on the grid (not for summary.json)."""
     need = ("battery_x_cm", "vbd_cc")
     if cfg.options().preset.value != "seaglider" or not train or not all(
             all(k in lg.inputs for k in need) for lg in list(train) + list(held)):
@@ -170,6 +177,9 @@ def run_baseline(cfg: Config, train: Sequence[Log], held: Sequence[Log], spec: F
             grid = (grids or {}).get(part)
             if grid is not None:
                 i = logs.index(lg)
+                out.setdefault("grid", {})[lg.name] = {  # the predictions on the fit's grid
+                    c: _on_grid(pred, lg, grid) for c, pred in
+                    (("pitch_deg", pitch_hat), ("depth_m", depth_hat), ("zdot", zdot_hat))}
                 entry = {"rms_pitch_deg": _grid_rms(pitch_hat, lg, grid, i, "pitch_deg"),
                          "rms_depth_m": _grid_rms(depth_hat, lg, grid, i, "depth_m"),
                          "rms_zdot": _grid_rms(zdot_hat, lg, grid, i, "zdot")}

@@ -37,6 +37,9 @@ class Log:
     inputs: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)  # name -> (K,)
     path: Path | None = None
     replay: object = None  # config.replay.ReplayFile: the actuator histories replayed
+    vehicle: str | None = None  # the vehicle that logged it (`vehicle_id`), None: unknown
+    own: Mapping[str, float] = dataclasses.field(default_factory=dict)  # fitted key -> its value
+    # in the log's metadata (the start of a per-glider / per-log parameter)
 
     @property
     def duration(self) -> float:
@@ -132,7 +135,20 @@ def replay_options(cfg: Config, t_end: float | None = None, output_every_s: floa
     return dataclasses.replace(opts, **changes)
 
 
-def log_from_replay(f, overrides: Mapping[str, object] | None = None) -> Log:
+def vehicle_id(f) -> str | None:
+    """The vehicle that wrote a replay file: its metadata's `vehicle_id`, else a Seaglider dive's
+    glider ($ID of its .log: "sg195"); None if neither."""
+    meta = f.metadata or {}
+    if meta.get("vehicle_id") is not None:
+        return str(meta["vehicle_id"])
+    gid = (meta.get("seaglider") or {}).get("log", {}).get("ID")
+    if isinstance(gid, (int, float)) and math.isfinite(gid):
+        return f"sg{int(gid):03d}"
+    return None
+
+
+def log_from_replay(f, overrides: Mapping[str, object] | None = None,
+                    own: Mapping[str, float] | None = None) -> Log:
     """A Log of a replay file (`config.replay.ReplayFile`): its logged outputs by the names of
     CHANNELS, the baseline's inputs (battery_x_cm from the file's mass column), its histories."""
     p = Path(f.path)
@@ -143,19 +159,51 @@ def log_from_replay(f, overrides: Mapping[str, object] | None = None) -> Log:
         inputs["battery_x_cm"] = 100.0 * rpl.mass_command(f, f.t)
     if "vbd_cc" in f.columns:
         inputs["vbd_cc"] = np.asarray(f.columns["vbd_cc"], float)
-    return Log(p.stem, np.asarray(f.t, float), channels, dict(overrides or {}), inputs, p, f)
+    return Log(p.stem, np.asarray(f.t, float), channels, dict(overrides or {}), inputs, p, f,
+               vehicle_id(f), dict(own or {}))
+
+
+def _metadata_values(cfg: Config, spec: FitSpec, f) -> dict:
+    if not spec.log_parameters or "seaglider" not in f.metadata or cfg.options().preset.value != "seaglider":
+        return {}
+    from mmauv_jax.output import seaglider
+
+    return {k: v for k, v in seaglider.glider_overrides(f.metadata).items() if k not in cfg.explicit}
 
 
 def log_overrides(cfg: Config, spec: FitSpec, f) -> dict:
     """The log's own vehicle values where its metadata has them and `fit.log_parameters` is on:
     a Seaglider dive's glider from its .log (`output.seaglider.glider_overrides`: mass, hd_a/b/c,
-    rho, CG height, stroke, VBD range); keys set in the config or fitted keep those values."""
-    if not spec.log_parameters or "seaglider" not in f.metadata or cfg.options().preset.value != "seaglider":
-        return {}
+    rho, CG height, stroke, VBD range); keys set in the config or fitted keep those values (a
+    fitted component "KEY[i]" replaces that component only)."""
+    return {k: v for k, v in _metadata_values(cfg, spec, f).items() if k not in spec.keys}
+
+
+def own_values(cfg: Config, spec: FitSpec, f) -> dict:
+    """Fitted key -> the log's own value of it (its metadata, as `log_overrides`), for the keys
+    (and components "KEY[i]") the metadata sets."""
+    from mmauv_jax.fit.spec import component_of
+
+    vals = _metadata_values(cfg, spec, f)
+    out = {}
+    for key in spec.keys:
+        base, comp = component_of(key)
+        if base in vals:
+            out[key] = float(vals[base] if comp is None else vals[base][comp])
+    return out
+
+
+def read_log_file(p: Path):
+    """A log as a `config.replay.ReplayFile`: a replay file (.parquet, .csv), or a Seaglider dive's
+    .eng with its .log beside it, imported as `mmauv import seaglider` does."""
+    if Path(p).suffix != ".eng":
+        return rpl.read_replay_file(p)
     from mmauv_jax.output import seaglider
 
-    over = seaglider.glider_overrides(f.metadata)
-    return {k: v for k, v in over.items() if k not in cfg.explicit and k not in spec.keys}
+    df, meta, _assumed = seaglider.import_dive(p, Path(p).with_suffix(".log"))
+    cols = {c: df[c].to_numpy(float) for c in df.columns
+            if c in rpl.ACTUATOR_COLUMNS + rpl.LOGGED_COLUMNS}
+    return rpl.ReplayFile(str(p), df["t"].to_numpy(float), cols, meta)
 
 
 def load_logs(cfg: Config, spec: FitSpec) -> tuple[list[Log], list[Log]]:
@@ -168,13 +216,13 @@ def load_logs(cfg: Config, spec: FitSpec) -> tuple[list[Log], list[Log]]:
         logs = []
         for p in paths:
             try:
-                f = rpl.read_replay_file(p)
+                f = read_log_file(p)
                 rpl.check_columns(f, opts)
             except ConfigError as exc:
                 raise ConfigError(f"{role}: {p} cannot be replayed on this vehicle: {exc}") from None
             if f.duration < spec.sample_every_s:
                 raise ConfigError(f"{role}: {p} lasts {f.duration:g} s, shorter than "
                                   f"fit.sample_every_s = {spec.sample_every_s:g} s")
-            logs.append(log_from_replay(f, log_overrides(cfg, spec, f)))
+            logs.append(log_from_replay(f, log_overrides(cfg, spec, f), own_values(cfg, spec, f)))
         out.append(logs)
     return out[0], out[1]

@@ -21,6 +21,7 @@ J_log is the weighted per-channel mean squared error; heading residuals are wrap
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -29,7 +30,7 @@ import numpy as np
 
 from mmauv_jax.config.options import Options
 from mmauv_jax.config.params import Params
-from mmauv_jax.fit.spec import CHANNELS
+from mmauv_jax.fit.spec import CHANNELS, component_of
 from mmauv_jax.sim import checkpointed as ck
 from mmauv_jax.sim import rollout
 from mmauv_jax.sim.trace import sample
@@ -104,6 +105,23 @@ def loss_sums(params: Params, opts: Options, steps_per_sample: int, target, mask
     return sums, carry.diverged
 
 
+def apply_values(params: Params, keys, values) -> Params:
+    """Params with the fitted keys set (`values` (P,)); a component key "KEY[i]" sets component i
+    of the vec3 KEY (e.g. "vehicle.r_bg[2]", the CG height), the other keys as the tuning's."""
+    plain = [(k, values[i]) for i, k in enumerate(keys) if component_of(k)[1] is None]
+    out = apply_gains(params, [k for k, _v in plain], [v for _k, v in plain]) if plain else params
+    for i, k in enumerate(keys):
+        base, comp = component_of(k)
+        if comp is None:
+            continue
+        section, name = base.split(".", 1)
+        old = getattr(out, section)
+        vec = jnp.asarray(getattr(old, name))
+        vec = vec.at[..., comp].set(jnp.asarray(values[i], vec.dtype))
+        out = dataclasses.replace(out, **{section: dataclasses.replace(old, **{name: vec})})
+    return out
+
+
 def residuals(sim, target):
     """sim - log per channel, (..., C, N); the heading's wrapped to [-180, 180) deg."""
     r = jnp.asarray(sim) - jnp.asarray(target)
@@ -118,24 +136,28 @@ class FitProblem:
     and so do the parameter values / coordinates (one set per row).
     * `evaluate(values (R, P), ...)` -> (J (R,), sse (R, C), diverged (R,), sim (R, C, N))
     * `value_and_grad(y (R, P), ...)` -> (J (R,), sse (R, C), diverged (R,), dJ/dy (R, P))
-    * `jacobian(values (R, P), ...)` -> d sim / d values (R, C, N, P) (forward mode)
-    `w_norm` (C,) is w_c / N_c.
+    * `jacobian(values (R, P), params_b)` -> d sim / d values (R, C, N, P) (forward mode)
+    `w_norm` (C,) is w_c / N_c. In forward mode ONE program serves all three (the loss, the
+    simulated channels and their derivatives, one tangent per parameter), and every batch is
+    padded to `rows` rows (repeating its first), so that it compiles once; reverse mode adds the
+    checkpointed value-and-grad (`loss_sums`) and a plain evaluation.
     """
 
     def __init__(self, opts: Options, gains, steps_per_sample: int, n_samples: int,
-                 segment: int, mode: str = "reverse"):
+                 segment: int, mode: str = "reverse", rows: int = 0):
         if mode not in ("reverse", "forward"):
             raise ValueError(f"gradient mode {mode!r}: allowed 'reverse', 'forward'")
         check_dtype(opts)
         self.opts, self.gains, self.mode = opts, tuple(gains), mode
         self.keys = tuple(g.key for g in self.gains)
-        self.sps, self.n, self.segment = steps_per_sample, n_samples, segment
-        self._eval = jax.jit(jax.vmap(self._eval_one, in_axes=(0, 0, 0, 0, None)))
-        self._vg = jax.jit(jax.vmap(self._vg_one, in_axes=(0, 0, 0, 0, None)))
-        self._jac = jax.jit(jax.vmap(self._jac_one))
+        self.sps, self.n, self.segment, self.rows = steps_per_sample, n_samples, segment, rows
+        self._fwd = jax.jit(jax.vmap(self._fwd_one, in_axes=(0, 0, 0, 0, None)))
+        if mode == "reverse":
+            self._eval = jax.jit(jax.vmap(self._eval_one, in_axes=(0, 0, 0, 0, None)))
+            self._vg = jax.jit(jax.vmap(self._vg_one, in_axes=(0, 0, 0, 0, None)))
 
     def _sim(self, values, params):
-        p = apply_gains(params, self.keys, values)
+        p = apply_values(params, self.keys, values)
         return sampled_channels(p, self.opts, self.sps, self.n, self.segment)
 
     def _loss(self, values, params, target, mask, w_norm):
@@ -147,42 +169,67 @@ class FitProblem:
     def _to_values(self, y):
         return jnp.stack([g.to_gain(y[i], jnp) for i, g in enumerate(self.gains)])
 
+    def _dx_dy(self, y):
+        """d values / d y (R, P) of the bounded transforms (tune.spec.GainSpec.to_gain)."""
+        y = np.asarray(y, float)
+        s = 1.0 / (1.0 + np.exp(-y))
+        out = np.empty_like(y)
+        for i, g in enumerate(self.gains):
+            if g.transform == "log":
+                a, b = np.log(g.lo), np.log(g.hi)
+                out[:, i] = np.exp(a + (b - a) * s[:, i]) * (b - a) * s[:, i] * (1 - s[:, i])
+            else:
+                out[:, i] = (g.hi - g.lo) * s[:, i] * (1 - s[:, i])
+        return out
+
+    def _fwd_one(self, values, params, target, mask, w_norm):
+        def f(v):
+            j, (sse, div, sim) = self._loss(v, params, target, mask, w_norm)
+            return (j, sim), (j, sse, div, sim)
+
+        (dj, dsim), (j, sse, div, sim) = jax.jacfwd(f, has_aux=True)(values)
+        return j, sse, div, sim, dj, dsim
+
     def _eval_one(self, values, params, target, mask, w_norm):
         j, (sse, div, sim) = self._loss(values, params, target, mask, w_norm)
         return j, sse, div, sim
 
     def _vg_one(self, y, params, target, mask, w_norm):
-        def f(yy):
-            if self.mode == "reverse":  # short checkpointed segments (sim.checkpointed)
-                p = apply_gains(params, self.keys, self._to_values(yy))
-                sse, div = loss_sums(p, self.opts, self.sps, target, mask)
-                return jnp.sum(w_norm * sse), (sse, div)
-            j, (sse, div, _sim) = self._loss(self._to_values(yy), params, target, mask, w_norm)
-            return j, (sse, div)
+        def f(yy):  # short checkpointed segments (sim.checkpointed)
+            p = apply_values(params, self.keys, self._to_values(yy))
+            sse, div = loss_sums(p, self.opts, self.sps, target, mask)
+            return jnp.sum(w_norm * sse), (sse, div)
 
-        j, (sse, div), g = value_and_grad_aux(f, y, self.mode)
+        j, (sse, div), g = value_and_grad_aux(f, y, "reverse")
         return j, sse, div, g
 
-    def _jac_one(self, values, params):
-        return jax.jacfwd(lambda v: self._sim(v, params)[0])(values)
-
-    @staticmethod
-    def _np(out, s):
-        return tuple(np.asarray(o)[:s] for o in out)
+    def _run(self, fn, x, params_b, target, mask, w_norm):
+        (params_b, x, target, mask), s = _pad((params_b, x, target, mask), self.rows)
+        return tuple(np.asarray(o)[:s] for o in fn(x, params_b, target, mask, jnp.asarray(w_norm)))
 
     def evaluate(self, values, params_b, target, mask, w_norm):
-        (params_b, values, target, mask), s = _pad((params_b, values, target, mask))
-        return self._np(self._eval(values, params_b, target, mask, jnp.asarray(w_norm)), s)
+        fn = self._eval if self.mode == "reverse" else self._fwd
+        return self._run(fn, values, params_b, target, mask, w_norm)[:4]
 
     def value_and_grad(self, y, params_b, target, mask, w_norm):
-        (params_b, y, target, mask), s = _pad((params_b, y, target, mask))
-        return self._np(self._vg(y, params_b, target, mask, jnp.asarray(w_norm)), s)
+        if self.mode == "reverse":
+            return self._run(self._vg, y, params_b, target, mask, w_norm)
+        values = np.stack([[g.to_gain(v) for g, v in zip(self.gains, row)] for row in np.asarray(y)])
+        j, sse, div, _sim, dj, _dsim = self._run(self._fwd, values, params_b, target, mask, w_norm)
+        return j, sse, div, dj * self._dx_dy(y)
 
     def jacobian(self, values, params_b):
-        return np.asarray(self._jac(jnp.asarray(values), params_b))
+        r = len(values)
+        zeros = np.zeros((r, len(TRACE_OF), self.n))
+        return self._run(self._fwd, values, params_b, zeros, zeros, np.zeros(len(TRACE_OF)))[5]
 
 
-def _pad(trees):
-    """The row-axis inputs as jax arrays, and the number of rows (one device: no padding)."""
+def _pad(trees, rows: int = 0):
+    """The row-axis inputs as jax arrays, padded to `rows` rows by repeating the first (0: as
+    given; one compiled shape for every batch), and the number of real rows."""
     out = tuple(jax.tree_util.tree_map(jnp.asarray, t) for t in trees)
-    return out, jax.tree_util.tree_leaves(out[1])[0].shape[0]
+    s = jax.tree_util.tree_leaves(out[1])[0].shape[0]
+    if rows > s:
+        out = tuple(jax.tree_util.tree_map(
+            lambda a: jnp.concatenate([a, jnp.repeat(a[:1], rows - s, axis=0)]), t) for t in out)
+    return out, s

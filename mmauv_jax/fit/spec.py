@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -60,13 +61,18 @@ from mmauv_jax.tune.spec import (
 CHANNELS = {"pitch_deg": ("theta_deg", "deg"), "depth_m": ("z", "m"), "zdot": ("zdot", "m/s"),
             "roll_deg": ("phi_deg", "deg"), "heading_deg": ("psi_deg", "deg")}
 DEFAULT_CHANNELS = {"pitch_deg": 1.0, "zdot": 1e4}
-LOG_SUFFIXES = (".parquet", ".csv")
+LOG_SUFFIXES = (".parquet", ".csv", ".eng")  # .eng: a Seaglider dive, its .log beside it
 TOP_KEYS = {"logs": None, "held_out": [], "iterations": 40, "learning_rate": 0.05, "starts": 1,
             "seed": 0, "clip_norm": 1.0, "segment_steps": 0, "sample_every_s": 5.0,
             "window": None, "gradient": "auto", "log_parameters": True,
             "polish": 5}
 SUB_TABLES = ("params", "channels", "windows")
 PRIOR_FIELDS = ("prior", "weight")
+PER_FIELD = "per"
+# `per`: which logs share one value of a parameter. "all" (default): every log; "glider": the
+# logs of one vehicle (`fit.logs.vehicle_id`: a Seaglider dive's $ID); "log": each log its own
+PER = ("all", "glider", "log")
+COMPONENT = re.compile(r"^(?P<base>[a-z_]+\.[A-Za-z0-9_]+)\[(?P<i>[0-2])\]$")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,6 +83,9 @@ class FitParam:
     bounds: GainSpec
     prior: float
     weight: float
+    per: str = "all"  # PER
+    explicit_init: bool = False  # `init` given: every group starts there (else its log's value)
+    explicit_prior: bool = False  # `prior` given (else each group's prior is its start)
 
     @property
     def key(self) -> str:
@@ -123,7 +132,20 @@ class FitSpec:
         return self.windows.get(Path(path).stem, self.window)
 
 
+def component_of(key: str) -> tuple[str, int | None]:
+    """("vehicle.r_bg", 2) of "vehicle.r_bg[2]"; (key, None) of a plain key."""
+    m = COMPONENT.match(key)
+    return (m["base"], int(m["i"])) if m else (key, None)
+
+
 def _check_param_key(where: str, key: str) -> None:
+    base, comp = component_of(key)
+    if comp is not None:
+        f = schema.FIELD_BY_KEY.get(base)
+        if f is None or f.kind != "vec3" or f.is_static:
+            raise ConfigError(f"{where}: {base!r} is not a vec3 key; a component [0], [1], [2] "
+                              "is fitted of a vec3 key only (e.g. \"vehicle.r_bg[2]\")")
+        return
     f = schema.FIELD_BY_KEY.get(key)
     if f is None:
         import difflib
@@ -137,14 +159,18 @@ def _check_param_key(where: str, key: str) -> None:
                           "not a batchable key; fitted parameters are the continuous float keys")
     if f.kind != "float":
         raise ConfigError(f"{where}: {key!r} is of kind {f.kind}, not a batchable float key; "
-                          "fitted parameters are the continuous float keys (a vec3 or 0/1 switch "
-                          "cannot be fitted)")
+                          "fitted parameters are the continuous float keys (a 0/1 switch cannot "
+                          "be fitted; of a vec3, fit one component: \"KEY[i]\", i = 0, 1, 2)")
 
 
 def _parse_param(key: str, body, cfg: Config) -> FitParam:
     where = f"fit.params.{key}"
     _check_param_key(where, key)
-    g = parse_bounded(where, key, body, cfg, extra_fields=PRIOR_FIELDS)
+    g = parse_bounded(where, key, body, cfg, extra_fields=PRIOR_FIELDS + (PER_FIELD,),
+                      component=component_of(key)[1])
+    per = body.get(PER_FIELD, "all")
+    if per not in PER:
+        raise ConfigError(f"{where}.per = {per!r}: allowed {', '.join(map(repr, PER))}")
     weight = number(f"{where}.weight", body.get("weight", 0.0))
     if weight < 0:
         raise ConfigError(f"{where}.weight = {weight:g} must be >= 0")
@@ -152,7 +178,7 @@ def _parse_param(key: str, body, cfg: Config) -> FitParam:
     if "prior" in body and weight == 0:
         raise ConfigError(f"{where}: prior = {prior:g} has no effect with weight = 0 (give a "
                           "weight > 0)")
-    return FitParam(g, prior, weight)
+    return FitParam(g, prior, weight, per, "init" in body, "prior" in body)
 
 
 def expand_logs(where: str, value, beside: Path | None = None) -> tuple[Path, ...]:
@@ -168,7 +194,8 @@ def expand_logs(where: str, value, beside: Path | None = None) -> tuple[Path, ..
         if not p.is_absolute() and not p.exists() and beside is not None and (beside / p).exists():
             p = beside / p
         if p.is_dir():
-            found = sorted(q for q in p.iterdir() if q.suffix in LOG_SUFFIXES and q.is_file())
+            found = sorted(q for q in p.iterdir() if q.suffix in LOG_SUFFIXES and q.is_file()
+                           and (q.suffix != ".eng" or q.with_suffix(".log").is_file()))
             if not found:
                 raise ConfigError(f"{where}: folder {item!r} holds no replay files "
                                   f"({', '.join('*' + s for s in LOG_SUFFIXES)})")
@@ -177,6 +204,9 @@ def expand_logs(where: str, value, beside: Path | None = None) -> tuple[Path, ..
             if p.suffix not in LOG_SUFFIXES:
                 raise ConfigError(f"{where}: {item!r} is not a replay file (allowed "
                                   f"{', '.join(LOG_SUFFIXES)})")
+            if p.suffix == ".eng" and not p.with_suffix(".log").is_file():
+                raise ConfigError(f"{where}: {item!r} is a Seaglider .eng file without its .log "
+                                  f"beside it ({p.with_suffix('.log').name} not found)")
             out.append(p)
         else:
             raise ConfigError(f"{where}: replay file {item!r} not found")

@@ -38,7 +38,9 @@ ENG_COLUMNS = {
 SAMPLE_DIR = Path(__file__).resolve().parents[1] / "data" / "seaglider"
 # the sample dives (data/seaglider/README.md): name -> role in a fit
 SAMPLE_DIVES = {"sg175_colvos_d013": "fit", "sg195_tropics_d041_descent": "fit",
-                "sg175_colvos_d012": "held_out", "sg194_colvos_d010": "held_out"}
+                "sg175_colvos_d012": "held_out", "sg194_colvos_d010": "held_out",
+                "sg195_tropics_d045_apogee": "fit", "sg195_tropics_d092_apogee": "fit",
+                "sg195_tropics_d137_apogee": "held_out"}
 REQUIRED_LOG = ("MASS", "RHO", "HD_A", "HD_B", "HD_C", "C_PITCH", "PITCH_CNV", "C_VBD", "VBD_CNV")
 
 

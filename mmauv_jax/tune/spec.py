@@ -198,11 +198,12 @@ def _parse_gain(key: str, body, cfg: Config) -> GainSpec:
     return parse_bounded(f"tune.gains.{key}", key, body, cfg)
 
 
-def parse_bounded(where: str, key: str, body, cfg: Config, extra_fields=()) -> GainSpec:
+def parse_bounded(where: str, key: str, body, cfg: Config, extra_fields=(),
+                  component: int | None = None) -> GainSpec:
     """One optimised key's {lo, hi, init, transform} table (a tuning gain, a design size, a fitted
     parameter; the key itself already checked): bounds inside the schema's range, the start inside
     them (default: the config value), the transform allowed; `extra_fields` are further allowed
-    fields the caller reads itself."""
+    fields the caller reads itself. `component` i: `key` is "BASE[i]", one component of a vec3."""
     fields = GAIN_FIELDS + tuple(extra_fields)
     if not isinstance(body, Mapping):
         raise ConfigError(f"{where} must be a table {{lo = ..., hi = ..., init = ..., "
@@ -216,13 +217,15 @@ def parse_bounded(where: str, key: str, body, cfg: Config, extra_fields=()) -> G
     lo, hi = number(f"{where}.lo", body["lo"]), number(f"{where}.hi", body["hi"])
     if not lo < hi:
         raise ConfigError(f"{where}: lo = {lo:g} must be < hi = {hi:g}")
+    base = key if component is None else key.rsplit("[", 1)[0]
     for name, v in (("lo", lo), ("hi", hi)):
         try:
-            check_value(key, v)
+            check_value(base, v if component is None else (v, v, v))
         except ConfigError as exc:
             raise ConfigError(f"{where}.{name}: {exc}") from None
     resolved = cfg.resolved()
-    config_value = float(np.asarray(resolved[key], float))
+    value = np.asarray(resolved[base], float)
+    config_value = float(value if component is None else value[component])
     init = number(f"{where}.init", body["init"]) if "init" in body else config_value
     src = "init" if "init" in body else f"the config value of {key}"
     if not lo <= init <= hi:

@@ -145,3 +145,96 @@ def test_existing_output_folder_needs_force(tmp_path, capsys):
     with pytest.raises(ConfigError, match="fit.logs: missing"):
         parse_fit(load_config(write_cfg(tmp_path, "[fit]\n[fit.params]\n"
                                         '"vehicle.T_heave" = {{ lo = 2.0, hi = 100.0 }}\n')))
+
+
+GLIDER = '''[vehicle]
+preset = "seaglider"
+[scenario]
+reference = "glide"
+dt = 0.05
+[fit]
+logs = ["{d}/sg175_colvos_d013.eng", "{d}/sg195_tropics_d041_descent.eng"]
+held_out = ["{d}/sg195_tropics_d137_apogee.eng", "{d}/sg194_colvos_d010.eng"]
+[fit.params]
+"vehicle.hd_a" = {{ lo = 0.001, hi = 0.02 }}
+"vehicle.battery_zero_cm" = {{ lo = -1.5, hi = 1.5, per = "glider" }}
+"vehicle.r_bg[2]" = {{ lo = 0.0005, hi = 0.02, per = "glider" }}
+"vehicle.vbd_neutral_cc" = {{ lo = -100.0, hi = 100.0, per = "log" }}
+'''
+
+
+def glider_cfg(tmp_path, body=GLIDER):
+    from mmauv_jax.output.seaglider import SAMPLE_DIR
+
+    cfg = tmp_path / "glider.toml"
+    cfg.write_text(body.format(d=SAMPLE_DIR))
+    return cfg
+
+
+def test_per_glider_parameters_and_their_starts(tmp_path):
+    """Seaglider dives read from their .eng/.log; a per-glider key has one value per glider,
+    starting at that glider's own log value; a held-out dive of a fitted glider uses its
+    glider's value, one of an unseen glider its own."""
+    from mmauv_jax.fit.groups import build_layout
+    from mmauv_jax.output import seaglider as sg
+
+    cfg = load_config(glider_cfg(tmp_path))
+    spec = parse_fit(cfg)
+    train, held = load_logs(cfg, spec)
+    assert [lg.vehicle for lg in train + held] == ["sg175", "sg195", "sg195", "sg194"]
+    lay = build_layout(spec, train, held)
+    assert lay.names == ("vehicle.hd_a", "vehicle.battery_zero_cm@sg175",
+                         "vehicle.battery_zero_cm@sg195", "vehicle.r_bg[2]@sg175",
+                         "vehicle.r_bg[2]@sg195", "vehicle.vbd_neutral_cc@sg175_colvos_d013",
+                         "vehicle.vbd_neutral_cc@sg195_tropics_d041_descent")
+    own = {lg.name: sg.glider_overrides(lg.replay.metadata)["vehicle.r_bg"][2] for lg in train + held}
+    assert lay.start[3] == pytest.approx(own["sg175_colvos_d013"])  # $PITCH_GAIN of sg175's log
+    assert lay.start[4] == pytest.approx(own["sg195_tropics_d041_descent"])
+    assert lay.start[0] == pytest.approx(0.0038) and lay.start[1] == lay.start[2] == 0.0  # config
+    np.testing.assert_array_equal(lay.train_idx, [[0, 1, 3, 5], [0, 2, 4, 6]])
+    x = np.arange(7.0) + 10.0
+    held_values = lay.held_values(x)
+    np.testing.assert_array_equal(held_values[0], [10.0, 12.0, 14.0, 0.0])  # sg195's; its own VBD 0
+    assert held_values[1][:2].tolist() == [10.0, 0.0]  # sg194: the shared hd_a, its own zero
+    assert held_values[1][2] == pytest.approx(own["sg194_colvos_d010"])
+    # the per-row derivatives summed onto the slots
+    jac = np.arange(2 * 4, dtype=float).reshape(2, 1, 1, 4)
+    np.testing.assert_array_equal(lay.free_jacobian(jac)[:, 0, 0], [[0, 1, 0, 2, 0, 3, 0],
+                                                                  [4, 0, 5, 0, 6, 0, 7]])
+    np.testing.assert_array_equal(lay.free_gradient(jac[:, 0, 0], np.array([True, False])),
+                                  [0, 1, 0, 2, 0, 3, 0])
+
+
+def test_component_key_sets_one_component():
+    from mmauv_jax.fit.objective import apply_values
+
+    p = load_config(None, ["vehicle.preset=seaglider"]).params()
+    q = apply_values(p, ("vehicle.r_bg[2]", "vehicle.hd_a"), np.array([0.007, 0.002]))
+    np.testing.assert_allclose(np.asarray(q.vehicle.r_bg), [0.0, 0.0, 0.007])
+    assert float(q.vehicle.hd_a) == 0.002 and float(q.vehicle.hd_b) == float(p.vehicle.hd_b)
+
+
+@pytest.mark.parametrize("change, needle", [
+    (('per = "log"', 'per = "dive"'), "fit.params.vehicle.vbd_neutral_cc.per = 'dive': allowed 'all', 'glider', 'log'"),
+    (('"vehicle.r_bg[2]"', '"vehicle.hd_a[2]"'), "'vehicle.hd_a' is not a vec3 key"),
+    (("lo = 0.0005, hi = 0.02", "lo = 0.0025, hi = 0.02"),
+     "fit.params.vehicle.r_bg[2]: the start of 'sg175' is its log's own value"),
+    (("sg175_colvos_d013.eng", "sg175_colvos_d013.log"), "is not a replay file"),
+])
+def test_bad_glider_config_exits_2_naming_it(tmp_path, capsys, change, needle):
+    cfg = glider_cfg(tmp_path, GLIDER.replace(*change))
+    assert run_cli(cfg, tmp_path, "--check") == 2
+    err = capsys.readouterr().err
+    assert needle in err, err
+
+
+def test_eng_without_log_and_per_glider_without_vehicle(tmp_path, capsys):
+    from mmauv_jax.output.seaglider import SAMPLE_DIR
+
+    (tmp_path / "d.eng").write_text((SAMPLE_DIR / "sg175_colvos_d013.eng").read_text())
+    cfg = glider_cfg(tmp_path, GLIDER.replace("{d}/sg175_colvos_d013.eng", str(tmp_path / "d.eng")))
+    assert run_cli(cfg, tmp_path, "--check") == 2
+    assert "without its .log beside it (d.log not found)" in capsys.readouterr().err
+    cfg = write_cfg(tmp_path, GOOD.replace("lo = 2.0, hi = 100.0 }}", 'lo = 2.0, hi = 100.0, per = "glider" }}'))
+    assert run_cli(cfg, tmp_path, "--check") == 2
+    assert "per = 'glider', but log 'a' does not say which vehicle" in capsys.readouterr().err
