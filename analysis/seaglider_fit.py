@@ -100,9 +100,10 @@ def _held_rows(summary):
 
 def _phase_rows(summary):
     rows = []
-    for part in ("held_out", "train"):
-        for ph, e in summary["phases"].get(part, {}).items():
-            rows.append([part.replace("_", " "), ph, str(e["samples"])]
+    parts = [(f"held out {name}", e) for name, e in summary["phases"]["held_out_by_log"].items()]
+    for label, phases in parts + [("training dives (pooled)", summary["phases"]["train"])]:
+        for ph, e in phases.items():
+            rows.append([label, ph, str(e["samples"])]
                         + [_fmt(e[c][m]) for c in ("pitch_deg", "zdot") for m in ("before", "after", "baseline")])
     return rows
 
@@ -144,7 +145,7 @@ def analyse(ctx):
                    ["dive", "channel", "criterion", "reference", "ours", "verdict"], criteria))
     tables.append(("Where the fit gains: rms errors by phase of the flight (surface: shallower "
                    "than 20 m; apogee: within 300 s of the deepest sample; after a battery move: "
-                   "within 120 s of it; steady: the rest), pooled over the dives",
+                   "within 120 s of it; steady: the rest)",
                    ["dives", "phase", "samples", "pitch deg before", "after", "baseline",
                     "zdot m/s before", "after", "baseline"], _phase_rows(summary)))
     return {"figures": [(fig, "Seaglider fit: loss, logged vs simulated (fitted and held-out dives)")],

@@ -126,6 +126,8 @@ def summary_dict(result, baseline=None) -> dict:
     from mmauv_jax.fit.phases import phase_errors
 
     s["phases"] = {part: phase_errors(result, part, baseline) for part in ("held_out", "train")}
+    s["phases"]["held_out_by_log"] = {name: phase_errors(result, "held_out", baseline, {name})
+                                      for name in result.held_out["logs"]}
     return s
 
 

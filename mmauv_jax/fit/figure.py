@@ -33,7 +33,10 @@ def write_figure(result, path) -> Path:
     ax.set_yscale("log")
     ax.set_xlabel("iteration")
     ax.set_ylabel("training loss (weighted mse + priors)")
-    ax.set_title(f"Loss over iterations: {', '.join(result.keys)}", fontsize=10)
+    names = ", ".join(result.keys)
+    ax.set_title("Loss over iterations: " + (names if len(names) <= 110 else
+                                             f"{len(result.keys)} parameters (summary.json)"),
+                 fontsize=10)
     ax.grid(True, alpha=0.3, which="both")
     ax.legend(fontsize=8)
     t = result.grid_t

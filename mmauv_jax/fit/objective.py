@@ -35,6 +35,7 @@ from mmauv_jax.sim import checkpointed as ck
 from mmauv_jax.sim import rollout
 from mmauv_jax.sim.trace import sample
 from mmauv_jax.tune.objective import apply_gains, value_and_grad_aux
+from mmauv_jax.tune.spec import GainSpec
 from mmauv_jax.xla.setup import check_dtype
 
 TRACE_OF = tuple(tr for tr, _unit in CHANNELS.values())
@@ -129,8 +130,66 @@ def residuals(sim, target):
     return r.at[..., HEADING, :].set(wrapped)
 
 
+def _sim(values, params, opts, keys, sps, n, segment):
+    return sampled_channels(apply_values(params, keys, values), opts, sps, n, segment)
+
+
+def _loss(values, params, target, mask, w_norm, opts, keys, sps, n, segment):
+    sim, div = _sim(values, params, opts, keys, sps, n, segment)
+    r = residuals(sim, target)
+    sse = jnp.sum(mask * r * r, axis=1)
+    return jnp.sum(w_norm * sse), (sse, div, sim)
+
+
+# The compiled programs are pure functions of their static setup (options, keys, grid), so JAX's
+# own cache serves every fit with the same setup in a process (one compile).
+STATIC = ("opts", "keys", "sps", "n", "segment")
+
+
+@functools.partial(jax.jit, static_argnames=STATIC)
+def _forward_batch(values, params, target, mask, w_norm, opts, keys, sps, n, segment):
+    """Per row: (J, sse, diverged, sim) and dJ/dvalues (P,), dsim/dvalues (C, N, P), one tangent
+    per parameter (forward mode: nothing stored over time)."""
+    def one(v0, p, t, m):
+        def f(v):
+            j, (sse, div, sim) = _loss(v, p, t, m, w_norm, opts, keys, sps, n, segment)
+            return (j, sim), (j, sse, div, sim)
+
+        (dj, dsim), (j, sse, div, sim) = jax.jacfwd(f, has_aux=True)(v0)
+        return j, sse, div, sim, dj, dsim
+
+    return jax.vmap(one)(values, params, target, mask)
+
+
+@functools.partial(jax.jit, static_argnames=STATIC)
+def _evaluate_batch(values, params, target, mask, w_norm, opts, keys, sps, n, segment):
+    def one(v, p, t, m):
+        j, (sse, div, sim) = _loss(v, p, t, m, w_norm, opts, keys, sps, n, segment)
+        return j, sse, div, sim
+
+    return jax.vmap(one)(values, params, target, mask)
+
+
+@functools.partial(jax.jit, static_argnames=STATIC + ("bounds",))
+def _reverse_batch(y, params, target, mask, w_norm, opts, keys, sps, n, segment, bounds):
+    """Per row: (J, sse, diverged, dJ/dy) by reverse mode through `loss_sums`; `bounds` the
+    parameters' (lo, hi, transform) (the coordinates y are mapped inside)."""
+    gains = [GainSpec(k, lo, lo, hi, tr, lo) for k, (lo, hi, tr) in zip(keys, bounds)]
+
+    def one(y0, p, t, m):
+        def f(yy):  # short checkpointed segments (sim.checkpointed)
+            vals = jnp.stack([g.to_gain(yy[i], jnp) for i, g in enumerate(gains)])
+            sse, div = loss_sums(apply_values(p, keys, vals), opts, sps, t, m)
+            return jnp.sum(w_norm * sse), (sse, div)
+
+        j, (sse, div), g = value_and_grad_aux(f, y0, "reverse")
+        return j, sse, div, g
+
+    return jax.vmap(one)(y, params, target, mask)
+
+
 class FitProblem:
-    """Compiled loss functions of one fit setup (options, parameter keys and transforms, grid).
+    """The loss functions of one fit setup (options, parameter keys and transforms, grid).
 
     Rows of a batch are (start, log) pairs: `params_b`, `target`, `mask` have a leading row axis,
     and so do the parameter values / coordinates (one set per row).
@@ -151,23 +210,8 @@ class FitProblem:
         self.opts, self.gains, self.mode = opts, tuple(gains), mode
         self.keys = tuple(g.key for g in self.gains)
         self.sps, self.n, self.segment, self.rows = steps_per_sample, n_samples, segment, rows
-        self._fwd = jax.jit(jax.vmap(self._fwd_one, in_axes=(0, 0, 0, 0, None)))
-        if mode == "reverse":
-            self._eval = jax.jit(jax.vmap(self._eval_one, in_axes=(0, 0, 0, 0, None)))
-            self._vg = jax.jit(jax.vmap(self._vg_one, in_axes=(0, 0, 0, 0, None)))
-
-    def _sim(self, values, params):
-        p = apply_values(params, self.keys, values)
-        return sampled_channels(p, self.opts, self.sps, self.n, self.segment)
-
-    def _loss(self, values, params, target, mask, w_norm):
-        sim, div = self._sim(values, params)
-        r = residuals(sim, target)
-        sse = jnp.sum(mask * r * r, axis=1)
-        return jnp.sum(w_norm * sse), (sse, div, sim)
-
-    def _to_values(self, y):
-        return jnp.stack([g.to_gain(y[i], jnp) for i, g in enumerate(self.gains)])
+        self._static = dict(opts=opts, keys=self.keys, sps=steps_per_sample, n=n_samples,
+                            segment=segment)
 
     def _dx_dy(self, y):
         """d values / d y (R, P) of the bounded transforms (tune.spec.GainSpec.to_gain)."""
@@ -182,46 +226,29 @@ class FitProblem:
                 out[:, i] = (g.hi - g.lo) * s[:, i] * (1 - s[:, i])
         return out
 
-    def _fwd_one(self, values, params, target, mask, w_norm):
-        def f(v):
-            j, (sse, div, sim) = self._loss(v, params, target, mask, w_norm)
-            return (j, sim), (j, sse, div, sim)
-
-        (dj, dsim), (j, sse, div, sim) = jax.jacfwd(f, has_aux=True)(values)
-        return j, sse, div, sim, dj, dsim
-
-    def _eval_one(self, values, params, target, mask, w_norm):
-        j, (sse, div, sim) = self._loss(values, params, target, mask, w_norm)
-        return j, sse, div, sim
-
-    def _vg_one(self, y, params, target, mask, w_norm):
-        def f(yy):  # short checkpointed segments (sim.checkpointed)
-            p = apply_values(params, self.keys, self._to_values(yy))
-            sse, div = loss_sums(p, self.opts, self.sps, target, mask)
-            return jnp.sum(w_norm * sse), (sse, div)
-
-        j, (sse, div), g = value_and_grad_aux(f, y, "reverse")
-        return j, sse, div, g
-
-    def _run(self, fn, x, params_b, target, mask, w_norm):
+    def _run(self, fn, x, params_b, target, mask, w_norm, **extra):
         (params_b, x, target, mask), s = _pad((params_b, x, target, mask), self.rows)
-        return tuple(np.asarray(o)[:s] for o in fn(x, params_b, target, mask, jnp.asarray(w_norm)))
+        out = fn(x, params_b, target, mask, jnp.asarray(w_norm), **self._static, **extra)
+        return tuple(np.asarray(o)[:s] for o in out)
 
     def evaluate(self, values, params_b, target, mask, w_norm):
-        fn = self._eval if self.mode == "reverse" else self._fwd
-        return self._run(fn, values, params_b, target, mask, w_norm)[:4]
+        if self.mode == "reverse":
+            return self._run(_evaluate_batch, values, params_b, target, mask, w_norm)
+        return self._run(_forward_batch, values, params_b, target, mask, w_norm)[:4]
 
     def value_and_grad(self, y, params_b, target, mask, w_norm):
         if self.mode == "reverse":
-            return self._run(self._vg, y, params_b, target, mask, w_norm)
+            bounds = tuple((g.lo, g.hi, g.transform) for g in self.gains)
+            return self._run(_reverse_batch, y, params_b, target, mask, w_norm, bounds=bounds)
         values = np.stack([[g.to_gain(v) for g, v in zip(self.gains, row)] for row in np.asarray(y)])
-        j, sse, div, _sim, dj, _dsim = self._run(self._fwd, values, params_b, target, mask, w_norm)
+        j, sse, div, _sim, dj, _dsim = self._run(_forward_batch, values, params_b, target, mask,
+                                                 w_norm)
         return j, sse, div, dj * self._dx_dy(y)
 
     def jacobian(self, values, params_b):
-        r = len(values)
-        zeros = np.zeros((r, len(TRACE_OF), self.n))
-        return self._run(self._fwd, values, params_b, zeros, zeros, np.zeros(len(TRACE_OF)))[5]
+        zeros = np.zeros((len(values), len(TRACE_OF), self.n))
+        return self._run(_forward_batch, values, params_b, zeros, zeros,
+                         np.zeros(len(TRACE_OF)))[5]
 
 
 def _pad(trees, rows: int = 0):

@@ -42,10 +42,10 @@ def phase_of_samples(lg, grid_t) -> np.ndarray:
     return phase
 
 
-def phase_errors(result, part: str, baseline: dict | None) -> dict:
+def phase_errors(result, part: str, baseline: dict | None, only=None) -> dict:
     """{phase: {"samples": n, CHANNEL: {"before", "after", "baseline"} rms}} pooled over the logs
-    of `part` ("held_out" or "train") of a FitResult; the baseline's predictions come from
-    `fit.baseline.run_baseline(..., grids)["grid"]`."""
+    of `part` ("held_out" or "train") of a FitResult (`only`: those log names); the baseline's
+    predictions come from `fit.baseline.run_baseline(..., grids)["grid"]`."""
     d = getattr(result, part)
     if not d.get("logs") or "before" not in d:
         return {}
@@ -56,7 +56,7 @@ def phase_errors(result, part: str, baseline: dict | None) -> dict:
     logs = {lg.name: lg for lg in result.logs[part]} if hasattr(result, "logs") else {}
     for i, name in enumerate(d["logs"]):
         lg = logs.get(name)
-        if lg is None:
+        if lg is None or (only is not None and name not in only):
             continue
         phase = phase_of_samples(lg, grid.t)
         for c in COMPARED:
