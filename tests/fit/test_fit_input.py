@@ -198,11 +198,13 @@ def test_per_glider_parameters_and_their_starts(tmp_path):
     assert held_values[1][:2].tolist() == [10.0, 0.0]  # sg194: the shared hd_a, its own zero
     assert held_values[1][2] == pytest.approx(own["sg194_colvos_d010"])
     # the per-row derivatives summed onto the slots
-    jac = np.arange(2 * 4, dtype=float).reshape(2, 1, 1, 4)
-    np.testing.assert_array_equal(lay.free_jacobian(jac)[:, 0, 0], [[0, 1, 0, 2, 0, 3, 0],
-                                                                  [4, 0, 5, 0, 6, 0, 7]])
+    jac = np.arange(1.0, 2 * 4 + 1).reshape(2, 1, 1, 4)
+    np.testing.assert_array_equal(lay.free_jacobian(jac)[:, 0, 0], [[1, 2, 0, 3, 0, 4, 0],
+                                                                  [5, 0, 6, 0, 7, 0, 8]])
+    np.testing.assert_array_equal(lay.free_gradient(jac[:, 0, 0], np.array([True, True])),
+                                  [6, 2, 6, 3, 7, 4, 8])  # the shared hd_a: both rows' sum
     np.testing.assert_array_equal(lay.free_gradient(jac[:, 0, 0], np.array([True, False])),
-                                  [0, 1, 0, 2, 0, 3, 0])
+                                  [1, 2, 0, 3, 0, 4, 0])  # a dropped row adds nothing
 
 
 def test_component_key_sets_one_component():
