@@ -59,15 +59,17 @@ def sampled_channels(params: Params, opts: Options, steps_per_sample: int, n_sam
     carry = rollout.initial_carry(params, consts, opts)
 
     def one_sample(cr, _):
-        cr, obs = rollout.step(cr, params, consts, opts)
-        s = sample(obs, consts.plant)
-        ch = jnp.stack([jnp.asarray(getattr(s, name), opts.jnp_dtype) for name in TRACE_OF])
+        # ONE copy of the step in the program (compile time): every step of the sample's block
+        # runs the same body, which keeps the channels of its first step's observation
+        def body(i, st):
+            c, ch = st
+            c, obs = rollout.step(c, params, consts, opts)
+            s = sample(obs, consts.plant)
+            new = jnp.stack([jnp.asarray(getattr(s, name), opts.jnp_dtype) for name in TRACE_OF])
+            return c, jnp.where(i == 0, new, ch)
 
-        def more(_i, c):
-            return rollout.step(c, params, consts, opts)[0]
-
-        cr = jax.lax.fori_loop(1, steps_per_sample, more, cr) if steps_per_sample > 1 else cr
-        return cr, ch
+        ch0 = jnp.stack([0.0 * cr.x.z] * len(TRACE_OF))  # batched like the state (vmap)
+        return jax.lax.fori_loop(0, steps_per_sample, body, (cr, ch0))
 
     def seg(cr, _, length):
         return jax.lax.scan(one_sample, cr, None, length=length)
