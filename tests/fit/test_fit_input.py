@@ -240,3 +240,18 @@ def test_eng_without_log_and_per_glider_without_vehicle(tmp_path, capsys):
     cfg = write_cfg(tmp_path, GOOD.replace("lo = 2.0, hi = 100.0 }}", 'lo = 2.0, hi = 100.0, per = "glider" }}'))
     assert run_cli(cfg, tmp_path, "--check") == 2
     assert "per = 'glider', but log 'a' does not say which vehicle" in capsys.readouterr().err
+
+
+def test_sample_dives_import_and_stay_small():
+    """Every sample dive reads (its .eng with its .log), the README names it and its source
+    file, and the whole sample set stays under 1 MB."""
+    from mmauv_jax.output import seaglider as sg
+
+    readme = (sg.SAMPLE_DIR / "README.md").read_text()
+    for name in sg.SAMPLE_DIVES:
+        df, meta, _ = sg.import_dive(*sg.sample_dive(name))
+        assert len(df) > 50 and np.all(np.diff(df["t"]) > 0), name
+        assert f"`{name}`" in readme and meta["seaglider"]["log"]["ID"] in (175, 194, 195)
+        dive = int(meta["seaglider"]["log"]["DIVE"])
+        assert f"p{int(meta['seaglider']['log']['ID'])}{dive:04d}.eng" in readme, name
+    assert sum(p.stat().st_size for p in sg.SAMPLE_DIR.iterdir()) < 1_000_000
