@@ -21,6 +21,7 @@ J_log is the weighted per-channel mean squared error; heading residuals are wrap
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -29,11 +30,12 @@ import numpy as np
 
 from mmauv_jax.config.options import Options
 from mmauv_jax.config.params import Params
-from mmauv_jax.fit.spec import CHANNELS
+from mmauv_jax.fit.spec import CHANNELS, component_of
 from mmauv_jax.sim import checkpointed as ck
 from mmauv_jax.sim import rollout
 from mmauv_jax.sim.trace import sample
 from mmauv_jax.tune.objective import apply_gains, value_and_grad_aux
+from mmauv_jax.tune.spec import GainSpec
 from mmauv_jax.xla.setup import check_dtype
 
 TRACE_OF = tuple(tr for tr, _unit in CHANNELS.values())
@@ -57,15 +59,17 @@ def sampled_channels(params: Params, opts: Options, steps_per_sample: int, n_sam
     carry = rollout.initial_carry(params, consts, opts)
 
     def one_sample(cr, _):
-        cr, obs = rollout.step(cr, params, consts, opts)
-        s = sample(obs, consts.plant)
-        ch = jnp.stack([jnp.asarray(getattr(s, name), opts.jnp_dtype) for name in TRACE_OF])
+        # ONE copy of the step in the program (compile time): every step of the sample's block
+        # runs the same body, which keeps the channels of its first step's observation
+        def body(i, st):
+            c, ch = st
+            c, obs = rollout.step(c, params, consts, opts)
+            s = sample(obs, consts.plant)
+            new = jnp.stack([jnp.asarray(getattr(s, name), opts.jnp_dtype) for name in TRACE_OF])
+            return c, jnp.where(i == 0, new, ch)
 
-        def more(_i, c):
-            return rollout.step(c, params, consts, opts)[0]
-
-        cr = jax.lax.fori_loop(1, steps_per_sample, more, cr) if steps_per_sample > 1 else cr
-        return cr, ch
+        ch0 = jnp.stack([0.0 * cr.x.z] * len(TRACE_OF))  # batched like the state (vmap)
+        return jax.lax.fori_loop(0, steps_per_sample, body, (cr, ch0))
 
     def seg(cr, _, length):
         return jax.lax.scan(one_sample, cr, None, length=length)
@@ -104,6 +108,23 @@ def loss_sums(params: Params, opts: Options, steps_per_sample: int, target, mask
     return sums, carry.diverged
 
 
+def apply_values(params: Params, keys, values) -> Params:
+    """Params with the fitted keys set (`values` (P,)); a component key "KEY[i]" sets component i
+    of the vec3 KEY (e.g. "vehicle.r_bg[2]", the CG height), the other keys as the tuning's."""
+    plain = [(k, values[i]) for i, k in enumerate(keys) if component_of(k)[1] is None]
+    out = apply_gains(params, [k for k, _v in plain], [v for _k, v in plain]) if plain else params
+    for i, k in enumerate(keys):
+        base, comp = component_of(k)
+        if comp is None:
+            continue
+        section, name = base.split(".", 1)
+        old = getattr(out, section)
+        vec = jnp.asarray(getattr(old, name))
+        vec = vec.at[..., comp].set(jnp.asarray(values[i], vec.dtype))
+        out = dataclasses.replace(out, **{section: dataclasses.replace(old, **{name: vec})})
+    return out
+
+
 def residuals(sim, target):
     """sim - log per channel, (..., C, N); the heading's wrapped to [-180, 180) deg."""
     r = jnp.asarray(sim) - jnp.asarray(target)
@@ -111,78 +132,133 @@ def residuals(sim, target):
     return r.at[..., HEADING, :].set(wrapped)
 
 
+def _sim(values, params, opts, keys, sps, n, segment):
+    return sampled_channels(apply_values(params, keys, values), opts, sps, n, segment)
+
+
+def _loss(values, params, target, mask, w_norm, opts, keys, sps, n, segment):
+    sim, div = _sim(values, params, opts, keys, sps, n, segment)
+    r = residuals(sim, target)
+    sse = jnp.sum(mask * r * r, axis=1)
+    return jnp.sum(w_norm * sse), (sse, div, sim)
+
+
+# The compiled programs are pure functions of their static setup (options, keys, grid), so JAX's
+# own cache serves every fit with the same setup in a process (one compile).
+STATIC = ("opts", "keys", "sps", "n", "segment")
+
+
+@functools.partial(jax.jit, static_argnames=STATIC)
+def _forward_batch(values, params, target, mask, w_norm, opts, keys, sps, n, segment):
+    """Per row: (J, sse, diverged, sim) and dJ/dvalues (P,), dsim/dvalues (C, N, P), one tangent
+    per parameter (forward mode: nothing stored over time)."""
+    def one(v0, p, t, m):
+        def f(v):
+            j, (sse, div, sim) = _loss(v, p, t, m, w_norm, opts, keys, sps, n, segment)
+            return (j, sim), (j, sse, div, sim)
+
+        (dj, dsim), (j, sse, div, sim) = jax.jacfwd(f, has_aux=True)(v0)
+        return j, sse, div, sim, dj, dsim
+
+    return jax.vmap(one)(values, params, target, mask)
+
+
+@functools.partial(jax.jit, static_argnames=STATIC)
+def _evaluate_batch(values, params, target, mask, w_norm, opts, keys, sps, n, segment):
+    def one(v, p, t, m):
+        j, (sse, div, sim) = _loss(v, p, t, m, w_norm, opts, keys, sps, n, segment)
+        return j, sse, div, sim
+
+    return jax.vmap(one)(values, params, target, mask)
+
+
+@functools.partial(jax.jit, static_argnames=STATIC + ("bounds",))
+def _reverse_batch(y, params, target, mask, w_norm, opts, keys, sps, n, segment, bounds):
+    """Per row: (J, sse, diverged, dJ/dy) by reverse mode through `loss_sums`; `bounds` the
+    parameters' (lo, hi, transform) (the coordinates y are mapped inside)."""
+    gains = [GainSpec(k, lo, lo, hi, tr, lo) for k, (lo, hi, tr) in zip(keys, bounds)]
+
+    def one(y0, p, t, m):
+        def f(yy):  # short checkpointed segments (sim.checkpointed)
+            vals = jnp.stack([g.to_gain(yy[i], jnp) for i, g in enumerate(gains)])
+            sse, div = loss_sums(apply_values(p, keys, vals), opts, sps, t, m)
+            return jnp.sum(w_norm * sse), (sse, div)
+
+        j, (sse, div), g = value_and_grad_aux(f, y0, "reverse")
+        return j, sse, div, g
+
+    return jax.vmap(one)(y, params, target, mask)
+
+
 class FitProblem:
-    """Compiled loss functions of one fit setup (options, parameter keys and transforms, grid).
+    """The loss functions of one fit setup (options, parameter keys and transforms, grid).
 
     Rows of a batch are (start, log) pairs: `params_b`, `target`, `mask` have a leading row axis,
     and so do the parameter values / coordinates (one set per row).
     * `evaluate(values (R, P), ...)` -> (J (R,), sse (R, C), diverged (R,), sim (R, C, N))
     * `value_and_grad(y (R, P), ...)` -> (J (R,), sse (R, C), diverged (R,), dJ/dy (R, P))
-    * `jacobian(values (R, P), ...)` -> d sim / d values (R, C, N, P) (forward mode)
-    `w_norm` (C,) is w_c / N_c.
+    * `jacobian(values (R, P), params_b)` -> d sim / d values (R, C, N, P) (forward mode)
+    `w_norm` (C,) is w_c / N_c. In forward mode ONE program serves all three (the loss, the
+    simulated channels and their derivatives, one tangent per parameter), and every batch is
+    padded to `rows` rows (repeating its first), so that it compiles once; reverse mode adds the
+    checkpointed value-and-grad (`loss_sums`) and a plain evaluation.
     """
 
     def __init__(self, opts: Options, gains, steps_per_sample: int, n_samples: int,
-                 segment: int, mode: str = "reverse"):
+                 segment: int, mode: str = "reverse", rows: int = 0):
         if mode not in ("reverse", "forward"):
             raise ValueError(f"gradient mode {mode!r}: allowed 'reverse', 'forward'")
         check_dtype(opts)
         self.opts, self.gains, self.mode = opts, tuple(gains), mode
         self.keys = tuple(g.key for g in self.gains)
-        self.sps, self.n, self.segment = steps_per_sample, n_samples, segment
-        self._eval = jax.jit(jax.vmap(self._eval_one, in_axes=(0, 0, 0, 0, None)))
-        self._vg = jax.jit(jax.vmap(self._vg_one, in_axes=(0, 0, 0, 0, None)))
-        self._jac = jax.jit(jax.vmap(self._jac_one))
+        self.sps, self.n, self.segment, self.rows = steps_per_sample, n_samples, segment, rows
+        self._static = dict(opts=opts, keys=self.keys, sps=steps_per_sample, n=n_samples,
+                            segment=segment)
 
-    def _sim(self, values, params):
-        p = apply_gains(params, self.keys, values)
-        return sampled_channels(p, self.opts, self.sps, self.n, self.segment)
+    def _dx_dy(self, y):
+        """d values / d y (R, P) of the bounded transforms (tune.spec.GainSpec.to_gain)."""
+        y = np.asarray(y, float)
+        s = 1.0 / (1.0 + np.exp(-y))
+        out = np.empty_like(y)
+        for i, g in enumerate(self.gains):
+            if g.transform == "log":
+                a, b = np.log(g.lo), np.log(g.hi)
+                out[:, i] = np.exp(a + (b - a) * s[:, i]) * (b - a) * s[:, i] * (1 - s[:, i])
+            else:
+                out[:, i] = (g.hi - g.lo) * s[:, i] * (1 - s[:, i])
+        return out
 
-    def _loss(self, values, params, target, mask, w_norm):
-        sim, div = self._sim(values, params)
-        r = residuals(sim, target)
-        sse = jnp.sum(mask * r * r, axis=1)
-        return jnp.sum(w_norm * sse), (sse, div, sim)
-
-    def _to_values(self, y):
-        return jnp.stack([g.to_gain(y[i], jnp) for i, g in enumerate(self.gains)])
-
-    def _eval_one(self, values, params, target, mask, w_norm):
-        j, (sse, div, sim) = self._loss(values, params, target, mask, w_norm)
-        return j, sse, div, sim
-
-    def _vg_one(self, y, params, target, mask, w_norm):
-        def f(yy):
-            if self.mode == "reverse":  # short checkpointed segments (sim.checkpointed)
-                p = apply_gains(params, self.keys, self._to_values(yy))
-                sse, div = loss_sums(p, self.opts, self.sps, target, mask)
-                return jnp.sum(w_norm * sse), (sse, div)
-            j, (sse, div, _sim) = self._loss(self._to_values(yy), params, target, mask, w_norm)
-            return j, (sse, div)
-
-        j, (sse, div), g = value_and_grad_aux(f, y, self.mode)
-        return j, sse, div, g
-
-    def _jac_one(self, values, params):
-        return jax.jacfwd(lambda v: self._sim(v, params)[0])(values)
-
-    @staticmethod
-    def _np(out, s):
+    def _run(self, fn, x, params_b, target, mask, w_norm, **extra):
+        (params_b, x, target, mask), s = _pad((params_b, x, target, mask), self.rows)
+        out = fn(x, params_b, target, mask, jnp.asarray(w_norm), **self._static, **extra)
         return tuple(np.asarray(o)[:s] for o in out)
 
     def evaluate(self, values, params_b, target, mask, w_norm):
-        (params_b, values, target, mask), s = _pad((params_b, values, target, mask))
-        return self._np(self._eval(values, params_b, target, mask, jnp.asarray(w_norm)), s)
+        if self.mode == "reverse":
+            return self._run(_evaluate_batch, values, params_b, target, mask, w_norm)
+        return self._run(_forward_batch, values, params_b, target, mask, w_norm)[:4]
 
     def value_and_grad(self, y, params_b, target, mask, w_norm):
-        (params_b, y, target, mask), s = _pad((params_b, y, target, mask))
-        return self._np(self._vg(y, params_b, target, mask, jnp.asarray(w_norm)), s)
+        if self.mode == "reverse":
+            bounds = tuple((g.lo, g.hi, g.transform) for g in self.gains)
+            return self._run(_reverse_batch, y, params_b, target, mask, w_norm, bounds=bounds)
+        values = np.stack([[g.to_gain(v) for g, v in zip(self.gains, row)] for row in np.asarray(y)])
+        j, sse, div, _sim, dj, _dsim = self._run(_forward_batch, values, params_b, target, mask,
+                                                 w_norm)
+        return j, sse, div, dj * self._dx_dy(y)
 
     def jacobian(self, values, params_b):
-        return np.asarray(self._jac(jnp.asarray(values), params_b))
+        zeros = np.zeros((len(values), len(TRACE_OF), self.n))
+        return self._run(_forward_batch, values, params_b, zeros, zeros,
+                         np.zeros(len(TRACE_OF)))[5]
 
 
-def _pad(trees):
-    """The row-axis inputs as jax arrays, and the number of rows (one device: no padding)."""
+def _pad(trees, rows: int = 0):
+    """The row-axis inputs as jax arrays, padded to `rows` rows by repeating the first (0: as
+    given; one compiled shape for every batch), and the number of real rows."""
     out = tuple(jax.tree_util.tree_map(jnp.asarray, t) for t in trees)
-    return out, jax.tree_util.tree_leaves(out[1])[0].shape[0]
+    s = jax.tree_util.tree_leaves(out[1])[0].shape[0]
+    if rows > s:
+        out = tuple(jax.tree_util.tree_map(
+            lambda a: jnp.concatenate([a, jnp.repeat(a[:1], rows - s, axis=0)]), t) for t in out)
+    return out, s
