@@ -49,23 +49,25 @@ def initial_state(zero, imu_drift: bool = False) -> SensorState:
     return SensorState(zero, zero, zero, zero) if imu_drift else SensorState(zero, zero)
 
 
-def standard_normals(seed, k, dtype):
+def standard_normals(seed, k, dtype, scales=None):
     """N_DRAWS standard normals of step k for each run (a tuple of arrays shaped like `seed`),
-    from the sensors' stream (`random_streams.SENSORS`: the step key itself)."""
-    return random_streams.normals(seed, k, N_DRAWS, random_streams.SENSORS, dtype)
+    from the sensors' stream (`random_streams.SENSORS`: the step key itself); with `scales`
+    (their sigmas) a draw whose sigma is 0 in every run is not drawn (0)."""
+    return random_streams.normals(seed, k, N_DRAWS, random_streams.SENSORS, dtype, scales)
 
 
-def imu_drift_normals(seed, k, dtype):
+def imu_drift_normals(seed, k, dtype, scales=None):
     """The 2 standard normals that drive the pitch-rate and surge-speed drifts at step k, from
     their own stream (`random_streams.IMU_DRIFT`): independent of `standard_normals` and of the
-    current's stream (`random_streams.CURRENT`)."""
-    return random_streams.normals(seed, k, 2, random_streams.IMU_DRIFT, dtype)
+    current's stream (`random_streams.CURRENT`); `scales` as in `standard_normals`."""
+    return random_streams.normals(seed, k, 2, random_streams.IMU_DRIFT, dtype, scales)
 
 
 def measure(sp, s: SensorState, k, dt, z, theta, q, u, dtype):
     """(Measured, SensorState at k + 1) from the true values at step k and the `sensors` params;
     the pitch-rate and surge-speed drifts where `s` carries them (Options.imu_drift)."""
-    w = standard_normals(sp.seed, k, dtype)
+    w = standard_normals(sp.seed, k, dtype, (sp.depth_sigma, sp.pitch_sigma_deg, sp.q_sigma_deg,
+                                             sp.u_sigma, sp.depth_drift_sigma, sp.pitch_drift_sigma_deg))
     deg = jnp.pi / 180.0
     phi = jnp.exp(-dt / sp.drift_time_constant)
     gain = jnp.sqrt(1.0 - phi * phi)
@@ -78,7 +80,7 @@ def measure(sp, s: SensorState, k, dt, z, theta, q, u, dtype):
         drift_z=phi * s.drift_z + gain * sp.depth_drift_sigma * w[4],
         drift_theta=phi * s.drift_theta + gain * deg * sp.pitch_drift_sigma_deg * w[5])
     if s.drift_q is not None:  # Fossen 2021 eq 13.9 (exact over dt), as the depth and pitch drifts
-        w_q, w_u = imu_drift_normals(sp.seed, k, dtype)
+        w_q, w_u = imu_drift_normals(sp.seed, k, dtype, (sp.q_drift_sigma_deg, sp.u_drift_sigma))
         meas = meas._replace(q=meas.q + s.drift_q, u=meas.u + s.drift_u)
         nxt = nxt._replace(drift_q=phi * s.drift_q + gain * deg * sp.q_drift_sigma_deg * w_q,
                            drift_u=phi * s.drift_u + gain * sp.u_drift_sigma * w_u)

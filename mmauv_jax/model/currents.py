@@ -47,10 +47,11 @@ def initial_state(zero) -> CurrentState:
     return CurrentState(zero, zero)
 
 
-def _normals(seed, k, dtype):
+def _normals(seed, k, dtype, scales):
     """Two standard normals of step k per run (shaped like `seed`), from the current's own stream
-    (`random_streams.CURRENT`): independent of the sensors' streams."""
-    return random_streams.normals(seed, k, 2, random_streams.CURRENT, dtype)
+    (`random_streams.CURRENT`): independent of the sensors' streams; one whose sigma (`scales`)
+    is 0 in every run is not drawn (0)."""
+    return random_streams.normals(seed, k, 2, random_streams.CURRENT, dtype, scales)
 
 
 def gauss_markov_step(ep, seed, s: CurrentState, k, dt, current_ned: tuple, dtype):
@@ -65,7 +66,7 @@ def gauss_markov_step(ep, seed, s: CurrentState, k, dt, current_ned: tuple, dtyp
     cur = (speed * cb, speed * sb, vd)
     phi = jnp.exp(-dt / ep.current_time_constant)
     gain = jnp.sqrt(1.0 - phi * phi)
-    w_s, w_d = _normals(seed, k, dtype)
+    w_s, w_d = _normals(seed, k, dtype, (ep.current_speed_sigma, ep.current_dir_sigma_deg))
     nxt = CurrentState(phi * s.speed + gain * ep.current_speed_sigma * w_s,
                        phi * s.direction + gain * jnp.deg2rad(ep.current_dir_sigma_deg) * w_d)
     return cur, nxt
