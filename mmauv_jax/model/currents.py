@@ -61,9 +61,17 @@ def gauss_markov_step(ep, seed, s: CurrentState, k, dt, current_ned: tuple, dtyp
     sigma `environment.current_speed_sigma` / `current_dir_sigma_deg`, correlation time
     `current_time_constant`); the vertical component stays as configured."""
     vn, ve, vd = current_ned
-    speed = jnp.sqrt(vn * vn + ve * ve) + s.speed
-    sb, cb = vm.sin_cos(vm.atan2(ve, vn) + s.direction)
-    cur = (speed * cb, speed * sb, vd)
+    speed0, dir0 = jnp.sqrt(vn * vn + ve * ve), vm.atan2(ve, vn)
+
+    def polar(d_speed, d_dir):  # the current at the configured speed and direction plus deviations
+        sb, cb = vm.sin_cos(dir0 + d_dir)
+        return (speed0 + d_speed) * cb, (speed0 + d_speed) * sb
+
+    # At sigma 0 in every run the deviations stay 0: the current is that of zero deviations, a
+    # function of the parameters only, which XLA computes once outside the time loop.
+    varies = jnp.any(ep.current_speed_sigma != 0) | jnp.any(ep.current_dir_sigma_deg != 0)
+    still = polar(jnp.zeros_like(s.speed), jnp.zeros_like(s.direction))
+    cur = jax.lax.cond(varies, lambda: polar(s.speed, s.direction), lambda: still) + (vd,)
     phi = jnp.exp(-dt / ep.current_time_constant)
     gain = jnp.sqrt(1.0 - phi * phi)
     w_s, w_d = _normals(seed, k, dtype, (ep.current_speed_sigma, ep.current_dir_sigma_deg))

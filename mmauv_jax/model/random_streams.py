@@ -15,10 +15,15 @@ benchmarks/rng_cost.py). A draw whose scale is 0 in every run of a call is not d
 """
 from __future__ import annotations
 
+import functools
+import operator
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.extend.random import threefry2x32_p
+
+from mmauv_jax.xla import vmath
 
 SENSORS = None  # the step key itself: white noise of depth, pitch, q, u; depth/pitch drift drives
 IMU_DRIFT = 1  # pitch-rate and surge-speed Gauss-Markov drift drives (control/sensors.py)
@@ -63,7 +68,7 @@ def _normal(bits, dtype):
     lo = np.nextafter(np.array(-1.0, dtype), np.array(0.0, dtype), dtype=dtype)
     hi = np.array(1.0, dtype)
     u = jax.lax.max(jnp.asarray(lo), floats * (hi - lo) + lo)
-    return np.array(np.sqrt(2), dtype) * jax.lax.erf_inv(u)
+    return np.array(np.sqrt(2), dtype) * vmath.erf_inv(u)
 
 
 def normals(seed, k, n: int, tag, dtype, scales=None):
@@ -71,17 +76,19 @@ def normals(seed, k, n: int, tag, dtype, scales=None):
     like `seed` (() per run, (B,) in a batch); k is the step index (an integer, the same for the
     batch). With `scales` (n arrays, the factors the caller multiplies the draws by), draw j is
     computed only where scales[j] is non-zero in some run (a `lax.cond` on the whole call) and
-    is 0 otherwise: a model on at sigma 0 draws nothing, and its results are the same."""
-    key = _raw_step_key(seed, k, tag)
+    is 0 otherwise, the stream's key only where one draw is: a model on at sigma 0 draws
+    nothing, and its results are the same."""
     dtype = np.dtype(dtype)
 
-    def draw(j):
-        return _normal(_hash(key, np.uint32(j)), dtype)
+    def draws(active):
+        key = _raw_step_key(seed, k, tag)
+        zero = jnp.zeros(jnp.shape(key[0]), dtype)
+        return tuple(jax.lax.cond(on, lambda j=j: _normal(_hash(key, np.uint32(j)), dtype), lambda: zero)
+                     if on is not None else _normal(_hash(key, np.uint32(j)), dtype)
+                     for j, on in enumerate(active))
 
     if scales is None:
-        return tuple(draw(j) for j in range(n))
-    out = []
-    for j, scale in enumerate(scales):
-        zero = jnp.zeros(jnp.shape(key[0]), dtype)
-        out.append(jax.lax.cond(jnp.any(jnp.asarray(scale) != 0), lambda j=j: draw(j), lambda: zero))
-    return tuple(out)
+        return draws((None,) * n)
+    active = tuple(jnp.any(jnp.asarray(scale) != 0) for scale in scales)
+    zeros = tuple(jnp.zeros(jnp.shape(seed), dtype) for _ in range(n))
+    return jax.lax.cond(functools.reduce(operator.or_, active), lambda: draws(active), lambda: zeros)
