@@ -1,6 +1,7 @@
 """Each random stream of a run has its own key (model/random_streams.py): the Gauss-Markov current
 and the pitch-rate / surge-speed drifts, both on in one run, are driven by independent draws."""
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from mmauv_jax.config import params as P
@@ -58,9 +59,30 @@ def test_current_and_imu_drift_draw_independent_numbers():
 def test_sensor_streams_keep_their_keys():
     """The sensors' streams are the keys they had before the current got its own: the step key
     fold_in(key(seed), k) for the six sensor draws, fold_in(step key, 1) for the q / u drifts (so
-    a run without the Gauss-Markov current keeps its bits)."""
-    seed, k = np.float64(11.0), 37
-    step = jax.random.fold_in(jax.random.key(11), k)
-    for tag, key, n in ((random_streams.SENSORS, step, 6), (random_streams.IMU_DRIFT, jax.random.fold_in(step, 1), 2)):
-        got = np.array(random_streams.normals(seed, k, n, tag, np.float64))
-        np.testing.assert_array_equal(got, np.asarray(jax.random.normal(key, (n,), np.float64)))
+    a run without the Gauss-Markov current keeps its bits). The draws are jax.random.normal's of
+    those keys: the same bits in float32; in float64 within 2 ulp (the erf_inv's logarithm is
+    vectorised, xla/vmath.py); for a batch of seeds, each run's draws are its own seed's."""
+    k = 37
+    seeds = np.array([11.0, 3.0, 11.0, 2.0**31 - 1])
+    for dtype, rtol in ((np.float32, 0.0), (np.float64, 4.5e-16)):
+        for tag, n in ((random_streams.SENSORS, 6), (random_streams.IMU_DRIFT, 2)):
+            got = np.array(random_streams.normals(jnp.asarray(seeds), k, n, tag, dtype))
+            assert got.shape == (n, seeds.size) and got.dtype == dtype
+            for i, s in enumerate(seeds):
+                ref = jax.random.normal(random_streams.step_key(int(s), k, tag), (n,), dtype)
+                np.testing.assert_allclose(got[:, i], np.asarray(ref), rtol=rtol, atol=0)
+
+
+def test_draws_at_sigma_zero_are_skipped():
+    """With scales, a draw whose scale is 0 in every run is 0 and is not computed (the stream's
+    hash sits inside a cond), one whose scale is non-zero in any run is the draw itself."""
+    seeds = jnp.arange(4.0)
+    full = random_streams.normals(seeds, 5, 2, random_streams.CURRENT, np.float64)
+    some = jnp.array([0.0, 0.0, 0.3, 0.0])
+    got = random_streams.normals(seeds, 5, 2, random_streams.CURRENT, np.float64, (some, jnp.zeros(4)))
+    np.testing.assert_array_equal(np.asarray(got[0]), np.asarray(full[0]))
+    assert not np.any(np.asarray(got[1]))
+    jaxpr = jax.make_jaxpr(lambda s, a, b: random_streams.normals(s, 5, 2, 2, np.float64, (a, b)))(
+        seeds, some, some).jaxpr
+    top = [e.primitive.name for e in jaxpr.eqns]
+    assert "cond" in top and "threefry2x32" not in top

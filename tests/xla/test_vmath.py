@@ -61,3 +61,31 @@ def test_derivatives_are_the_exact_formulas():
     # forward mode through a staged evaluation too
     assert float(jax.jacfwd(lambda x: vm.sin_cos_many((x, 2 * x))[1][0])(0.4)) == pytest.approx(
         2 * np.cos(0.8), abs=1e-15)
+
+
+def test_log_within_one_ulp_of_libm():
+    import math
+    y = np.concatenate([RNG.uniform(0.0, 1.0, 5000), np.geomspace(1e-300, 1e300, 5000), [1.0, 2.0, 0.5]])
+    ref = np.array([math.log(v) for v in y])  # CPython's libm log
+    got = np.asarray(vm.log(jnp.asarray(y)))
+    ulp = np.abs(got - ref) / np.spacing(np.maximum(np.abs(ref), np.finfo(float).tiny))
+    assert ulp.max() <= 1.0 and got[-3] == 0.0
+    special = np.asarray(vm.log(jnp.array([0.0, -1.0, np.inf, np.nan])))
+    assert special[0] == -np.inf and np.isnan(special[1]) and special[2] == np.inf and np.isnan(special[3])
+    assert float(jax.grad(vm.log)(4.0)) == 0.25
+
+
+def test_erf_inv_within_two_ulp_of_xla():
+    """On the uniforms jax.random.normal feeds it (top 52 bits of 64, on [nextafter(-1, 0), 1)),
+    the tails included: within 2 ulp of XLA's float64 erf_inv (the same algorithm, another log)."""
+    mant = RNG.integers(0, 2**52, 40000, dtype=np.uint64)
+    f = (mant | np.array(1.0).view(np.uint64)).view(np.float64) - 1.0
+    lo = np.nextafter(-1.0, 0.0)
+    u = np.concatenate([np.maximum(lo, f * (1.0 - lo) + lo), [lo, -lo, 0.0, 0.9, -0.6436, 1.0, -1.0]])
+    ref = np.asarray(jax.lax.erf_inv(jnp.asarray(u)))
+    got = np.asarray(vm.erf_inv(jnp.asarray(u)))
+    fin = np.isfinite(ref)
+    assert np.array_equal(got[~fin], ref[~fin])  # +-inf at +-1
+    assert np.max(np.abs(got - ref)[fin] / np.spacing(np.abs(ref[fin]))) <= 2.0
+    assert np.isnan(np.asarray(vm.erf_inv(jnp.array([1.5, -2.0, np.nan])))).all()
+    assert vm.erf_inv(jnp.float32(0.5)).dtype == jnp.float32
