@@ -5,8 +5,11 @@ ideal-actuator rate and the `act_all` row (every model on), in one process on on
 
 Each row switches one `Options` switch on (with the limits of throughput.py's ACTUATORS_ON, the
 values the `act_all` row uses, one sensor seed per run) and prints M sim-steps/s, its time per
-step relative to the ideal row (1.00 = free) and the extra nanoseconds per run-step. The ideal
-and all-on rows are measured first and again last (interleaved), so a drift of the load shows.
+step relative to the ideal row (1.00 = free) and the extra nanoseconds per run-step. ACTUATORS_ON
+leaves the IMU drift's and the Gauss-Markov current's sigmas at 0 (inert models, as `act_all` has
+them); their rows are repeated with the sigmas of DRAWING ("sigma > 0"), the cost of their draws.
+The ideal and all-on rows are measured first and again last (interleaved), so a drift of the load
+shows.
 """
 from __future__ import annotations
 
@@ -33,6 +36,10 @@ from mmauv_jax.config.options import SWITCHES  # noqa: E402
 NEEDS = {"imu_drift": ["sensor_noise"]}
 # the ACTUATORS_ON keys each switch reads (the other keys stay at their defaults: model off)
 KEYS = {name: [k for k, _ in pairs if k in tp.ACTUATORS_ON] for name, pairs in SWITCHES.items()}
+# non-zero sigmas for the models ACTUATORS_ON leaves inert (a current of 0.2 m/s to vary)
+DRAWING = {"imu_drift": {"sensors.q_drift_sigma_deg": 0.3, "sensors.u_drift_sigma": 0.01},
+           "current_gm": {"environment.current_ned": np.array([0.2, 0.0, 0.0]),
+                          "environment.current_speed_sigma": 0.05, "environment.current_dir_sigma_deg": 5.0}}
 
 
 def run_row(o, p, batch, reps):
@@ -69,15 +76,17 @@ def main(argv=None) -> int:
             print(f"{name}: skipped ({e})")
             continue
         rows.append(("+".join(on), oo, P.replace(p, **vals) if vals else p))
+        if name in DRAWING:
+            rows.append(("+".join(on) + " (sigma > 0)", oo, P.replace(p, **vals, **DRAWING[name])))
     rows += [("ideal (again)", o, p), ("all (again)", rows[1][1], rows[1][2])]
     base = None
-    print(f"{'model':24s} {'M steps/s':>10s} {'(per CPU-s)':>12s} {'time/ideal':>10s} {'+ns/run-step':>13s}")
+    print(f"{'model':32s} {'M steps/s':>10s} {'(per CPU-s)':>12s} {'time/ideal':>10s} {'+ns/run-step':>13s}")
     for label, oo, pp in rows:
         rate, cpu_rate = run_row(oo, pp, args.batch, args.reps)
         if base is None:
             base = cpu_rate
         extra = (1.0 / cpu_rate - 1.0 / base) * 1e9
-        print(f"{label:24s} {rate / 1e6:10.3f} {cpu_rate / 1e6:12.3f} {base / cpu_rate:10.2f} "
+        print(f"{label:32s} {rate / 1e6:10.3f} {cpu_rate / 1e6:12.3f} {base / cpu_rate:10.2f} "
               f"{extra:13.1f}", flush=True)
     return 0
 

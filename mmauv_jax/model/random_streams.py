@@ -8,9 +8,11 @@ stream takes a new tag here, never one in use.
 
 Draw j of a stream is `jax.random.normal(key, (n,))[j]` (JAX's default threefry2x32 keys,
 partitionable bits: the hash of the counter (0, j); the uniform of its 64 (float64) or 32
-(float32) bits; sqrt(2) erf_inv of it). `normals` computes exactly these numbers with the
-hash applied to the runs' keys elementwise, the runs as the arrays' only axis, instead of a
-vmap over the runs of (n,)-shaped draws: the same bits, vectorised across runs (cost:
+(float32) bits; sqrt(2) erf_inv of it). `normals` computes these numbers with the hash applied
+to the runs' keys elementwise, the runs as the arrays' only axis, instead of a vmap over the runs
+of (n,)-shaped draws: the same bits and uniforms, vectorised across runs; the float64 erf_inv is
+`xla/vmath.py`'s (XLA's own calls libm's scalar log per element), so a float64 normal is
+jax.random.normal's within 2 ulp (equal in ~99.4 % of draws), a float32 one is equal (cost:
 benchmarks/rng_cost.py). A draw whose scale is 0 in every run of a call is not drawn.
 """
 from __future__ import annotations
@@ -42,21 +44,25 @@ def step_key(seed, k, tag):
 def _hash(key, count):
     """threefry2x32 of the counter (0, count) under key = (k1, k2): the two output words."""
     k1, k2 = key
-    return tuple(threefry2x32_p.bind(k1, k2, jnp.zeros_like(k1), count + jnp.zeros_like(k1)))
+    # the primitive wants four operands of one shape, batched alike under vmap (jnp.zeros_like of
+    # a batched value is not batched): zeros computed from all of them (XLA folds them away)
+    zero = k1 * np.uint32(0) + k2 * np.uint32(0) + count * np.uint32(0)
+    return tuple(threefry2x32_p.bind(k1 + zero, k2 + zero, zero, count + zero))
 
 
 def _raw_step_key(seed, k, tag):
     """`step_key` as its two uint32 words, each shaped like `seed`: key(seed) = (0, seed),
     fold_in(key, d) = the hash of (0, d) under key."""
     s = jnp.asarray(seed).astype(jnp.uint32)
-    key = _hash((jnp.zeros_like(s), s), jnp.asarray(k).astype(jnp.uint32))
+    key = _hash((s * np.uint32(0), s), jnp.asarray(k).astype(jnp.uint32))
     return key if tag is None else _hash(key, np.uint32(tag))
 
 
-def _normal(bits, dtype):
+def _normal(bits, dtype, erf_inv=vmath.erf_inv):
     """jax.random.normal's value from the hash words of one draw: the uniform on [nextafter(-1,
     0), 1) of the top mantissa bits (64 bits in float64, the xor of the words in float32), then
-    sqrt(2) erf_inv (the same operations as `jax.random.uniform` and `jax.random.normal`)."""
+    sqrt(2) erf_inv (the operations of `jax.random.uniform` and `jax.random.normal`; erf_inv:
+    `vmath.erf_inv`, within 2 ulp of `jax.lax.erf_inv` in float64, the same in float32)."""
     b1, b2 = bits
     dtype = np.dtype(dtype)
     if dtype == np.float64:
@@ -68,7 +74,7 @@ def _normal(bits, dtype):
     lo = np.nextafter(np.array(-1.0, dtype), np.array(0.0, dtype), dtype=dtype)
     hi = np.array(1.0, dtype)
     u = jax.lax.max(jnp.asarray(lo), floats * (hi - lo) + lo)
-    return np.array(np.sqrt(2), dtype) * vmath.erf_inv(u)
+    return np.array(np.sqrt(2), dtype) * erf_inv(u)
 
 
 def normals(seed, k, n: int, tag, dtype, scales=None):

@@ -71,6 +71,10 @@ def test_sensor_streams_keep_their_keys():
             for i, s in enumerate(seeds):
                 ref = jax.random.normal(random_streams.step_key(int(s), k, tag), (n,), dtype)
                 np.testing.assert_allclose(got[:, i], np.asarray(ref), rtol=rtol, atol=0)
+    # the same under vmap over the runs (as the tuning's forward-mode batches trace it)
+    mapped = jax.vmap(lambda s: jnp.stack(random_streams.normals(s, k, 2, 1, np.float64)))(jnp.asarray(seeds))
+    np.testing.assert_array_equal(np.asarray(mapped).T, np.array(random_streams.normals(
+        jnp.asarray(seeds), k, 2, 1, np.float64)))
 
 
 def test_draws_at_sigma_zero_are_skipped():
