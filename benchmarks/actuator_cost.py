@@ -2,6 +2,7 @@
 ideal-actuator rate and the `act_all` row (every model on), in one process on one device.
 
     taskset -c 1 chrt -f 10 python benchmarks/actuator_cost.py [--batch 1024] [--t-end 30]
+    taskset -c 1 chrt -f 10 python benchmarks/actuator_cost.py --rounds 3   # act_all / ideal only
 
 Each row switches one `Options` switch on (with the limits of throughput.py's ACTUATORS_ON, the
 values the `act_all` row uses, one sensor seed per run) and prints M sim-steps/s, its time per
@@ -9,7 +10,8 @@ step relative to the ideal row (1.00 = free) and the extra nanoseconds per run-s
 leaves the IMU drift's and the Gauss-Markov current's sigmas at 0 (inert models, as `act_all` has
 them); their rows are repeated with the sigmas of DRAWING ("sigma > 0"), the cost of their draws.
 The ideal and all-on rows are measured first and again last (interleaved), so a drift of the load
-shows.
+shows. `--rounds R`: only those two, alternately R times, and their ratio per round (CPU time),
+best and median (the pinned interleaved method of benchmarks/RESULTS.md).
 """
 from __future__ import annotations
 
@@ -58,6 +60,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dtype", default="float64")
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--only", nargs="*", default=None, help="switch names (default: all)")
+    ap.add_argument("--rounds", type=int, default=0, help="only ideal vs all, alternately, R rounds")
     args = ap.parse_args(argv)
     print(f"machine: {tp.machine()}; commit {tp.commit()}; batch {args.batch}, {args.t_end:g} s, "
           f"{args.dtype}, 1 device", flush=True)
@@ -67,6 +70,15 @@ def main(argv=None) -> int:
     rows = [("ideal", o, p)]
     rows.append(("all", dataclasses.replace(o, **{n: True for n in SWITCHES}),
                  P.replace(p, **tp.ACTUATORS_ON)))
+    if args.rounds:
+        ratios = []
+        for r in range(args.rounds):
+            (_, ideal), (_, all_on) = (run_row(oo, pp, args.batch, args.reps) for _, oo, pp in rows)
+            ratios.append(all_on / ideal)
+            print(f"round {r + 1}: ideal {ideal / 1e6:.3f}, all {all_on / 1e6:.3f} M steps per CPU-s, "
+                  f"all / ideal {ratios[-1]:.3f}", flush=True)
+        print(f"all / ideal: best {max(ratios):.3f}, median {float(np.median(ratios)):.3f}")
+        return 0
     for name in names:
         on = [name] + NEEDS.get(name, [])
         vals = {k: tp.ACTUATORS_ON[k] for n in on for k in KEYS[n]}
