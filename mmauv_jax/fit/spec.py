@@ -13,7 +13,7 @@ compute; every error is a ConfigError naming the key (and the log file).
     segment_steps = 0        # steps per checkpointed segment; 0: about sqrt(steps of a log)
     sample_every_s = 5.0     # the comparison grid (a multiple of scenario.dt)
     window = [0.0, 1e9]      # the part of every log compared (s from its start)
-    gradient = "auto"        # reverse | forward | auto (forward up to 8 parameters)
+    gradient = "auto"        # reverse | forward | auto (forward up to 3 parameters)
     polish = 5               # Gauss-Newton steps after Adam (from its best iterate)
     log_parameters = true    # each log's own vehicle values from its metadata (a Seaglider
                              # dive's .log: mass, hd_a/b/c, rho, ...) unless set or fitted

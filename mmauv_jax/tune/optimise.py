@@ -10,7 +10,7 @@ Gradient method. Gains live in a transformed space that keeps them inside (lo, h
 ``log``: x = exp(log lo + (log hi - log lo) sigmoid(y)), ``sigmoid``: x = lo + (hi - lo)
 sigmoid(y). Each iteration is one value-and-grad of the batch-mean objective over the training
 scenarios with the tuning model (`Options.smooth = tune.smooth`), in reverse mode through the
-checkpointed segments (sim.checkpointed) or in forward mode (`tune.gradient`; "auto" = forward for <= 8
+checkpointed segments (sim.checkpointed) or in forward mode (`tune.gradient`; "auto" = forward for <= 3
 gains, where it is faster and leaner: benchmarks/tune_memory.py, benchmarks/RESULTS.md); the
 gradient is taken per scenario and scenarios whose gradient is not finite are left out of that
 step (counted in the history as dropped_runs), and so are diverged runs (their state is frozen;

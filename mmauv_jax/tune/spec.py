@@ -11,7 +11,7 @@ training and held-out scenarios, and the optimiser settings. Validated before an
     seed = 0                 # random search
     devices = 1              # split the scenario batch over this many CPU devices
     gradient = "auto"        # "reverse": reverse mode through checkpointed segments; "forward":
-                             # jacfwd, one tangent per gain; "auto": forward up to 8 gains
+                             # jacfwd, one tangent per gain; "auto": forward up to 3 gains
 
     [tune.gains]             # key = {init, lo, hi, transform}; init defaults to the config value
     "control.K_pz" = { lo = 0.05, hi = 5.0 }                   # transform "log" (lo > 0)
@@ -78,9 +78,10 @@ TOP_KEYS = {
     "iterations": 30, "learning_rate": 0.1, "clip_norm": 1.0, "segment_steps": "auto",
     "smooth": True, "seed": 0, "devices": 1, "gradient": "auto",
 }
-# "auto": forward mode up to this many gains (for a handful of gains it is faster and leaner than
-# the checkpointed reverse mode: benchmarks/RESULTS.md, "Tuning"), reverse mode above.
-AUTO_FORWARD_MAX_GAINS = 8
+# "auto": forward mode up to this many gains, reverse mode above. Forward mode costs about
+# 1 + 1.3 G forward passes for G gains, the checkpointed reverse mode 5-6 whatever G: they break
+# even near G = 3.6 (benchmarks/RESULTS.md, "Reverse mode"; forward mode also stores nothing).
+AUTO_FORWARD_MAX_GAINS = 3
 SUB_TABLES = ("gains", "objective", "train", "holdout")
 # Continuous keys that are not controller gains (they describe the scenario).
 NOT_GAINS = ("control.u_ref",)
