@@ -57,21 +57,14 @@ def _ise(p, opts, plan):
     return ise, carry
 
 
-def test_rollout_sums_equal_the_metric_and_its_gradient_central_differences():
-    # 3 s = 300 steps in 15 segments (the plans themselves: the toy test above)
+def test_rollout_sums_equal_the_metric():
+    # 3 s = 300 steps in 15 segments. The gradients through the plans: the toy loop test above;
+    # through the real rollout: tests/tune/test_tune.py (reverse mode vs central differences)
     opts = mm.default_options(t_end=3.0, dtype="float64")
     p = mm.default_params(opts.jnp_dtype)
     p = dataclasses.replace(p, scenario=dataclasses.replace(p.scenario, t_dive=jnp.asarray(1.0)))
-    with_kp = lambda kp: dataclasses.replace(p, control=dataclasses.replace(p.control, K_pz=kp))  # noqa: E731
-    vg = jax.jit(jax.value_and_grad(lambda kp: _ise(with_kp(kp), opts, ck.SegmentPlan(20, 1)),
-                                    has_aux=True))
-    (ise, carry), g = vg(p.control.K_pz)
-    metric = jax.jit(lambda kp: simulate(with_kp(kp), opts)[1]["ise_e_z"])
-    assert float(metric(p.control.K_pz)) > 1e-4
-    np.testing.assert_allclose(ise, metric(p.control.K_pz), rtol=1e-12)
+    ise, carry = jax.jit(_ise, static_argnums=(1, 2))(p, opts, ck.SegmentPlan(20, 1))
+    _, metrics = jax.jit(simulate, static_argnums=1)(p, opts)
+    assert float(metrics["ise_e_z"]) > 1e-4
+    np.testing.assert_allclose(ise, metrics["ise_e_z"], rtol=1e-12)
     assert carry.acc is None and not bool(carry.diverged)
-    # the reverse-mode gradient w.r.t. a gain equals central differences of the rollout's metric
-    h = 1e-5 * float(p.control.K_pz)
-    fd = (float(metric(p.control.K_pz + h)) - float(metric(p.control.K_pz - h))) / (2 * h)
-    assert abs(float(g)) > 1e-6
-    np.testing.assert_allclose(float(g), fd, rtol=1e-6)
