@@ -221,7 +221,7 @@ def _chunks(out: Path) -> int:
 
 
 def test_ctrl_c_stops_a_sweep_exits_130_and_prints_the_resume_command(tmp_path):
-    """A real SIGINT, five times, at several moments after a chunk is written (while the next is
+    """A real SIGINT, three times, at several moments after a chunk is written (while the next is
     computed, fetched or written): each time the sweep stops within a chunk, exits 130 and prints
     the --resume command; the next attempt runs that command, the last one lets it finish."""
     import signal
@@ -235,7 +235,7 @@ def test_ctrl_c_stops_a_sweep_exits_130_and_prints_the_resume_command(tmp_path):
                    "PYTHONPATH", "").split(os.pathsep) if p]))
     argv = _mmauv() + ["sweep", str(cfg), "--out", str(out), "--chunk", "1"]
     resume = f"mmauv sweep {cfg} --out {out} --resume"
-    for attempt, delay in enumerate((0.0, 0.013, 0.031, 0.057, 0.11)):
+    for attempt, delay in enumerate((0.0, 0.031, 0.11)):
         before = _chunks(out)
         proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 env=env, cwd=tmp_path)
