@@ -24,13 +24,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+from gradient_timing import time_two_calls  # beside this script
+
 CONFIG = Path(__file__).resolve().parent.parent / "sweeps" / "design_thesis.toml"
 
 
 def _child(mode: str, t_end: float, points: int, segment: int) -> dict:
     import dataclasses
     import resource
-    import time
 
     import jax
     import jax.numpy as jnp
@@ -64,12 +65,7 @@ def _child(mode: str, t_end: float, points: int, segment: int) -> dict:
     if ma is not None:
         buffers_mb = (ma.temp_size_in_bytes + ma.argument_size_in_bytes + ma.output_size_in_bytes) / 2**20
     run = lambda: jax.block_until_ready(fn(*args))
-    t0 = time.perf_counter()
-    out = run()
-    t_first = time.perf_counter() - t0
-    t0, c0 = time.perf_counter(), time.process_time()
-    out = run()
-    t_second, cpu_second = time.perf_counter() - t0, time.process_time() - c0
+    out, t_first, t_second, cpu_second = time_two_calls(run)
     finite = bool(np.all(np.isfinite(np.asarray(out[-1])))) if mode == "vg" else True
     return {"mode": mode, "t_end": t_end, "runs": P * S, "params": len(spec.params),
             "segment": segment or "auto", "first_s": t_first, "time_s": t_second, "cpu_s": cpu_second,

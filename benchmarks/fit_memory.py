@@ -27,6 +27,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from gradient_timing import print_ratios, time_two_calls  # beside this script
+
 PARAMS = {"vehicle.hd_a": (0.001, 0.02), "vehicle.hd_b": (0.001, 0.05),
           "vehicle.hd_c": (1e-6, 1e-4), "vehicle.zeta_pitch": (0.05, 5.0)}
 
@@ -52,7 +54,6 @@ def make_logs(folder: Path, n_logs: int, hours: float, every_s: float = 5.0):
 def _child(mode: str, n_logs: int, hours: float, dt: float, segment: int) -> dict:
     import dataclasses
     import resource
-    import time
 
     import jax
     import numpy as np
@@ -96,12 +97,7 @@ def _child(mode: str, n_logs: int, hours: float, dt: float, segment: int) -> dic
             run = lambda: prob.evaluate(x, batch.params, grid.target, grid.mask, w_norm)  # noqa: E731
         else:
             run = lambda: prob.value_and_grad(y, batch.params, grid.target, grid.mask, w_norm)  # noqa: E731
-    t0 = time.perf_counter()
-    out = run()
-    t_first = time.perf_counter() - t0
-    t0, c0 = time.perf_counter(), time.process_time()
-    out = run()
-    t_second, cpu_second = time.perf_counter() - t0, time.process_time() - c0
+    out, t_first, t_second, cpu_second = time_two_calls(run)
     finite = bool(np.all(np.isfinite(out[3]))) if mode.startswith("vg") else True
     rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     _ = dataclasses
@@ -139,11 +135,7 @@ def main(argv=None) -> int:
               f"{r['cpu_s']:8.2f} s CPU (first call {r['first_s']:.1f} s), peak RSS "
               f"{r['peak_rss_MB']:7.0f} MB" + ("" if r["grad_finite"] else "  GRADIENT NOT FINITE"),
               flush=True)
-    for vg in ("vg", "vg_forward"):
-        for ref in ("replay", "forward"):
-            if vg in results and ref in results:
-                print(f"{vg} / {ref}: wall {results[vg]['time_s'] / results[ref]['time_s']:.2f}, "
-                      f"CPU {results[vg]['cpu_s'] / results[ref]['cpu_s']:.2f}")
+    print_ratios(results, ("replay", "forward"))
     return 0
 
 

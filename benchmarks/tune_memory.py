@@ -25,10 +25,11 @@ import os
 import subprocess
 import sys
 
+from gradient_timing import print_ratios, time_two_calls  # beside this script
+
 
 def _child(mode: str, t_end: float, batch: int, segment: int, devices: int) -> dict:
     import resource
-    import time
 
     import jax
     import numpy as np
@@ -89,12 +90,7 @@ def _child(mode: str, t_end: float, batch: int, segment: int, devices: int) -> d
             buffers_mb = (ma.temp_size_in_bytes + ma.argument_size_in_bytes
                           + ma.output_size_in_bytes) / 2**20
         rss_compiled = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    t0 = time.perf_counter()
-    out = run()
-    t_first = time.perf_counter() - t0
-    t0, c0 = time.perf_counter(), time.process_time()
-    out = run()
-    t_second, cpu_second = time.perf_counter() - t0, time.process_time() - c0
+    out, t_first, t_second, cpu_second = time_two_calls(run)
     finite = True
     if mode.startswith("vg"):
         finite = bool(np.all(np.isfinite(out[3])))
@@ -140,11 +136,7 @@ def main(argv=None) -> int:
               f"{r['peak_rss_after_compile_MB']:.0f} MB; XLA buffers {r['xla_buffers_MB']:.0f} MB), "
               f"{r['steps_per_s'] / 1e6:.3f} M steps/s"
               + ("" if r["grad_finite"] else "  GRADIENT NOT FINITE"), flush=True)
-    for vg in ("vg", "vg_forward"):
-        for ref in ("forward", "simulate"):
-            if vg in results and ref in results:
-                print(f"{vg} / {ref}: wall {results[vg]['time_s'] / results[ref]['time_s']:.2f}, "
-                      f"CPU {results[vg]['cpu_s'] / results[ref]['cpu_s']:.2f}")
+    print_ratios(results, ("forward", "simulate"))
     return 0
 
 
