@@ -54,6 +54,7 @@ from mmauv_jax.tune.spec import (
     flatten_specs,
     number,
     parse_bounded,
+    parse_weights,
 )
 
 # The compared channels: name -> (trace channel of the simulator, unit). `heading_deg` residuals
@@ -276,16 +277,7 @@ def _parse_fit(cfg: Config) -> FitSpec:
     ch_raw = raw.get("channels", DEFAULT_CHANNELS)
     if not isinstance(ch_raw, Mapping):
         raise ConfigError("fit.channels must be a table of channel = weight")
-    channels = {c: 0.0 for c in CHANNELS}
-    for k, v in ch_raw.items():
-        if k not in CHANNELS:
-            raise ConfigError(f"fit.channels.{k}: unknown channel; allowed {', '.join(CHANNELS)}")
-        w = number(f"fit.channels.{k}", v)
-        if w < 0:
-            raise ConfigError(f"fit.channels.{k} = {w:g} must be >= 0")
-        channels[k] = w
-    if not any(w > 0 for w in channels.values()):
-        raise ConfigError("fit.channels: every weight is 0; give at least one channel a weight > 0")
+    channels = parse_weights("fit.channels", ch_raw, CHANNELS, "channel")
 
     if top["logs"] is None:
         raise ConfigError("fit.logs: missing: the replay files to fit (a list of files or folders)")

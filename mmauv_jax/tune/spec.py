@@ -328,23 +328,28 @@ def parse_objective(where: str, obj) -> tuple[dict, bool]:
     """A {term = weight, normalise = bool} table -> ({term: weight} over TERMS, normalise)."""
     if not isinstance(obj, Mapping):
         raise ConfigError(f"{where} must be a table of term = weight")
-    weights = {t: 0.0 for t in TERMS}
-    normalise = True
-    for k, v in obj.items():
-        if k == "normalise":
-            if not isinstance(v, bool):
-                raise ConfigError(f"{where}.normalise = {v!r} must be true or false")
-            normalise = v
-            continue
-        if k not in TERMS:
-            raise ConfigError(f"{where}.{k}: unknown term; allowed {', '.join(TERMS)}, normalise")
+    normalise = obj.get("normalise", True)
+    if not isinstance(normalise, bool):
+        raise ConfigError(f"{where}.normalise = {normalise!r} must be true or false")
+    weights = parse_weights(where, {k: v for k, v in obj.items() if k != "normalise"}, TERMS,
+                            "term", also_allowed=("normalise",))
+    return weights, normalise
+
+
+def parse_weights(where: str, table: Mapping, names, what: str, also_allowed=()) -> dict:
+    """A {name = weight} table -> {name: weight} over `names` (0 where absent); an unknown name,
+    a negative weight or all weights 0 is a ConfigError naming `where`."""
+    weights = {n: 0.0 for n in names}
+    for k, v in table.items():
+        if k not in weights:
+            raise ConfigError(f"{where}.{k}: unknown {what}; allowed {', '.join((*names, *also_allowed))}")
         w = number(f"{where}.{k}", v)
         if w < 0:
             raise ConfigError(f"{where}.{k} = {w:g} must be >= 0")
         weights[k] = w
     if not any(w > 0 for w in weights.values()):
-        raise ConfigError(f"{where}: every weight is 0; give at least one term a weight > 0")
-    return weights, normalise
+        raise ConfigError(f"{where}: every weight is 0; give at least one {what} a weight > 0")
+    return weights
 
 
 def parse_tune(cfg: Config, method: str | None = None) -> TuneSpec:
