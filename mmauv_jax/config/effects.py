@@ -59,10 +59,18 @@ def pvs(o: Options) -> bool:
     return o.depth_law == DepthLaw.PVS
 
 
+def reads_sensors(o: Options) -> bool:
+    """Some law may read the sensors: not the Seaglider's dive cycle (it switches on the true
+    depth) and not a replay (the logged controls are applied open loop), control/controller.py."""
+    return o.preset != VehiclePreset.SEAGLIDER and o.reference != Reference.REPLAY
+
+
 def reads_pitch(o: Options) -> bool:
     """A law reads the (measured) pitch and pitch rate: the pitch PD of the planes, the
     allocation's pitch PD, or the pvs autopilot (the explicit plane law eq 3.27 and the open-loop
     MMA law eq 3.17 act on theta_d alone)."""
+    if not reads_sensors(o):
+        return False
     if pvs(o):
         return True
     if o.actuation == Actuation.MANUAL:
@@ -92,6 +100,13 @@ def depth_loop(o: Options) -> bool:
     """A thesis depth law turns e_z into theta_d (the references that command pitch directly
     and the pvs autopilot bypass it)."""
     return not pvs(o) and (o.reference == Reference.DEPTH_STEPS or o.reference in MANOEUVRES)
+
+
+def reads_depth(o: Options) -> bool:
+    """A law reads the (measured) depth: a thesis depth law (its error e_z, eq 3.33) or the pvs
+    autopilot; the pitch references, manual actuation (theta_d drives nothing), a replay and the
+    Seaglider's dive cycle do not."""
+    return reads_sensors(o) and (pvs(o) or (depth_loop(o) and o.actuation != Actuation.MANUAL))
 
 
 def integrator(o: Options, v: Mapping[str, Any]) -> bool:
@@ -138,6 +153,11 @@ RULES: tuple[Rule, ...] = (
          "law act on theta_d alone; control.dive_plane_law = pd / pd_ff, control.pitch_law = "
          "allocation or the pvs autopilot read pitch and pitch rate)",
          lambda o, v: not reads_pitch(o)),
+    Rule(("sensors.depth_sigma", "sensors.depth_bias", "sensors.depth_drift_sigma"),
+         "no law in this configuration reads depth (a thesis depth law or the pvs autopilot do; "
+         "scenario.reference = pitch_sine / pitch_const / step_input, manual actuation, a replay "
+         "and the Seaglider's dive cycle do not)",
+         lambda o, v: not reads_depth(o)),
     Rule(("sensors.u_sigma", "sensors.u_drift_sigma"),
          "no law in this configuration reads the surge speed (the surge PI is not in use: manual "
          "actuation, the pvs autopilot or a REMUS preset's propeller)",

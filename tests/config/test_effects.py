@@ -22,6 +22,9 @@ GLIDER = ["vehicle.preset=seaglider", "scenario.reference=glide"]
 # (key=value set, overrides where it has no effect, overrides where it has one); one per rule
 CASES = [
     ("sensors.pitch_sigma_deg=1", [], ["control.dive_plane_law=pd"]),
+    ("sensors.depth_bias=1", ["scenario.reference=pitch_const"], []),
+    ("sensors.depth_drift_sigma=0.1", ["control.actuation=manual"], PVS),
+    ("sensors.depth_sigma=0.1", GLIDER, []),
     ("sensors.u_sigma=0.1", ["control.actuation=manual"], []),
     ("sensors.drift_time_constant=10", ["sensors.depth_sigma=0.1"], ["sensors.depth_drift_sigma=0.1"]),
     ("sensors.seed=3", [], ["sensors.depth_sigma=0.1"]),
@@ -137,7 +140,9 @@ def test_report_strict_names_the_study(tmp_path, capsys):
                                     "sensors.pitch_drift_sigma_deg=1"]),
     ([], ["control.rpm=900", "vehicle.A_rudder=0.5", "control.omega_theta=5", "sensors.seed=4",
           "scenario.waypoints=[[0, 0, 0], [50, 50, 0]]", "sensors.drift_time_constant=5"]),
-], ids=["pitch_sensors", "models_off"])
+    (["scenario.reference=pitch_const", "control.actuation=combined", "control.dive_plane_law=pd",
+      "sensors.pitch_sigma_deg=1"], ["sensors.depth_sigma=0.5", "sensors.depth_bias=2"]),
+], ids=["pitch_sensors", "models_off", "depth_sensors"])
 def test_idle_keys_change_nothing_bit_for_bit(noise, overrides):
     """The keys warned about leave the run as it was: z, theta, r_px, delta, every metric (the
     pitch sensors ride with a depth sensor whose noise switches the sensor model on)."""
@@ -157,3 +162,14 @@ def test_strict_is_a_config_error_in_the_api():
     cfg = load_config(None, ["control.ilos_gain=0.1"])
     with pytest.raises(ConfigError, match="control.ilos_gain = 0.1 has no effect"):
         effects.check(cfg.explicit, effects.config_cases(cfg), cfg.values, True, print)
+
+
+def test_a_replay_reads_no_sensor(tmp_path):
+    """A replay applies the logged controls open loop: a pitch sensor that the plane PD would read
+    in the closed loop does nothing there (the same key is live without the replay)."""
+    log = tmp_path / "log.csv"
+    log.write_text("t,thrust_N,r_px,delta_dp_deg\n0,1,0,0\n1,1,0,0\n2,1,0,0\n")
+    closed = ["control.actuation=combined", "control.dive_plane_law=pd", "sensors.pitch_sigma_deg=1"]
+    assert "sensors.pitch_sigma_deg" not in _warned(closed)
+    got = _warned(closed + ["scenario.reference=replay", f"scenario.replay_file={log}"])
+    assert got.get("sensors.pitch_sigma_deg") == effects.RULE_OF_KEY["sensors.pitch_sigma_deg"].why
