@@ -40,6 +40,9 @@ def front_table(d, values, ev_tr, ev_ho, weights) -> pd.DataFrame:
     df["cost"] = d.cost(values, ev_tr.power)
     df["objective"] = ev_tr.objective
     df["objective_held_out"] = ev_ho.objective if ev_ho is not None else np.nan
+    if ev_ho is not None:  # each held-out mission's share (`objective_held_out` is their mean)
+        for i in range(ev_ho.missions.shape[1]):
+            df[f"objective_held_out.{i}"] = ev_ho.missions[:, i]
     df["total"] = d.totals(ev_tr, values, weights)
     df["total_held_out"] = d.totals(ev_ho, values, weights) if ev_ho is not None else np.nan
     df["power_W"] = ev_tr.power
@@ -73,6 +76,7 @@ def baseline_dict(d, base, ev_tr, ev_ho) -> dict:
             continue
         h = hard(d, ev)
         out[name] = {"objective": float(ev.objective[0]), "power_W": float(ev.power[0]),
+                     "missions": ev.missions[0].tolist(),
                      **{k: (bool(v[0]) if k == "feasible" else float(v[0])) for k, v in h.items()}}
     return out
 

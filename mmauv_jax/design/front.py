@@ -35,6 +35,8 @@ from mmauv_jax.tune.optimise import options_for, scenario_batch
 from mmauv_jax.tune.spec import TERM_FLOOR, TERMS
 from mmauv_jax.xla.setup import check_dtype
 
+OVERSHOOT_FLOOR_FRAC = 0.01  # of the depth step (Designer.overshoot_floor)
+
 
 @dataclasses.dataclass
 class Batch:
@@ -74,12 +76,14 @@ class Evaluation:
     diverged: np.ndarray  # (P, S)
     runs: int
     is_fs: np.ndarray  # (S,) 1: a failsafe (stuck-plane) run
+    missions: np.ndarray  # (P, M) each mission run's objective (`objective` is their mean)
 
     def take(self, idx) -> Evaluation:
         """The points `idx` only (no new runs)."""
         idx = np.asarray(idx, int)
         return Evaluation(self.sim[idx], self.objective[idx], self.power[idx], self.terms[idx],
-                          self.diverged[idx], len(idx) * self.terms.shape[1], self.is_fs)
+                          self.diverged[idx], len(idx) * self.terms.shape[1], self.is_fs,
+                          self.missions[idx])
 
 
 class Designer:
@@ -121,14 +125,26 @@ class Designer:
                          for yy in np.atleast_2d(y)])
 
     def normalise(self) -> float:
-        """The scales: the mission terms' training means at the start design (exact model)."""
+        """The scales: the mission terms' training means at the start design (exact model),
+        floored by the tuning's TERM_FLOOR; the overshoot's also by `overshoot_floor`."""
         t0 = time.perf_counter()
         ev = self.evaluate(self.spec.init_vector()[None], self.train, scales=np.ones(len(TERMS)))
         if self.spec.normalise:
             nm = len(self.spec.train)
             means = ev.terms[0, :nm, :len(TERMS)].mean(axis=0)
-            self.scales = np.array([max(float(m), TERM_FLOOR[t]) for m, t in zip(means, TERMS)])
+            floor = dict(TERM_FLOOR, overshoot=max(TERM_FLOOR["overshoot"], self.overshoot_floor()))
+            self.scales = np.array([max(float(m), floor[t]) for m, t in zip(means, TERMS)])
         return time.perf_counter() - t0
+
+    def overshoot_floor(self) -> float:
+        """The overshoot's smallest scale, m^2 s: (OVERSHOOT_FLOOR_FRAC x the training missions'
+        largest |depth step|)^2 x t_end, i.e. an overshoot of 1 % of the step held over the whole
+        horizon scores 1. A start design that does not overshoot in training would otherwise get
+        the tuning's floor (1e-4 m^2 s), and a held-out mission that overshoots by centimetres
+        would outweigh every other term and mission by decades."""
+        nm = len(self.spec.train)
+        z = np.abs(np.asarray(self.train.params.scenario.z_step, float)).reshape(-1)[:nm]
+        return float((OVERSHOOT_FLOOR_FRAC * z.max()) ** 2 * self.opts.t_end) if z.size else 0.0
 
     def evaluate(self, values: np.ndarray, batch: Batch, scales=None) -> Evaluation:
         """Exact model at design values (P, D) on every run of `batch`, cost weight 0."""
@@ -144,7 +160,7 @@ class Designer:
             + self.spec.constraints.divergence * self.term_w.sum() * lost[:, m]
         power = terms[:, m, I_POWER].mean(axis=1) / self.opts.t_end
         return Evaluation(j.sum(axis=1), mission.mean(axis=1), power, terms, div.astype(bool),
-                          P * S, batch.is_fs)
+                          P * S, batch.is_fs, mission)
 
     def totals(self, ev: Evaluation, values: np.ndarray, w) -> np.ndarray:
         """Design objective at cost weight(s) w: sim + w (hardware cost + energy cost)."""

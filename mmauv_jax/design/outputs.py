@@ -59,14 +59,19 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
             k = int(np.argmin(sum((g[key] - v) ** 2 for key, v in gd.items())))
             ax.plot(g["cost"].iloc[k], g["objective"].iloc[k], "kx", ms=9, mew=2)
         ax.plot([], [], "kx", ms=9, mew=2, label="grid's best at each weight")
-    ax.plot(f["cost"], f["objective"], "C3o-", label="front (gradient), training")
-    ax.plot(f["cost"], f["objective_held_out"], "C0s--", label="front, held-out")
+    ax.plot(f["cost"], f["objective"], "C3-", lw=1, label="front (gradient), training (o)")
+    ax.plot(f["cost"], f["objective_held_out"], "C0--", lw=1, label="front, held-out (s)")
     if res.baseline.get("train"):
         ax.plot(res.baseline["cost"], res.baseline["train"]["objective"], "k*", ms=12,
                 label="config's design (training)")
-    for _, r in f.iterrows():
-        ax.annotate(f"w={r['weight']:g}", (r["cost"], r["objective"]), fontsize=7,
-                    xytext=(3, 3), textcoords="offset points")
+    # each weight its own colour (a legend, not labels: the points of neighbouring weights
+    # can sit on top of each other)
+    colours = plt.cm.viridis(np.linspace(0.0, 0.9, len(f)))
+    marks = []
+    for (_, r), col in zip(f.iterrows(), colours):
+        marks.append(ax.plot(r["cost"], r["objective"], "o", color=col, mec="k", mew=0.5,
+                             ms=7)[0])
+        ax.plot(r["cost"], r["objective_held_out"], "s", color=col, mec="k", mew=0.5, ms=6)
     ys = np.concatenate([f["objective"].to_numpy(float), g["objective"].to_numpy(float)
                          if g is not None else []])
     ys = ys[np.isfinite(ys) & (ys > 0)]
@@ -76,7 +81,10 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
     ax.set_ylabel("mission objective (normalised)")
     ax.set_title("Front: cost against performance", fontsize=10)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
+    first = ax.legend(fontsize=7, loc="upper left")
+    ax.legend(marks, [f"w={w:g}" for w in f["weight"]], fontsize=7, title="cost weight",
+              title_fontsize=7, loc="upper right", ncol=2 if len(f) > 4 else 1)
+    ax.add_artist(first)
     ax = axes[0, 1]
     x = np.arange(len(f))
     bottom = np.zeros(len(f))
@@ -96,6 +104,10 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
         if i < len(spec.hardware) and res.check:
             gv = [(c["grid_design"][gs.key] - lo) / (hi - lo) for c in res.check]
             ax.plot([c["weight"] for c in res.check], gv, "x", color=f"C{i}", ms=8)
+    pos = np.asarray(f["weight"], float)
+    pos = pos[pos > 0]
+    if len(pos) and pos.max() > 30 * pos.min():  # log-spaced weights (0 on a linear stretch)
+        ax.set_xscale("symlog", linthresh=pos.min())
     ax.set_xlabel("cost weight")
     ax.set_ylabel("(value - lo) / (hi - lo)")
     ax.set_ylim(-0.05, 1.05)

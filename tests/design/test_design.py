@@ -175,3 +175,23 @@ def test_step_rule_approaches_a_cliff_edge_without_stepping_over():
     best, hist = front._gradient(d, log=lambda *a: None)
     assert 0.0 <= best[0, 0] - edge < 0.05, best
     assert (hist["objective"] >= 100).any() and not hist.loc[hist["objective"] >= 100, "accepted"].any()
+
+
+def test_overshoot_scale_is_floored_by_the_depth_step(monkeypatch):
+    """A start that does not overshoot in training: the overshoot's scale is (1 % of the depth
+    step)^2 x t_end, not the tuning's 1e-4 floor (no simulation: the start's terms are zeros)."""
+    from types import SimpleNamespace
+
+    from mmauv_jax.design.front import Designer
+    from mmauv_jax.design.objective import N_ALL
+    from mmauv_jax.tune.spec import TERM_FLOOR, TERMS
+
+    cfg = load_config(str(OPTIMUM), ["scenario.z_step=3.0"])
+    d = Designer(cfg, parse_design(cfg))
+    assert d.overshoot_floor() == pytest.approx((0.01 * 3.0) ** 2 * 20.0)
+    zeros = SimpleNamespace(terms=np.zeros((1, d.train.n, N_ALL)))
+    monkeypatch.setattr(d, "evaluate", lambda *a, **k: zeros)
+    d.normalise()
+    scales = dict(zip(TERMS, d.scales))
+    assert scales["overshoot"] == pytest.approx(0.018)
+    assert scales["ise"] == TERM_FLOOR["ise"]  # the other terms keep the tuning's floors
