@@ -42,6 +42,7 @@ def _child(mode: str, t_end: float, points: int, segment: int) -> dict:
     mmauv_jax.configure_jax()
     from mmauv_jax.config.loading import load_config
     from mmauv_jax.design.front import Designer, tile
+    from mmauv_jax.design.objective import values_and_slopes
     from mmauv_jax.design.spec import parse_design
 
     cfg = load_config(str(CONFIG), [f"scenario.t_end={t_end}", f"scenario.t_rise={0.6 * t_end}",
@@ -57,9 +58,12 @@ def _child(mode: str, t_end: float, points: int, segment: int) -> dict:
     y = np.repeat(y0[None], P * S, axis=0)
     x = np.repeat(spec.init_vector()[None], P * S, axis=0)
     w = np.ones(P * S)
-    fn, first = (prob._eval, x) if mode == "forward" else (prob._vg, y)
-    args = (jnp.asarray(first), params, jnp.asarray(is_fs), jnp.asarray(coef), jnp.asarray(w),
-            jnp.asarray(d.term_w), jnp.asarray(d.scales))
+    if mode == "forward":
+        fn, first = prob._eval, (x,)
+    else:
+        fn, first = prob._vg, values_and_slopes(spec.params, y)
+    args = (*(jnp.asarray(a) for a in first), params, jnp.asarray(is_fs), jnp.asarray(coef),
+            jnp.asarray(w), jnp.asarray(d.term_w), jnp.asarray(d.scales))
     buffers_mb = float("nan")
     ma = fn.lower(*args).compile().memory_analysis()
     if ma is not None:

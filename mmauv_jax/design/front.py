@@ -36,6 +36,11 @@ from mmauv_jax.tune.spec import TERM_FLOOR, TERMS
 from mmauv_jax.xla.setup import check_dtype
 
 OVERSHOOT_FLOOR_FRAC = 0.01  # of the depth step (Designer.overshoot_floor)
+# Forward mode on the exact model: the evaluations run the gradient's program (one compile
+# fewer, ~5-7 s of CPU) unless the grid's runs x steps x keys exceed this: in forward mode each
+# evaluated run then costs 1 + D runs, ~4e-7 s per run-step-tangent on one core (measured on the
+# REMUS study), so 1e7 of them is about the compile saved.
+SHARED_EVAL_MAX = 1e7
 
 
 @dataclasses.dataclass
@@ -109,10 +114,13 @@ class Designer:
         self.chunk = self.n_points * self.train.n  # one compiled size for every call
         self.term_w = np.array([spec.weights[t] for t in TERMS], float)
         ps = spec.params
+        grid_runs = spec.grid_points ** len(spec.hardware) * self.train.n if spec.grid_points else 0
+        shared = (spec.gradient == "forward" and self.opts_tune == self.opts
+                  and grid_runs * self.opts.n_steps * len(ps) <= SHARED_EVAL_MAX)
         self.exact = get_problem(self.opts, ps, self.lw, spec.tie_lookahead, spec.segment_steps,
-                                 spec.devices, spec.gradient)
+                                 spec.devices, spec.gradient, shared)
         self.tuning = get_problem(self.opts_tune, ps, self.lw, spec.tie_lookahead,
-                                  spec.segment_steps, spec.devices, spec.gradient)
+                                  spec.segment_steps, spec.devices, spec.gradient, shared)
         self.scales = np.ones(len(TERMS))
         self._hw = jax.jit(jax.vmap(jax.value_and_grad(
             lambda y: hardware_cost(spec, self._to_values(y), jnp))))

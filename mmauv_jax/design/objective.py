@@ -107,11 +107,17 @@ class DesignProblem:
       values, no gradient;
     * `value_and_grad(y (R, D), ...)` -> (L, terms, diverged, lost, dL/dy (R, D)) at optimiser
       coordinates y (the transforms of `spec.params`), reverse mode through the checkpointed
-      scan (or forward mode, `jacfwd`).
+      scan (or forward mode, `jacfwd`): the program differentiates at the values x(y) along
+      dx/dy (the transforms act per key, so dL/dy_i = dL/dx_i dx_i/dy_i).
+
+    With `shared`, `evaluate` runs the gradient's program too (tangents along 0, discarded):
+    one compile instead of two, each evaluated run costing about (1 + D) runs in forward mode
+    (worth it when the evaluations are few, `front.SHARED_EVAL_MAX`).
     """
 
     def __init__(self, opts: Options, params_spec, lw: Weights, tie_lookahead: bool,
-                 segment_steps: int, devices: int = 1, mode: str = "reverse"):
+                 segment_steps: int, devices: int = 1, mode: str = "reverse",
+                 shared: bool = False):
         if mode not in ("reverse", "forward"):
             raise ValueError(f"gradient mode {mode!r}: allowed 'reverse', 'forward'")
         check_dtype(opts)
@@ -119,8 +125,9 @@ class DesignProblem:
         self.keys = tuple(g.key for g in self.gains)
         self.tie, self.segment_steps = tie_lookahead, segment_steps
         self.devices = max(1, int(devices))
-        self._eval = self._compile(self._eval_one)
-        self._vg = self._compile(self._vg_one)
+        self.shared = bool(shared)
+        self._eval = self._compile(self._eval_one, 5)
+        self._vg = self._compile(self._vg_one, 6)
 
     def _loss(self, values, params, is_fs, coef, w, term_w, scales):
         p = apply_gains(params, self.keys, values, self.tie)
@@ -131,53 +138,74 @@ class DesignProblem:
                      self.opts.t_end)
         return j, (terms, div, jnp.where(div, 1.0 - t_div / self.opts.t_end, 0.0))
 
-    def _to_values(self, y):
-        return jnp.stack([g.to_gain(y[i], jnp) for i, g in enumerate(self.gains)])
-
     def _eval_one(self, values, params, is_fs, coef, w, term_w, scales):
         j, (terms, div, lost) = self._loss(values, params, is_fs, coef, w, term_w, scales)
         return j, terms, div, lost
 
-    def _vg_one(self, y, params, is_fs, coef, w, term_w, scales):
-        def f(yy):
-            j, aux = self._loss(self._to_values(yy), params, is_fs, coef, w, term_w, scales)
+    def _vg_one(self, values, dxdy, params, is_fs, coef, w, term_w, scales):
+        def f(e):  # the loss along the coordinates' directions, at e = 0 the values themselves
+            j, aux = self._loss(values + dxdy * e, params, is_fs, coef, w, term_w, scales)
             return j, (j, aux)
 
+        e0 = jnp.zeros_like(values)
         if self.mode == "forward":
-            g, (j, (terms, div, lost)) = jax.jacfwd(f, has_aux=True)(y)
+            g, (j, (terms, div, lost)) = jax.jacfwd(f, has_aux=True)(e0)
         else:
-            g, (j, (terms, div, lost)) = jax.grad(f, has_aux=True)(y)
+            g, (j, (terms, div, lost)) = jax.grad(f, has_aux=True)(e0)
         return j, terms, div, lost, g
 
-    def _compile(self, fn):
-        batched = jax.vmap(fn, in_axes=(0, 0, 0, 0, 0, None, None))
+    def _compile(self, fn, n_rows: int):
+        """`fn` vmapped over its first `n_rows` arguments (the rest: term_w, scales)."""
+        batched = jax.vmap(fn, in_axes=(0,) * n_rows + (None, None))
         if self.devices <= 1:
             return jax.jit(batched)
         from jax.sharding import NamedSharding, PartitionSpec
 
         mesh = device_mesh(self.devices, "design.devices")
         rep, shard = NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("runs"))
-        return jax.jit(batched, in_shardings=(shard,) * 5 + (rep, rep), out_shardings=shard)
+        return jax.jit(batched, in_shardings=(shard,) * n_rows + (rep, rep), out_shardings=shard)
 
-    def _call(self, fn, x, params_r, is_fs, coef, w, term_w, scales, chunk):
-        """`fn` over the rows in chunks of `chunk` rows (padded: one compile per chunk size)."""
+    def _call(self, fn, xs, params_r, is_fs, coef, w, term_w, scales, chunk):
+        """`fn(*xs, params, is_fs, coef, w, term_w, scales)` over the rows in chunks of `chunk`
+        rows (padded: one compile per chunk size)."""
         n = len(is_fs)
         chunk = -(-max(1, int(chunk)) // self.devices) * self.devices
-        rows = [np.asarray(a, float) for a in (x, is_fs, coef, w)]
+        lead = [np.asarray(a, float) for a in xs]
+        rows = [np.asarray(a, float) for a in (is_fs, coef, w)]
         outs = []
         for a in range(0, n, chunk):
             sl = slice(a, min(a + chunk, n))
             p, s = pad_batch(jax.tree_util.tree_map(lambda v: v[sl], params_r), chunk)
+            first = [jnp.asarray(_pad_rows(r[sl], chunk)) for r in lead]
             args = [jnp.asarray(_pad_rows(r[sl], chunk)) for r in rows]
-            out = fn(args[0], p, *args[1:], jnp.asarray(term_w), jnp.asarray(scales))
+            out = fn(*first, p, *args, jnp.asarray(term_w), jnp.asarray(scales))
             outs.append([np.asarray(o)[:s] for o in out])
         return tuple(np.concatenate(parts) for parts in zip(*outs))
 
     def evaluate(self, values, params_r, is_fs, coef, w, term_w, scales, chunk=4096):
-        return self._call(self._eval, values, params_r, is_fs, coef, w, term_w, scales, chunk)
+        if self.shared:
+            zero = np.zeros_like(np.asarray(values, float))
+            return self._call(self._vg, (values, zero), params_r, is_fs, coef, w, term_w, scales,
+                              chunk)[:4]
+        return self._call(self._eval, (values,), params_r, is_fs, coef, w, term_w, scales, chunk)
 
     def value_and_grad(self, y, params_r, is_fs, coef, w, term_w, scales, chunk=4096):
-        return self._call(self._vg, y, params_r, is_fs, coef, w, term_w, scales, chunk)
+        x, dxdy = values_and_slopes(self.gains, y)
+        return self._call(self._vg, (x, dxdy), params_r, is_fs, coef, w, term_w, scales, chunk)
+
+
+def values_and_slopes(gains, y) -> tuple[np.ndarray, np.ndarray]:
+    """(x, dx/dy), each (R, D): the keys' values at optimiser coordinates y (R, D) and the
+    slopes of their transforms (tune.spec.GainSpec.to_gain: x = lo + (hi - lo) s or
+    exp(a + (b - a) s), s = 1 / (1 + e^-y), ds/dy = s (1 - s))."""
+    y = np.atleast_2d(np.asarray(y, float))
+    x = np.stack([g.to_gain(y[:, i]) for i, g in enumerate(gains)], axis=1)
+    q = np.exp(-np.abs(y))
+    ds = q / (1.0 + q) ** 2  # s (1 - s) without the cancellation of 1 - s near s = 1
+    slope = np.stack([(g.hi - g.lo) * np.ones(len(y)) if g.transform != "log"
+                      else x[:, i] * (np.log(g.hi) - np.log(g.lo)) for i, g in enumerate(gains)],
+                     axis=1)
+    return x, slope * ds
 
 
 def _pad_rows(a: np.ndarray, size: int) -> np.ndarray:
@@ -187,6 +215,8 @@ def _pad_rows(a: np.ndarray, size: int) -> np.ndarray:
 
 @functools.lru_cache(maxsize=8)
 def get_problem(opts: Options, params_spec: tuple, lw: Weights, tie_lookahead: bool,
-                segment_steps: int, devices: int = 1, mode: str = "reverse") -> DesignProblem:
+                segment_steps: int, devices: int = 1, mode: str = "reverse",
+                shared: bool = False) -> DesignProblem:
     """A cached `DesignProblem` (one compile per distinct static setup within a process)."""
-    return DesignProblem(opts, params_spec, lw, tie_lookahead, segment_steps, devices, mode)
+    return DesignProblem(opts, params_spec, lw, tie_lookahead, segment_steps, devices, mode,
+                         shared)

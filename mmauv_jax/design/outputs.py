@@ -77,6 +77,12 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
     ys = ys[np.isfinite(ys) & (ys > 0)]
     if len(ys) and ys.max() > 30 * ys.min():
         ax.set_yscale("log")  # the grid's poor designs sit decades above the front
+        near = np.concatenate([f[c].to_numpy(float) for c in ("objective", "objective_held_out")])
+        near = near[np.isfinite(near) & (near > 0)]
+        if len(near) and ys.max() > 1e3 * near.max():  # keep the front readable: 3 decades above it
+            ax.set_ylim(0.5 * ys.min(), 1e3 * near.max())
+            ax.text(0.99, 0.01, f"{int(np.sum(ys > 1e3 * near.max()))} grid designs above the axis",
+                    transform=ax.transAxes, ha="right", va="bottom", fontsize=7, color="0.4")
     ax.set_xlabel("hardware cost (design.cost)")
     ax.set_ylabel("mission objective (normalised)")
     ax.set_title("Front: cost against performance", fontsize=10)
@@ -92,7 +98,8 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
         v = f[f"cost.{name}"].to_numpy(float)
         ax.bar(x, v, bottom=bottom, label=name, color=f"C{i}")
         bottom += v
-    ax.set_xticks(x, [f"w={w:g}" for w in f["weight"]])
+    ax.set_xticks(x, [f"{w:g}" for w in f["weight"]])
+    ax.set_xlabel("cost weight")
     ax.set_ylabel("cost term")
     ax.set_title("Cost terms along the front", fontsize=10)
     ax.legend(fontsize=7)
