@@ -48,6 +48,9 @@ def test_outputs_have_the_names_of_the_issue(designed):
     front = pd.read_parquet(designed / "designs.parquet")
     for col in ("vehicle.m_p", "vehicle.mma_force_max", "cost", "objective", "objective_held_out", "weight"):
         assert col in front.columns
+    # the held-out objective is the mean of the held-out missions' (one column each)
+    assert front.loc[0, "objective_held_out"] == pytest.approx(
+        front.loc[0, ["objective_held_out.0", "objective_held_out.1"]].mean())
     s = json.loads((designed / "summary.json").read_text())
     for k in ("grid_best", "gradient_best"):
         assert set(s[k]) >= {"objective", "runs", "design"}
