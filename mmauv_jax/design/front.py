@@ -35,6 +35,13 @@ from mmauv_jax.tune.optimise import options_for, scenario_batch
 from mmauv_jax.tune.spec import TERM_FLOOR, TERMS
 from mmauv_jax.xla.setup import check_dtype
 
+OVERSHOOT_FLOOR_FRAC = 0.01  # of the depth step (Designer.overshoot_floor)
+# Forward mode on the exact model: the evaluations run the gradient's program (one compile
+# fewer, ~5-7 s of CPU) unless the grid's runs x steps x keys exceed this: in forward mode each
+# evaluated run then costs 1 + D runs, ~4e-7 s per run-step-tangent on one core (measured on the
+# REMUS study), so 1e7 of them is about the compile saved.
+SHARED_EVAL_MAX = 1e7
+
 
 @dataclasses.dataclass
 class Batch:
@@ -74,12 +81,14 @@ class Evaluation:
     diverged: np.ndarray  # (P, S)
     runs: int
     is_fs: np.ndarray  # (S,) 1: a failsafe (stuck-plane) run
+    missions: np.ndarray  # (P, M) each mission run's objective (`objective` is their mean)
 
     def take(self, idx) -> Evaluation:
         """The points `idx` only (no new runs)."""
         idx = np.asarray(idx, int)
         return Evaluation(self.sim[idx], self.objective[idx], self.power[idx], self.terms[idx],
-                          self.diverged[idx], len(idx) * self.terms.shape[1], self.is_fs)
+                          self.diverged[idx], len(idx) * self.terms.shape[1], self.is_fs,
+                          self.missions[idx])
 
 
 class Designer:
@@ -105,10 +114,13 @@ class Designer:
         self.chunk = self.n_points * self.train.n  # one compiled size for every call
         self.term_w = np.array([spec.weights[t] for t in TERMS], float)
         ps = spec.params
+        grid_runs = spec.grid_points ** len(spec.hardware) * self.train.n if spec.grid_points else 0
+        shared = (spec.gradient == "forward" and self.opts_tune == self.opts
+                  and grid_runs * self.opts.n_steps * len(ps) <= SHARED_EVAL_MAX)
         self.exact = get_problem(self.opts, ps, self.lw, spec.tie_lookahead, spec.segment_steps,
-                                 spec.devices, spec.gradient)
+                                 spec.devices, spec.gradient, shared)
         self.tuning = get_problem(self.opts_tune, ps, self.lw, spec.tie_lookahead,
-                                  spec.segment_steps, spec.devices, spec.gradient)
+                                  spec.segment_steps, spec.devices, spec.gradient, shared)
         self.scales = np.ones(len(TERMS))
         self._hw = jax.jit(jax.vmap(jax.value_and_grad(
             lambda y: hardware_cost(spec, self._to_values(y), jnp))))
@@ -121,14 +133,26 @@ class Designer:
                          for yy in np.atleast_2d(y)])
 
     def normalise(self) -> float:
-        """The scales: the mission terms' training means at the start design (exact model)."""
+        """The scales: the mission terms' training means at the start design (exact model),
+        floored by the tuning's TERM_FLOOR; the overshoot's also by `overshoot_floor`."""
         t0 = time.perf_counter()
         ev = self.evaluate(self.spec.init_vector()[None], self.train, scales=np.ones(len(TERMS)))
         if self.spec.normalise:
             nm = len(self.spec.train)
             means = ev.terms[0, :nm, :len(TERMS)].mean(axis=0)
-            self.scales = np.array([max(float(m), TERM_FLOOR[t]) for m, t in zip(means, TERMS)])
+            floor = dict(TERM_FLOOR, overshoot=max(TERM_FLOOR["overshoot"], self.overshoot_floor()))
+            self.scales = np.array([max(float(m), floor[t]) for m, t in zip(means, TERMS)])
         return time.perf_counter() - t0
+
+    def overshoot_floor(self) -> float:
+        """The overshoot's smallest scale, m^2 s: (OVERSHOOT_FLOOR_FRAC x the training missions'
+        largest |depth step|)^2 x t_end, i.e. an overshoot of 1 % of the step held over the whole
+        horizon scores 1. A start design that does not overshoot in training would otherwise get
+        the tuning's floor (1e-4 m^2 s), and a held-out mission that overshoots by centimetres
+        would outweigh every other term and mission by decades."""
+        nm = len(self.spec.train)
+        z = np.abs(np.asarray(self.train.params.scenario.z_step, float)).reshape(-1)[:nm]
+        return float((OVERSHOOT_FLOOR_FRAC * z.max()) ** 2 * self.opts.t_end) if z.size else 0.0
 
     def evaluate(self, values: np.ndarray, batch: Batch, scales=None) -> Evaluation:
         """Exact model at design values (P, D) on every run of `batch`, cost weight 0."""
@@ -144,7 +168,7 @@ class Designer:
             + self.spec.constraints.divergence * self.term_w.sum() * lost[:, m]
         power = terms[:, m, I_POWER].mean(axis=1) / self.opts.t_end
         return Evaluation(j.sum(axis=1), mission.mean(axis=1), power, terms, div.astype(bool),
-                          P * S, batch.is_fs)
+                          P * S, batch.is_fs, mission)
 
     def totals(self, ev: Evaluation, values: np.ndarray, w) -> np.ndarray:
         """Design objective at cost weight(s) w: sim + w (hardware cost + energy cost)."""
