@@ -37,9 +37,12 @@ mmauv_jax.configure_jax()  # importing changes nothing; this sets what the CLI s
 
 # The slowest modules (most of a minute or more on 2 cores each), run first: with
 # `-n 2 --dist worksteal` each xdist worker then ends on short tests, so neither waits long for
-# the other. Only the order changes; the rest follow in their usual order.
+# the other. Only the order changes; the rest follow in their usual order. The first xdist
+# worker takes the front of the list: modules that read the same quick study runs
+# (tests/studies/conftest.py) follow each other, so that one process runs each study once.
 SLOW_FIRST = (
-    "studies/test_every_study_quick.py", "docs/test_doc_examples.py", "fit/test_fit_recovery.py",
+    "studies/test_every_study_quick.py", "studies/test_remus_studies.py", "studies/test_report.py",
+    "docs/test_doc_examples.py", "fit/test_fit_recovery.py",
     "fit/test_fit_objective.py", "sim/test_checkpointed.py", "tune/test_tune_actuators.py",
     "sim/test_batch_lanes.py", "tune/test_tune.py", "design/test_design.py", "docs/test_fit_doc.py",
     "studies/test_failsafe_stability.py", "cli/test_cli_trust.py",

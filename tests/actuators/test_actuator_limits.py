@@ -1,6 +1,5 @@
 """Actuator models (issue 18): each limit holds on the full-rate trace, the servo and the
 thruster lag follow their analytic first-order responses, anti-windup, and bad limits exit 2."""
-import jax
 import numpy as np
 import pytest
 
@@ -8,7 +7,7 @@ from mmauv_jax.cli.main import main
 from mmauv_jax.config import params as P
 from mmauv_jax.config.options import default_options, model_switches
 from mmauv_jax.control import surge
-from mmauv_jax.sim.rollout import simulate
+from mmauv_jax.sim.single import simulate_jit
 
 LIMITS = {"vehicle.mma_force_max": 1.5, "vehicle.mma_speed_max": 0.05, "vehicle.dp_rate_max_deg": 20.0,
           "vehicle.dp_time_constant": 0.3, "vehicle.thrust_min": -2.0, "vehicle.thrust_max": 8.0,
@@ -17,7 +16,7 @@ LIMITS = {"vehicle.mma_force_max": 1.5, "vehicle.mma_speed_max": 0.05, "vehicle.
 
 def _run(values, t_end=30.0, **opt):
     opts = default_options(t_end=t_end, output_every_s=0.01, **model_switches(values), **opt)
-    tr, m = jax.jit(lambda p: simulate(p, opts))(P.replace(P.default_params(), **values))
+    tr, m = simulate_jit(opts)(P.replace(P.default_params(), **values))
     return {k: np.asarray(v) for k, v in tr.items()}, {k: float(v) for k, v in m.items()}
 
 
@@ -52,8 +51,8 @@ def test_a_sweep_value_of_inf_is_no_limit():
     opts = default_options(t_end=10.0, output_every_s=0.01, mma_force_limit=True, mma_speed_limit=True,
                            dp_servo=True, thrust_limit=True, thrust_lag=True)
     p = P.replace(P.default_params(), **{"scenario.t_dive": 1.0})
-    on = jax.jit(lambda p: simulate(p, opts))(p)[0]
-    off = jax.jit(lambda p: simulate(p, default_options(t_end=10.0, output_every_s=0.01)))(p)[0]
+    on = simulate_jit(opts)(p)[0]
+    off = simulate_jit(default_options(t_end=10.0, output_every_s=0.01))(p)[0]
     for ch in ("z", "r_px", "delta_dp_deg", "thrust_N"):
         np.testing.assert_allclose(np.asarray(on[ch]), np.asarray(off[ch]), rtol=1e-9, atol=1e-12)
 

@@ -13,7 +13,8 @@ from mmauv_jax.config import params as P
 from mmauv_jax.config.errors import ConfigError
 from mmauv_jax.config.options import default_options, model_switches
 from mmauv_jax.control import sensors
-from mmauv_jax.sim.rollout import simulate, simulate_batch
+from mmauv_jax.sim.rollout import simulate_batch
+from mmauv_jax.sim.single import simulate_jit
 from mmauv_jax.sim.trace import trace_dict
 
 NOISE = {"sensors.depth_sigma": 0.2, "sensors.depth_bias": 0.3, "sensors.pitch_sigma_deg": 1.0,
@@ -21,6 +22,7 @@ NOISE = {"sensors.depth_sigma": 0.2, "sensors.depth_bias": 0.3, "sensors.pitch_s
 
 
 def _opts(values, t_end=20.0):
+    """The full-rate program of `values`' switches; the tests share t_end = 20 s (one compile)."""
     return default_options(t_end=t_end, output_every_s=0.01, **model_switches(values))
 
 
@@ -30,7 +32,7 @@ def _params(values):
 
 def test_depth_noise_mean_and_sigma_and_the_plant_stays_true():
     opts = _opts(NOISE)
-    tr, m = jax.jit(lambda p: simulate(p, opts))(_params(NOISE))
+    tr, m = simulate_jit(opts)(_params(NOISE))
     err = np.asarray(tr["z_meas"] - tr["z"])[:-1]  # the last sample only observes
     n = err.size
     assert abs(err.mean() - 0.3) < 4 * 0.2 / np.sqrt(n)
@@ -82,8 +84,8 @@ def test_gauss_markov_drift_sigma_and_autocorrelation():
 
 def test_same_seed_same_bits_and_batch_lanes_are_independent():
     vals = dict(NOISE, **{"sensors.depth_bias": 0.0})
-    opts = _opts(vals, t_end=10.0)
-    run = jax.jit(lambda p: simulate(p, opts))
+    opts = _opts(vals)  # the program of the test above (the bias is a value)
+    run = simulate_jit(opts)
     a, _ = run(_params(dict(vals, **{"sensors.seed": 3})))
     b, _ = run(_params(dict(vals, **{"sensors.seed": 3})))
     c, _ = run(_params(dict(vals, **{"sensors.seed": 4})))
@@ -104,7 +106,7 @@ def test_same_seed_same_bits_and_batch_lanes_are_independent():
 def test_noise_off_is_the_ideal_program():
     """No sensor value set: the switch is off and z_meas is the true depth."""
     assert not model_switches(P.default_values())["sensor_noise"]
-    tr, _ = jax.jit(lambda p: simulate(p, default_options(t_end=2.0)))(P.default_params())
+    tr, _ = simulate_jit(default_options(t_end=2.0))(P.default_params())
     np.testing.assert_array_equal(np.asarray(tr["z_meas"]), np.asarray(tr["z"]))
 
 
@@ -168,10 +170,10 @@ def test_imu_drift_switch_follows_its_keys_and_keeps_other_runs_bit_identical():
     sw = model_switches({"sensors.u_drift_sigma": 0.1})
     assert sw["imu_drift"] and sw["sensor_noise"]
     vals = dict(NOISE, **{"sensors.pitch_sigma_deg": 0.0, "sensors.q_sigma_deg": 0.5})
-    opts = _opts(vals, t_end=5.0)
+    opts = _opts(vals)  # the noisy program of the tests above
     assert not opts.imu_drift
-    a, _ = jax.jit(lambda p: simulate(p, opts))(_params(vals))
-    with_drift = jax.jit(lambda p: simulate(p, dataclasses.replace(opts, imu_drift=True)))  # one compile
+    a, _ = simulate_jit(opts)(_params(vals))
+    with_drift = simulate_jit(dataclasses.replace(opts, imu_drift=True))  # one compile
     b, _ = with_drift(_params(vals))
     for ch in ("z", "z_meas", "theta_deg", "delta_dp_deg"):
         np.testing.assert_array_equal(np.asarray(a[ch]), np.asarray(b[ch]), err_msg=ch)

@@ -33,6 +33,9 @@ DESIGN_SHORT = [a for kv in ("scenario.t_end=20", "scenario.t_dive=2", "scenario
                              "design.cost_weights=[1.0]", "design.constraints.failsafe.from_s=8.0",
                              'design.gradient="forward"', "scenario.dt=0.05",
                              "scenario.integrator=semi_implicit_euler") for a in ("--set", kv)]
+# the short main job's speeds (x 2 actuations: 6 runs): those of the guide's sweep with the tuned
+# gains, which then runs the same compiled program
+MAIN_JOB_SPEEDS = "sweep.axes.control.u_ref=[0.8, 1.0, 1.2]"
 
 
 def blocks(path: Path):
@@ -67,7 +70,7 @@ def repo_like(tmp_path_factory):
     os.chdir(d)
     try:
         assert main(["sweep", "sweeps/baseline_speed.toml", "--out", "runs/baseline_speed", *SHORT,
-                     "--set", "sweep.axes.control.u_ref=[0.8, 1.0, 1.2, 1.4]"]) == 0
+                     "--set", MAIN_JOB_SPEEDS]) == 0
         yield d
     finally:
         os.chdir(old)
@@ -155,7 +158,7 @@ def test_the_guide_multi_host_run_runs_as_written(repo_like, monkeypatch, capsys
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
-    short = [*SHORT, "--set", "sweep.axes.control.u_ref=[0.8, 1.0, 1.2, 1.4]"]  # the fixture's grid
+    short = [*SHORT, "--set", MAIN_JOB_SPEEDS]  # the fixture's grid
     procs = []
     for i in (0, 1):
         env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=os.pathsep.join(
@@ -184,7 +187,7 @@ def test_the_guide_multi_host_run_runs_as_written(repo_like, monkeypatch, capsys
     assert main(shlex.split(merge.replace(out, f"host0{out}"))[1:]) == 0
     merged = pd.read_parquet(f"host0{out}/summary.parquet")
     alone = pd.read_parquet("runs/baseline_speed/summary.parquet")
-    assert len(merged) == 8 and list(merged.columns) == list(alone.columns)
+    assert len(merged) == 6 and list(merged.columns) == list(alone.columns)
     pd.testing.assert_frame_equal(merged, alone, rtol=1e-9)
     assert "merged the chunks" in capsys.readouterr().out
 

@@ -151,11 +151,11 @@ def test_sweep_and_tune_refuse_a_replay_before_any_compute(tmp_path, capsys):
 
 
 def test_the_run_starts_at_rest_in_the_first_rows_pose(tmp_path):
+    # a 20 s log on THESIS's grid: the compiled replay of test_replay_..._reproduces_it[thesis]
     log = tmp_path / "pose.csv"
     log.write_text("t,thrust_N,r_px,delta_dp_deg,z,theta_deg,phi_deg,psi_deg\n"
-                   "0,0,0.2,0,5.0,10.0,3.0,45.0\n1,0,0.2,0,5.0,10.0,3.0,45.0\n")
-    trace, _ = run_single(load_config(None, ["scenario.reference=replay", f"scenario.replay_file={log}",
-                                             "scenario.output_every_s=0.01", "scenario.t_end=1"]))
+                   "0,0,0.2,0,5.0,10.0,3.0,45.0\n20,0,0.2,0,5.0,10.0,3.0,45.0\n")
+    trace, _ = run_single(load_config(None, [*THESIS, "scenario.reference=replay", f"scenario.replay_file={log}"]))
     first = trace.iloc[0]
     assert (first["z"], first["theta_deg"], first["phi_deg"], first["psi_deg"], first["r_px"]) == pytest.approx(
         (5.0, 10.0, 3.0, 45.0, 0.2), abs=1e-12)

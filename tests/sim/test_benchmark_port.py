@@ -16,7 +16,7 @@ import pytest
 from benchmarks import serial_numpy
 from mmauv_jax.config.options import default_options
 from mmauv_jax.config.params import default_params, replace
-from mmauv_jax.sim.rollout import simulate
+from mmauv_jax.sim.single import simulate_jit
 from mmauv_jax.sim.trace import TRACE_CHANNELS
 
 BASE = {"scenario.t_dive": 2.0, "scenario.t_rise": 12.0}
@@ -34,7 +34,7 @@ def test_port_matches_jax_step(name):
     changes, opt_changes = CASES[name]
     params = replace(default_params(), **BASE, **changes)
     opts = dataclasses.replace(default_options(t_end=20.0, output_every_s=0.5), **opt_changes)
-    trace, _ = jax.jit(lambda p: simulate(p, opts))(params)
+    trace, _ = simulate_jit(opts)(params)
     trace = jax.device_get(trace)
     ref, model = serial_numpy.simulate(params, opts)
     assert tuple(serial_numpy.CHANNELS) == TRACE_CHANNELS

@@ -1,5 +1,4 @@
 """Depth profile of the current (model/currents.py, environment.current_profile)."""
-import jax
 import numpy as np
 import pytest
 
@@ -7,7 +6,7 @@ from mmauv_jax.cli.main import main
 from mmauv_jax.config.options import default_options
 from mmauv_jax.config.params import default_params, replace
 from mmauv_jax.model.currents import depth_factor
-from mmauv_jax.sim.rollout import simulate
+from mmauv_jax.sim.single import simulate_jit
 
 PROFILE = ((0.0, 1.0), (10.0, 0.5), (30.0, 0.0))
 
@@ -24,7 +23,7 @@ def test_profile_scales_the_current_seen_by_every_force():
     opts = dict(t_end=30.0, rudder=True, heading_law="pid")
     cur = np.array([0.0, 0.3, 0.0])
     p = replace(default_params(), **{"scenario.z_step": 0.0, "environment.current_ned": cur})
-    run = lambda o, p: jax.jit(lambda p: simulate(p, o))(p)[0]  # noqa: E731
+    run = lambda o, p: simulate_jit(o)(p)[0]  # noqa: E731
     a = run(default_options(**opts, current_profile=((-50.0, 0.4), (50.0, 0.4))), p)
     b = run(default_options(**opts), replace(p, **{"environment.current_ned": 0.4 * cur}))
     assert np.max(np.abs(np.asarray(a["v"]))) > 1e-3  # the current pushes it

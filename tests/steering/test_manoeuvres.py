@@ -9,7 +9,7 @@ from mmauv_jax.config.options import default_options
 from mmauv_jax.config.params import default_params, replace
 from mmauv_jax.model import dynamics as dyn
 from mmauv_jax.sim.metrics import METRICS
-from mmauv_jax.sim.rollout import simulate
+from mmauv_jax.sim.single import simulate_jit
 
 LEVEL = {"scenario.z_step": 0.0, "scenario.t_manoeuvre": 40.0}
 NEW = ("advance_m", "transfer_m", "tactical_diameter_m", "overshoot1_deg", "overshoot2_deg",
@@ -18,7 +18,7 @@ NEW = ("advance_m", "transfer_m", "tactical_diameter_m", "overshoot1_deg", "over
 
 def _run(opts, **changes):
     p = replace(default_params(), **{**LEVEL, **changes})
-    tr, m = jax.jit(lambda p: simulate(p, opts))(p)
+    tr, m = simulate_jit(opts)(p)
     return p, {k: np.asarray(v) for k, v in tr.items()}, {k: np.asarray(v) for k, v in m.items()}
 
 
@@ -49,9 +49,10 @@ def test_turning_circle_steady_yaw_rate_against_its_force_balance(turn):
     assert s["r"] == pytest.approx(np.deg2rad(5.0), rel=1e-3)
     # Newton on the two rows from a straight-running guess, jacobian by jax
     f = lambda vr: _sway_yaw_rows(p, s, vr[0], vr[1])  # noqa: E731
+    newton = jax.jit(lambda vr: vr - jnp.linalg.solve(jax.jacfwd(f)(vr), f(vr)))  # one compile, not 30 eager
     vr = jnp.array([0.0, 0.05])
     for _ in range(30):
-        vr = vr - jnp.linalg.solve(jax.jacfwd(f)(vr), f(vr))
+        vr = newton(vr)
     assert float(jnp.max(jnp.abs(f(vr)))) < 1e-9
     assert float(vr[1]) == pytest.approx(s["r"], rel=2e-3)
     assert float(vr[0]) == pytest.approx(s["v"], rel=2e-2)

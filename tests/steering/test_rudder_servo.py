@@ -1,5 +1,4 @@
 """The rudder servo (control/actuators.rudder_servo): the planes' first-order lag and rate limit."""
-import jax
 import numpy as np
 import pytest
 
@@ -9,11 +8,11 @@ from mmauv_jax.config.params import default_params, replace
 
 
 def _rudder_trace(**changes):
-    from mmauv_jax.sim.rollout import simulate
+    from mmauv_jax.sim.single import simulate_jit
 
     opts = default_options(t_end=4.0, output_every_s=0.5, rudder=True, rudder_servo=True)
     p = replace(default_params(), **{"scenario.z_step": 0.0, "manual.delta_rudder_deg": 10.0, **changes})
-    tr, _ = jax.jit(lambda p: simulate(p, opts))(p)
+    tr, _ = simulate_jit(opts)(p)  # one compile for every call
     return np.asarray(tr["t"]), np.asarray(tr["delta_rudder_deg"])
 
 

@@ -7,19 +7,20 @@ from mmauv_jax.cli.main import main
 from mmauv_jax.config.options import default_options
 from mmauv_jax.config.params import default_params, replace
 from mmauv_jax.sim.rollout import simulate
+from mmauv_jax.sim.single import simulate_jit
 
 LEVEL = {"scenario.z_step": 0.0}
 
 
 def _run(opts, **changes):
-    tr, m = jax.jit(lambda p: simulate(p, opts))(replace(default_params(), **{**LEVEL, **changes}))
+    tr, m = simulate_jit(opts)(replace(default_params(), **{**LEVEL, **changes}))  # one compile per opts
     return {k: np.asarray(v) for k, v in tr.items()}, {k: np.asarray(v) for k, v in m.items()}
 
 
 def test_rudder_mirror_symmetry():
     """+delta and -delta give mirrored y, psi, v, r and the same x, z (the hull is port/starboard
     symmetric)."""
-    opts = default_options(t_end=40.0, rudder=True)
+    opts = default_options(t_end=20.0, rudder=True)  # the program of the sign test below
     a, _ = _run(opts, **{"manual.delta_rudder_deg": 8.0})
     b, _ = _run(opts, **{"manual.delta_rudder_deg": -8.0})
     assert np.max(np.abs(a["psi_deg"])) > 5.0  # it turns

@@ -19,11 +19,6 @@ STUDIES = report.discover(ROOT / "sweeps")
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.fixture(scope="module")
-def out(tmp_path_factory):
-    return tmp_path_factory.mktemp("quick_report")
-
-
 def _selections(chk):
     """The run selections a config check reads: its `where`, and `than` / `relative_to` if any."""
     return [chk.get("where", {})] + [chk[k] for k in ("than", "relative_to") if k in chk]
@@ -45,8 +40,9 @@ def test_checks_read_runs_of_the_quick_grid(name):
 
 @pytest.mark.all_studies
 @pytest.mark.parametrize("name", sorted(STUDIES))
-def test_study_runs_quick(name, out):
-    res = report.run_study(name, STUDIES[name], out, True, ROOT / "analysis")
+def test_study_runs_quick(name, quick_studies):
+    res = quick_studies.run(name)
+    out = quick_studies.out
     assert res["error"] is None, res["error"]
     st = res["study"]
     sdir = out / name

@@ -1,5 +1,7 @@
 """The REMUS 100 studies (sweeps/remus_*.toml) run end to end with --quick (the dive moved to
-t = 5 s so that it happens within the 60 s horizon) and show what they claim."""
+t = 5 s so that it happens within the 60 s horizon) and show what they claim. Their sweeps are
+the quick runs of tests/studies/conftest.py (shared with test_every_study_quick); `mmauv report
+--reuse` then draws the report from them."""
 from pathlib import Path
 
 import pandas as pd
@@ -10,9 +12,11 @@ ROOT = Path(__file__).resolve().parents[2]
 NAMES = ["remus_speed", "remus_failsafe", "remus_sigma_rmax"]
 
 
-def test_remus_studies_quick(tmp_path):
-    out = tmp_path / "rep"
-    rc = main(["report", "--quick", "--out", str(out), "--sweeps", str(ROOT / "sweeps"),
+def test_remus_studies_quick(quick_studies):
+    for name in NAMES:
+        assert quick_studies.run(name)["error"] is None, name
+    out = quick_studies.out
+    rc = main(["report", "--quick", "--reuse", "--out", str(out), "--sweeps", str(ROOT / "sweeps"),
                "--analysis", str(ROOT / "analysis"), "--only", *NAMES])
     assert rc == 0
     md = (out / "report.md").read_text()

@@ -72,11 +72,14 @@ def _s5_5_expected():
             "5.10": (math.sqrt(1.01 / (k * d45)),) * 2, "5.17": (math.sqrt(1.01 / (k * d10)) / 1.1,) * 2}
 
 
-def test_report_quick(tmp_path):
-    out = tmp_path / "rep"
-    rc = main(["report", "--quick", "--out", str(out), "--sweeps", str(ROOT / "sweeps"),
-               "--analysis", str(ROOT / "analysis"),
-               "--only", "fig5_1_actuation", "fig4_14_saturation", "s5_5_analytic"])
+def test_report_quick(quick_studies):
+    """The report of three quick studies: fig5_1_actuation's sweep is the shared quick run
+    (tests/studies/conftest.py), which the report reuses (--reuse); the two analyses run here."""
+    names = ["fig5_1_actuation", "fig4_14_saturation", "s5_5_analytic"]
+    assert quick_studies.run(names[0])["error"] is None
+    out = quick_studies.out
+    rc = main(["report", "--quick", "--reuse", "--out", str(out), "--sweeps", str(ROOT / "sweeps"),
+               "--analysis", str(ROOT / "analysis"), "--only", *names])
     assert rc == 0
     md = (out / "report.md").read_text()
     assert "![" in md and "fig5_1_actuation/fig5_1.png" in md
