@@ -47,12 +47,13 @@ def test_unlimited_run_exceeds_the_limits():
 
 def test_a_sweep_value_of_inf_is_no_limit():
     """The switches on, the limits infinite and the time constants 0: the run equals the ideal
-    one to rounding (the servo's delta + (cmd - delta) is cmd to an ulp)."""
-    opts = default_options(t_end=10.0, output_every_s=0.01, mma_force_limit=True, mma_speed_limit=True,
+    one to rounding (the servo's delta + (cmd - delta) is cmd to an ulp). The ideal run is the
+    program of test_unlimited_run_exceeds_the_limits (30 s)."""
+    opts = default_options(t_end=30.0, output_every_s=0.01, mma_force_limit=True, mma_speed_limit=True,
                            dp_servo=True, thrust_limit=True, thrust_lag=True)
     p = P.replace(P.default_params(), **{"scenario.t_dive": 1.0})
     on = simulate_jit(opts)(p)[0]
-    off = simulate_jit(default_options(t_end=10.0, output_every_s=0.01))(p)[0]
+    off = simulate_jit(default_options(t_end=30.0, output_every_s=0.01))(p)[0]
     for ch in ("z", "r_px", "delta_dp_deg", "thrust_N"):
         np.testing.assert_allclose(np.asarray(on[ch]), np.asarray(off[ch]), rtol=1e-9, atol=1e-12)
 
@@ -68,14 +69,14 @@ def test_servo_follows_its_first_order_step_response():
 
 def test_servo_rate_limit_gives_a_ramp():
     vals = {"vehicle.dp_rate_max_deg": 20.0, "manual.delta_dp_deg": 10.0}
-    tr, _ = _run(vals, t_end=1.0, actuation="manual")
+    tr, _ = _run(vals, t_end=3.0, actuation="manual")  # the servo program of the test above
     np.testing.assert_allclose(tr["delta_dp_deg"], np.minimum(20.0 * (tr["t"] + 0.01), 10.0), atol=1e-9)
 
 
 def test_stuck_planes_override_the_servo():
     vals = {"vehicle.dp_time_constant": 1.0, "manual.delta_dp_deg": 10.0, "failure.stuck_from_s": 0.5,
             "failure.stuck_dp_deg": -5.0}
-    tr, _ = _run(vals, t_end=1.0, actuation="manual")
+    tr, _ = _run(vals, t_end=3.0, actuation="manual")  # the servo program of the tests above
     after = tr["t"] >= 0.5
     assert np.all(tr["delta_dp_deg"][after] == -5.0) and np.all(tr["delta_dp_deg"][~after] >= 0)
 

@@ -17,12 +17,18 @@ DEG = np.pi / 180.0
 SIMULATE = jax.jit(simulate, static_argnums=1)  # one compile per Options across the tests
 
 
+def step_input_config(preset="remus100", extra=(), t_end=200):
+    """The PVS step input, every step sampled (one program for the fixtures and mean_thrust)."""
+    return load_config(None, [f"vehicle.preset={preset}", "scenario.reference=step_input",
+                              "scenario.dt=0.02", f"scenario.t_end={t_end}", "scenario.output_every_s=0.02",
+                              "scenario.integrator=semi_implicit_euler", *extra])
+
+
 def run_step_input(preset="remus100", extra=(), t_end=200):
-    cfg = load_config(None, [f"vehicle.preset={preset}", "scenario.reference=step_input",
-                             "scenario.dt=0.02", f"scenario.t_end={t_end}", "scenario.output_every_s=0.2",
-                             "scenario.integrator=semi_implicit_euler", *extra])
+    """The step input's trace every 0.2 s (the PVS fixtures' rows)."""
+    cfg = step_input_config(preset, extra, t_end)
     trace, _ = SIMULATE(cfg.params(), cfg.options())
-    tr = {k: np.asarray(v) for k, v in trace.items()}
+    tr = {k: np.asarray(v)[::10] for k, v in trace.items()}
     return dict(
         eta=np.stack([tr["x_n"], tr["y_n"], tr["z"], tr["phi_deg"] * DEG, tr["theta_deg"] * DEG,
                       tr["psi_deg"] * DEG], 1),
@@ -128,9 +134,7 @@ def test_a_sweep_over_the_preset_exits_2(tmp_path, capsys):
 def test_mean_thrust_is_the_propellers_thrust():
     """The REMUS's mean_thrust metric is the mean of the propeller's (1 - t) T (its F_u is 0): on
     the step input at steady rpm it equals the trace's thrust_N averaged over the same steps."""
-    cfg = load_config(None, ["vehicle.preset=remus100", "scenario.reference=step_input",
-                             "scenario.dt=0.02", "scenario.t_end=20", "scenario.output_every_s=0.02",
-                             "scenario.integrator=semi_implicit_euler"])
+    cfg = step_input_config()  # the program of test_step_input_reproduces_pvs
     trace, met = SIMULATE(cfg.params(), cfg.options())
     thrust = np.asarray(trace["thrust_N"])
     assert float(met["mean_thrust"]) > 10.0

@@ -34,7 +34,14 @@ def batch():
     return stack_params(runs)
 
 
-def test_blocks_are_padded_calls_of_one_compiled_function(batch):
+@pytest.fixture(scope="module")
+def one_call(batch):
+    """(trace dict, metrics) of the batch in one compiled call: the reference of the blockings."""
+    samples, metrics = BatchedSimulate(OPTS, 1, chunk=256)(batch)
+    return trace_dict(samples), metrics
+
+
+def test_blocks_are_padded_calls_of_one_compiled_function(batch, one_call):
     fn = BatchedSimulate(OPTS, 1, chunk=4)
     assert fn.block_rows(11) == (4, 3)
     blocks = list(fn.blocks(batch))
@@ -48,8 +55,7 @@ def test_blocks_are_padded_calls_of_one_compiled_function(batch):
     trace = trace_dict(samples)
     assert trace["z"].shape == (11, OPTS.n_samples + 1)
 
-    ref_samples, ref_metrics = BatchedSimulate(OPTS, 1, chunk=256)(batch)
-    ref_trace = trace_dict(ref_samples)
+    ref_trace, ref_metrics = one_call
     for k, v in ref_metrics.items():
         np.testing.assert_allclose(np.asarray(metrics[k]), np.asarray(v), rtol=1e-12, atol=1e-12,
                                    err_msg=k)
@@ -94,7 +100,7 @@ def _names(params):
     return [jax.tree_util.keystr(k) for k, _ in jax.tree_util.tree_flatten_with_path(params)[0]]
 
 
-def test_leaves_that_do_not_vary_enter_the_call_once(batch):
+def test_leaves_that_do_not_vary_enter_the_call_once(batch, one_call):
     flags = varying_leaves(batch)  # u_ref and m_p vary; z0 is always marked
     assert {n for n, f in zip(_names(batch), flags) if f} == {
         ".control.u_ref", ".vehicle.m_p", ".scenario.z0"}
@@ -105,8 +111,7 @@ def test_leaves_that_do_not_vary_enter_the_call_once(batch):
     samples, metrics = fn(batch)
     assert fn.jitted._cache_size() == 1 and metrics["final_z"].shape == (11,)
     trace = trace_dict(samples)
-    ref_samples, ref_metrics = BatchedSimulate(OPTS, 1, chunk=256)(batch)
-    ref_trace = trace_dict(ref_samples)
+    ref_trace, ref_metrics = one_call
     # equal to rounding: XLA folds the shared constants differently
     for got, ref in ((metrics, ref_metrics), (trace, ref_trace)):
         for k, v in ref.items():

@@ -7,7 +7,7 @@ import numpy as np
 from mmauv_jax.config.options import default_options
 from mmauv_jax.config.params import default_params, replace
 from mmauv_jax.model.currents import gauss_markov_step, initial_state
-from mmauv_jax.sim.rollout import simulate
+from mmauv_jax.sim.single import simulate_jit
 
 
 def test_gauss_markov_statistics():
@@ -39,11 +39,11 @@ def test_seeded_current_moves_the_vehicle_reproducibly():
     base = {"scenario.z_step": 0.0, "environment.current_ned": np.array([0.0, 0.1, 0.0]),
             "environment.current_speed_sigma": 0.05, "environment.current_dir_sigma_deg": 30.0,
             "environment.current_time_constant": 20.0}
-    runs = {}
-    for gm in (True, False):
-        opts = default_options(t_end=60.0, rudder=True, heading_law="pid", current_gm=gm)
-        runs[gm] = jax.jit(lambda p, opts=opts: simulate(p, opts)[0]["y_n"])
-    y = lambda gm, seed: np.asarray(runs[gm](replace(default_params(), **base, **{"sensors.seed": seed})))  # noqa: E731
+    # the heading-PID program of tests/steering/test_steering.py (t_end = 120 s), with and
+    # without the Gauss-Markov current
+    runs = {gm: simulate_jit(default_options(t_end=120.0, rudder=True, heading_law="pid", current_gm=gm))
+            for gm in (True, False)}
+    y = lambda gm, seed: np.asarray(runs[gm](replace(default_params(), **base, **{"sensors.seed": seed}))[0]["y_n"])  # noqa: E731
     a = y(True, 1.0)
     assert np.array_equal(a, y(True, 1.0))
     assert np.max(np.abs(a - y(True, 2.0))) > 1e-3 and np.max(np.abs(a - y(False, 1.0))) > 1e-3

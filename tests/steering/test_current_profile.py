@@ -20,7 +20,7 @@ def test_depth_factor_is_the_piecewise_linear_interpolation():
 def test_profile_scales_the_current_seen_by_every_force():
     """A level run near z = 0 in a profile of factor 0.4 there is the run in the constant current
     0.4 v_c (the relative flow of lift, drag, planes, rudder and damping is the same)."""
-    opts = dict(t_end=30.0, rudder=True, heading_law="pid")
+    opts = dict(t_end=120.0, rudder=True, heading_law="pid")  # b: the program of test_steering's PID test
     cur = np.array([0.0, 0.3, 0.0])
     p = replace(default_params(), **{"scenario.z_step": 0.0, "environment.current_ned": cur})
     run = lambda o, p: simulate_jit(o)(p)[0]  # noqa: E731
