@@ -5,22 +5,65 @@ place of a hard clip (Options.smooth), so that a saturated actuator still passes
 """
 from __future__ import annotations
 
+import functools
+
+import jax
 import jax.numpy as jnp
+from jax.ad_checkpoint import checkpoint_name
+from jax.custom_derivatives import SymbolicZero
+
+from mmauv_jax.xla.stages import SAVED
 
 
+def _smooth_saturation_parts(x, x_lim, order):
+    """(value, d value / dx) of eq 4.39 (see `smooth_saturation`); the value's operations are
+    those of the plain formula, so its results are the same bits."""
+    two_o = 2 * order
+    ratio = jnp.abs(x) / x_lim
+    big = ratio > 1.0
+    inv = jnp.where(big, 1.0 / jnp.where(big, ratio, 1.0), 1.0)
+    q_small = 1.0 + jnp.where(big, 1.0, ratio) ** two_o
+    p_small = q_small ** (1.0 / two_o)
+    small_form = x / p_small
+    q_big = 1.0 + inv**two_o
+    p_big = q_big ** (1.0 / two_o)
+    big_form = jnp.sign(x) * x_lim / p_big
+    # d/dx of x q^(-1/n), q = 1 + r^n: q^(-1/n - 1) = 1 / (p q); of the big form, with
+    # i = x_lim/|x|: i^(n+1) / (p q). Products of the value's powers, no new `pow`.
+    d_small = 1.0 / (p_small * q_small)
+    d_big = inv ** (two_o + 1) / (p_big * q_big)
+    return jnp.where(big, big_form, small_form), jnp.where(big, d_big, d_small)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(2,))
 def smooth_saturation(x, x_lim, order=2):
     """Eq 4.39: x / (1 + (x/x_lim)^(2o))^(1/(2o)); tends to a hard clip as o -> inf.
 
     Written so that large |x| neither overflows nor loses the limit: for |x| > x_lim it uses
     the equivalent sign(x) x_lim / (1 + (x_lim/x)^(2o))^(1/(2o)).
+    Its derivative is written out (`_smooth_saturation_parts`): autodiff of the fractional
+    power adds a `pow` per form (a scalar libm call on XLA:CPU) to the gradient's recomputation.
     """
-    two_o = 2 * order
-    ratio = jnp.abs(x) / x_lim
-    big = ratio > 1.0
-    inv = jnp.where(big, 1.0 / jnp.where(big, ratio, 1.0), 1.0)
-    small_form = x / (1.0 + jnp.where(big, 1.0, ratio) ** two_o) ** (1.0 / two_o)
-    big_form = jnp.sign(x) * x_lim / (1.0 + inv**two_o) ** (1.0 / two_o)
-    return jnp.where(big, big_form, small_form)
+    return _smooth_saturation_parts(x, x_lim, order)[0]
+
+
+def _smooth_saturation_jvp(order, primals, tangents):
+    (x, x_lim), (dx, dlim) = primals, tangents
+    out, d_dx = _smooth_saturation_parts(x, x_lim, order)
+    # stored per step by reverse mode's segments, so their pows are not computed again
+    out, d_dx = checkpoint_name(out, SAVED), checkpoint_name(d_dx, SAVED)
+    parts = []
+    if type(dx) is not SymbolicZero:
+        parts.append(d_dx * dx)
+    if type(dlim) is not SymbolicZero:
+        # degree-1 homogeneous in (x, x_lim): x ds/dx + x_lim ds/dx_lim = s
+        parts.append((out - x * d_dx) / x_lim * dlim)
+    tangent = functools.reduce(jnp.add, parts) if parts else jnp.zeros_like(out)
+    return out, tangent
+
+
+# symbolic zeros: a limit that is a constant (the usual case) costs no tangent work
+smooth_saturation.defjvp(_smooth_saturation_jvp, symbolic_zeros=True)
 
 
 def smooth_saturation_range(x, x_min, x_max, order=2):

@@ -30,9 +30,13 @@ from mmauv_jax.config.options import Options
 from mmauv_jax.config.params import Params
 from mmauv_jax.sim import rollout
 from mmauv_jax.xla.setup import check_dtype
+from mmauv_jax.xla.stages import SAVED
 
 SEGMENT = 20  # steps per checkpointed segment: its residuals stay in cache in the backward pass
 MAX_SEGMENTS = 1 << 16  # one level up to this many stored states (~0.3 KB per run each)
+# what a segment's checkpoint stores besides its first state: the values named `stages.SAVED`
+# at every step (None: nothing, every value is recomputed)
+POLICY = jax.checkpoint_policies.save_only_these_names(SAVED)
 
 
 class SegmentPlan(NamedTuple):
@@ -66,11 +70,11 @@ def _chunked(run: Callable[[Any, int], Any], state, n: int, length: int):
     one checkpointed call for the remainder: reverse mode stores the state before each call."""
     n_seg, rem = divmod(n, length)
     if n_seg:
-        seg = jax.checkpoint(lambda s: run(s, length), prevent_cse=False)
+        seg = jax.checkpoint(lambda s: run(s, length), prevent_cse=False, policy=POLICY)
         state, _ = jax.lax.scan(lambda s, _: (seg(s), None), state, None, length=n_seg)
     if rem:
         # outside a scan: prevent_cse keeps XLA from merging the recomputation with the forward
-        state = jax.checkpoint(lambda s: run(s, rem))(state)
+        state = jax.checkpoint(lambda s: run(s, rem), policy=POLICY)(state)
     return state
 
 

@@ -11,6 +11,11 @@ import jax.numpy as jnp
 
 Stage = Callable[[Callable[[], Any]], Any]
 
+# `jax.ad_checkpoint.checkpoint_name` of the values that reverse mode's checkpointed segments
+# store per step instead of recomputing them in the backward pass (sim/checkpointed.py): the
+# results of expensive scalar calls (the smooth saturation's fractional powers, libm `pow`)
+SAVED = "saved_per_step"
+
 
 def direct(fn):
     """The trivial stage: evaluate fn() in place."""
