@@ -22,17 +22,18 @@ def _smooth_saturation_parts(x, x_lim, order):
     ratio = jnp.abs(x) / x_lim
     big = ratio > 1.0
     inv = jnp.where(big, 1.0 / jnp.where(big, ratio, 1.0), 1.0)
-    q_small = 1.0 + jnp.where(big, 1.0, ratio) ** two_o
-    p_small = q_small ** (1.0 / two_o)
-    small_form = x / p_small
-    q_big = 1.0 + inv**two_o
-    p_big = q_big ** (1.0 / two_o)
-    big_form = jnp.sign(x) * x_lim / p_big
-    # d/dx of x q^(-1/n), q = 1 + r^n: q^(-1/n - 1) = 1 / (p q); of the big form, with
-    # i = x_lim/|x|: i^(n+1) / (p q). Products of the value's powers, no new `pow`.
-    d_small = 1.0 / (p_small * q_small)
-    d_big = inv ** (two_o + 1) / (p_big * q_big)
-    return jnp.where(big, big_form, small_form), jnp.where(big, d_big, d_small)
+    small_form = x / (1.0 + jnp.where(big, 1.0, ratio) ** two_o) ** (1.0 / two_o)
+    big_form = jnp.sign(x) * x_lim / (1.0 + inv**two_o) ** (1.0 / two_o)
+    out = jnp.where(big, big_form, small_form)
+    # The derivative from the value, so that the powers have one reader (XLA:CPU copies a
+    # producer into each reader). With p = q^(1/n), q = 1 + r^n, n = 2o: d/dx of x / p is
+    # 1 / (p q) = (out / x) (1 - (out / x_lim)^n); of sign(x) x_lim / p (i = x_lim/|x|):
+    # i^(n+1) / (p q) = (i |out| / x_lim)^(n+1). Integer powers only.
+    zero = x == 0.0
+    slope = jnp.where(zero, 1.0, out / jnp.where(zero, 1.0, x))
+    d_small = slope * (1.0 - (out / x_lim) ** two_o)
+    d_big = (inv * jnp.abs(out) / x_lim) ** (two_o + 1)
+    return out, jnp.where(big, d_big, d_small)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(2,))
