@@ -13,7 +13,10 @@ segment at a time, storing that segment's residuals (every intermediate the tran
 few hundred values per step and run), and transposes it. A short segment keeps those residuals
 in cache: with 200-step segments the backward pass was bound by the memory traffic of its
 residuals (benchmarks/RESULTS.md, "Reverse mode"). So the default is `SEGMENT` = 20 steps, and
-reverse mode costs one forward pass, one recomputation and the transpose. Past `MAX_SEGMENTS`
+reverse mode costs one forward pass, one recomputation and the transpose. A segment's checkpoint
+also stores, at every step, the values named `stages.SAVED` (`POLICY`: the smooth saturation's
+value and derivative, whose libm `pow` is the costliest scalar call of the step), so the
+recomputation skips them. Past `MAX_SEGMENTS`
 segments the plan nests a second level (`plan.group` segments per outer checkpoint, about
 sqrt(n_segments)): the stored states drop to ~2 sqrt(n_segments) for one more recomputation.
 """
@@ -65,16 +68,17 @@ def segment_plan(n_steps: int, segment: int | None = None,
     return SegmentPlan(seg, math.isqrt(n_seg - 1) + 1)
 
 
-def _chunked(run: Callable[[Any, int], Any], state, n: int, length: int):
+def _chunked(run: Callable[[Any, int], Any], state, n: int, length: int, policy=None):
     """`run(state, n)` as n // length `jax.checkpoint`-ed calls of run(., length) in a scan, then
-    one checkpointed call for the remainder: reverse mode stores the state before each call."""
+    one checkpointed call for the remainder: reverse mode stores the state before each call
+    (and what `policy` saves inside it)."""
     n_seg, rem = divmod(n, length)
     if n_seg:
-        seg = jax.checkpoint(lambda s: run(s, length), prevent_cse=False, policy=POLICY)
+        seg = jax.checkpoint(lambda s: run(s, length), prevent_cse=False, policy=policy)
         state, _ = jax.lax.scan(lambda s, _: (seg(s), None), state, None, length=n_seg)
     if rem:
         # outside a scan: prevent_cse keeps XLA from merging the recomputation with the forward
-        state = jax.checkpoint(lambda s: run(s, rem), policy=POLICY)(state)
+        state = jax.checkpoint(lambda s: run(s, rem), policy=policy)(state)
     return state
 
 
@@ -88,8 +92,10 @@ def checkpointed_loop(body: Callable[[Any], Any], state, n_steps: int,
         return jax.lax.scan(lambda c, _: (body(c), None), s, None, length=m)[0]
 
     if plan.group <= 1:
-        return _chunked(steps, state, n_steps, plan.segment)
-    inner = lambda s, m: _chunked(steps, s, m, plan.segment)  # noqa: E731
+        return _chunked(steps, state, n_steps, plan.segment, POLICY)
+    # the per-step SAVED values only inside a group (its recomputation stores them), so that
+    # two levels keep their memory ~2 sqrt(n_segments) states
+    inner = lambda s, m: _chunked(steps, s, m, plan.segment, POLICY)  # noqa: E731
     return _chunked(inner, state, n_steps, plan.segment * plan.group)
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import mmauv_jax as mm
+from mmauv_jax.control.saturation import smooth_saturation
 from mmauv_jax.sim import checkpointed as ck
 from mmauv_jax.sim.rollout import simulate
 
@@ -27,11 +28,12 @@ def test_segment_plan_from_the_horizon():
 
 
 def _toy(theta, plan, n=103):
-    """A damped nonlinear oscillator driven by theta, the sum of x^2 over the steps."""
+    """A damped nonlinear oscillator driven by theta, the sum of x^2 over the steps; with a
+    smooth saturation, whose value and derivative are named `stages.SAVED` (stored per step)."""
 
     def body(s):
         x, v, acc = s
-        a = -theta[0] * jnp.sin(x) - theta[1] * v
+        a = -theta[0] * jnp.sin(x) - theta[1] * v + smooth_saturation(theta[1] * x, 0.4, 3)
         return x + 0.01 * v, v + 0.01 * a, acc + x * x
 
     s0 = (jnp.asarray(1.0), jnp.asarray(0.0), jnp.asarray(0.0))
@@ -49,6 +51,20 @@ def test_loop_equals_plain_scan_values_and_gradients(plan):
     np.testing.assert_allclose(val, ref, rtol=1e-14)
     np.testing.assert_allclose(g, g_ref, rtol=1e-12)
     assert abs(float(g[0])) > 1e-3  # a real gradient
+
+
+@pytest.mark.parametrize("plan", [ck.SegmentPlan(10, 1), ck.SegmentPlan(7, 3)])
+def test_saved_values_are_stored_per_step_not_recomputed(plan):
+    """`checkpointed.POLICY`: the SAVED values (value and derivative of the saturation) are
+    residuals of the segments' loop, one per step of the horizon (one level) or of a group's
+    recomputation (two levels: the outer checkpoint stores states only)."""
+    from jax._src.ad_checkpoint import saved_residuals
+
+    shapes = [aval.shape for aval, _ in saved_residuals(lambda th: _toy(th, plan), jnp.array([2.0, 0.3]))]
+    if plan.group == 1:  # 103 steps: 10 segments x 10 steps, value and derivative, + remainder
+        assert shapes.count((10, 10)) == 2 and shapes.count((3,)) >= 2
+    else:  # 4 groups of 21 steps + 19: the outer level keeps states (and scalars) only
+        assert max(len(sh) for sh in shapes) == 1 and (4,) in shapes
 
 
 def _ise(p, opts, plan):
