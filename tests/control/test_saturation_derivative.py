@@ -13,14 +13,14 @@ LIM = 0.8
 
 
 def plain(x, x_lim, order):
-    """Eq 4.39 written as before the custom rule (autodiff differentiates its fractional powers)."""
-    two_o = 2 * order
-    ratio = jnp.abs(x) / x_lim
-    big = ratio > 1.0
-    inv = jnp.where(big, 1.0 / jnp.where(big, ratio, 1.0), 1.0)
-    small_form = x / (1.0 + jnp.where(big, 1.0, ratio) ** two_o) ** (1.0 / two_o)
-    big_form = jnp.sign(x) * x_lim / (1.0 + inv**two_o) ** (1.0 / two_o)
-    return jnp.where(big, big_form, small_form)
+    """Eq 4.39 in the operations of the formula before the custom rule (autodiff then
+    differentiates its fractional powers): the oracle of the values' bits and of the derivative."""
+    n = 2 * order
+    r = jnp.abs(x) / x_lim
+    big = r > 1.0
+    below = x / (1.0 + jnp.where(big, 1.0, r) ** n) ** (1.0 / n)
+    above = jnp.sign(x) * x_lim / (1.0 + jnp.where(big, 1.0 / jnp.where(big, r, 1.0), 1.0) ** n) ** (1.0 / n)
+    return jnp.where(big, above, below)
 
 
 def _grads(f, order):
