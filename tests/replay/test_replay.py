@@ -154,7 +154,7 @@ def test_the_run_starts_at_rest_in_the_first_rows_pose(tmp_path):
     # a 20 s log on THESIS's grid: the compiled replay of test_replay_..._reproduces_it[thesis]
     log = tmp_path / "pose.csv"
     log.write_text("t,thrust_N,r_px,delta_dp_deg,z,theta_deg,phi_deg,psi_deg\n"
-                   "0,0,0.2,0,5.0,10.0,3.0,45.0\n20,0,0.2,0,5.0,10.0,3.0,45.0\n")
+                   "0,0,0.2,0,5.0,10.0,3.0,45.0\n20,0,-0.1,0,9.0,-4.0,-2.0,90.0\n")  # the LAST row differs
     trace, _ = run_single(load_config(None, [*THESIS, "scenario.reference=replay", f"scenario.replay_file={log}"]))
     first = trace.iloc[0]
     assert (first["z"], first["theta_deg"], first["phi_deg"], first["psi_deg"], first["r_px"]) == pytest.approx(
