@@ -196,16 +196,10 @@ class DesignProblem:
 
 def values_and_slopes(gains, y) -> tuple[np.ndarray, np.ndarray]:
     """(x, dx/dy), each (R, D): the keys' values at optimiser coordinates y (R, D) and the
-    slopes of their transforms (tune.spec.GainSpec.to_gain: x = lo + (hi - lo) s or
-    exp(a + (b - a) s), s = 1 / (1 + e^-y), ds/dy = s (1 - s))."""
+    slopes of their transforms (tune.spec.GainSpec.to_gain / slope)."""
     y = np.atleast_2d(np.asarray(y, float))
     x = np.stack([g.to_gain(y[:, i]) for i, g in enumerate(gains)], axis=1)
-    q = np.exp(-np.abs(y))
-    ds = q / (1.0 + q) ** 2  # s (1 - s) without the cancellation of 1 - s near s = 1
-    slope = np.stack([(g.hi - g.lo) * np.ones(len(y)) if g.transform != "log"
-                      else x[:, i] * (np.log(g.hi) - np.log(g.lo)) for i, g in enumerate(gains)],
-                     axis=1)
-    return x, slope * ds
+    return x, np.stack([g.slope(y[:, i]) for i, g in enumerate(gains)], axis=1)
 
 
 def _pad_rows(a: np.ndarray, size: int) -> np.ndarray:

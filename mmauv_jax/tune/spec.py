@@ -109,6 +109,17 @@ class GainSpec:
             return xp.exp(a + (b - a) * s)
         return self.lo + (self.hi - self.lo) * s
 
+    def slope(self, y):
+        """d gain / d y at optimiser coordinates y (numpy): (hi - lo) s (1 - s), or gain x
+        (ln hi - ln lo) s (1 - s) for "log", with s (1 - s) = q / (1 + q)^2, q = e^-|y| (no
+        cancellation of 1 - s near s = 1)."""
+        y = np.asarray(y, float)
+        q = np.exp(-np.abs(y))
+        ds = q / (1.0 + q) ** 2
+        if self.transform == "log":
+            return self.to_gain(y) * (math.log(self.hi) - math.log(self.lo)) * ds
+        return (self.hi - self.lo) * ds
+
 
 def _unit(g: GainSpec, x):
     if g.transform == "log":

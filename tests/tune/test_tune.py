@@ -52,6 +52,11 @@ def test_transforms_keep_gains_inside_bounds(transform, lo, hi):
     assert np.all((xi > lo) & (xi < hi))
     np.testing.assert_allclose(g.to_unbounded(xi), inner, rtol=1e-6, atol=1e-6)
     assert np.all(np.diff(g.to_gain(np.sort(inner))) > 0)  # monotone
+    # the slope (the design's chain rule) equals central differences of to_gain
+    h = 1e-6
+    np.testing.assert_allclose(g.slope(inner), (g.to_gain(inner + h) - g.to_gain(inner - h)) / (2 * h),
+                               rtol=1e-6)
+    assert np.all(g.slope(np.array([-40.0, 40.0])) > 0)  # no cancellation far out
 
 
 def test_start_on_a_bound_is_moved_inside():
