@@ -104,6 +104,8 @@ def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, tit
     trace is frozen there, not a real state) and the title says so. `t_lost_depth` (s): the run
     lost its depth then (|e_z| > scenario.max_depth_error): a dashed line and the title say so.
     """
+    if not traces:
+        raise ValueError("time_series_panels: no traces to draw (an empty figure says nothing)")
     height = 2.3 if len(panels) <= 6 else 1.9
     ratios = [2.5 if len(p) > 3 else 1.0 for p in panels]  # the track needs room for its shape
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, height * sum(ratios) + 0.6),

@@ -215,11 +215,15 @@ PANEL_INFO = {
 }
 
 
-def time_series_figure(result, spec: dict, path: Path) -> Path:
+def time_series_figure(result, spec: dict, path: Path) -> Path | None:
+    """The study figure `spec` (its `where` selects the runs, at most `max_runs`) drawn to path;
+    None, and nothing drawn, when no run of the sweep matches `where`."""
     from mmauv_jax.output.plotting import time_series_panels
     from mmauv_jax.studies.checks import select
 
     rows = select(result.summary, spec.get("where") or {})  # a value or a list of values per key
+    if rows.empty:
+        return None
     rows = rows.head(int(spec.get("max_runs", 8)))
     traces = {}
     for _, r in rows.iterrows():
@@ -268,8 +272,14 @@ def run_study(name: str, path: Path, out: Path, quick: bool, analysis_dir: Path,
                     res["figures"].append((p, spec.get("title", p.stem)))
             for i, spec in enumerate(st.get("figures", [])):
                 p = sdir / spec.get("file", f"series-{i + 1}.png")
-                time_series_figure(result, spec, p)
-                res["figures"].append((p, spec.get("title", p.stem)))
+                if time_series_figure(result, spec, p) is not None:
+                    res["figures"].append((p, spec.get("title", p.stem)))
+                elif quick:  # the quick run's smaller grid need not hold every figure's runs
+                    res["sentences"].append(f"{p.name} is not drawn in the quick run: no run of its "
+                                            f"reduced grid matches {spec.get('where')}.")
+                else:
+                    raise ValueError(f"figure {p.name}: no run of the sweep matches its where = "
+                                     f"{spec.get('where')}")
             if "table" in st:
                 h, rows = key_table(result.summary, st["table"])
                 first_metric = len([g for g in st["table"].get("group", []) if g in result.summary]) + 2

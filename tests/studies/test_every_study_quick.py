@@ -38,6 +38,35 @@ def test_checks_read_runs_of_the_quick_grid(name):
             assert len(checks.select(runs, sel)) > 0, (chk["claim"], sel)
 
 
+@pytest.mark.parametrize("name", sorted(STUDIES))
+def test_figures_select_runs_of_the_full_grid(name):
+    """Each study figure's `where` selects runs of the full grid (no compute): a full report draws
+    every figure it names."""
+    st, cfg = report.load_study(STUDIES[name], quick=False)
+    if cfg is None:
+        return
+    plan = build_plan(cfg)
+    runs = pd.DataFrame(plan.axis_columns(np.arange(plan.n_runs)))
+    for spec in st.get("figures", []):
+        assert len(checks.select(runs, spec.get("where") or {})) > 0, (spec.get("file"), spec.get("where"))
+
+
+def test_a_figure_without_runs_is_not_drawn(tmp_path):
+    """A figure whose `where` matches no run is not drawn (no empty axes): None and no file."""
+    summary = pd.DataFrame({"run_id": [0], "variant": [0], "control.K_pz": [0.1]})
+    traces = pd.DataFrame({"run_id": [0, 0], "t": [0.0, 1.0], "z": [0.0, 1.0]})
+    result = type("R", (), {"summary": summary, "traces": traces, "axes": {}})()
+    p = tmp_path / "f.png"
+    assert report.time_series_figure(result, {"where": {"control.K_pz": 1.0}, "channels": ["z"]}, p) is None
+    assert not p.exists()
+    assert report.time_series_figure(result, {"where": {"control.K_pz": 0.1}, "channels": ["z"]}, p) == p
+    assert p.read_bytes()[:8] == PNG_MAGIC
+    from mmauv_jax.output.plotting import time_series_panels
+
+    with pytest.raises(ValueError, match="no traces to draw"):
+        time_series_panels({}, tmp_path / "empty.png")
+
+
 @pytest.mark.all_studies
 @pytest.mark.parametrize("name", sorted(STUDIES))
 def test_study_runs_quick(name, quick_studies):
@@ -63,6 +92,10 @@ def test_study_runs_quick(name, quick_studies):
         assert p.is_file() and p.stat().st_size > 5000, p
         assert p.read_bytes()[:8] == PNG_MAGIC, p
         assert caption
+    drawn = {Path(p).name for p, _ in res["figures"]}
+    for spec in st.get("figures", []):  # a study figure is drawn, or the report says why not
+        f = spec.get("file")
+        assert f in drawn or any(s.startswith(f"{f} is not drawn in the quick run") for s in res["sentences"]), f
     assert len(res["checks"]) >= len(st.get("checks", []))
     for c in res["checks"]:
         assert c["claim"] in checks.CLAIMS
