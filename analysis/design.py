@@ -38,13 +38,17 @@ def analyse(ctx):
     tables = [("Front (exact model; objective: training mission objective, normalised)",
                ["weight"] + short + ["cost", "objective", "objective held-out", "all constraints held-out"],
                front_rows)]
+    fixed = bool(res.check) and res.check[0]["compared"] == "fixed_gains"
     if res.check:
+        head = ["weight", "grid's best", "gradient" + (" (hardware alone, grid's gains)" if fixed else ""),
+                "gap [%]", "within 2 %", "grid runs", "gradient runs", "fewer runs"]
+        if fixed:
+            head += ["co-design (gains tuned too)", "co-design gap [%]"]
         tables.append(("Brute-force check: the grid's best against the gradient's design at each weight "
-                       "(design objective, exact, training runs)",
-                       ["weight", "grid's best", "gradient", "gap [%]", "within 2 %", "grid runs",
-                        "gradient runs", "fewer runs"],
+                       "(design objective, exact, training runs)", head,
                        [[c["weight"], c["grid_objective"], c["gradient_objective"], c["gap_pct"],
                          c["within_2pct"], c["grid_runs"], c["gradient_runs"], f"{c['runs_ratio']:.1f}x"]
+                        + ([c["co_design_objective"], c["co_design_gap_pct"]] if fixed else [])
                         for c in res.check]))
     b = res.baseline
     row = f.loc[res.chosen]
@@ -54,16 +58,29 @@ def analyse(ctx):
     if res.check:
         gaps = [c["gap_pct"] for c in res.check]
         n_ok = sum(c["within_2pct"] for c in res.check)
-        same = ("the gradient and the grid search the same sizes" if not spec.gains else
-                "the gradient tunes the gains too, while the grid's designs keep them at their start "
-                "values: this compares the co-design with a sizes-only search, and a negative gap is "
-                "what tuning the gains adds")
+        if not spec.gains:
+            same = "the gradient and the grid search the same sizes"
+        elif fixed:
+            same = ("the grid keeps the gains at their start, and so does the compared gradient run, which "
+                    "moves the hardware alone with the same objective and weights")
+        else:
+            same = "each grid design has its own gains, tuned by the same step rule; compared with the co-design"
+        worse = [c for c in res.check if not c["within_2pct"]]
+        better = [c for c in res.check if c["gap_pct"] < -2.0]
         sent.append(f"Grid check: the gradient's design is within 2 % of the grid's best (or below it) at "
                     f"{n_ok} of {len(res.check)} weights (gaps {', '.join(f'{g:+.2f}' for g in gaps)} %; "
                     f"{same}) with {res.check[0]['gradient_runs']} simulated runs per weight against the "
                     f"grid's {res.check[0]['grid_runs']} ({res.check[0]['runs_ratio']:.1f}x fewer); "
                     f"{int(res.grid['feasible'].sum())} of {len(res.grid)} grid designs meet every hard "
-                    "constraint on the training runs.")
+                    "constraint on the training runs."
+                    + (f" At {len(better)} weights the gradient is more than 2 % below the grid's best: the "
+                       "grid is coarse (its points miss the optimum between them)." if better else "")
+                    + (f" At {len(worse)} weights the gradient is more than 2 % above the grid's best: the "
+                       "check fails there." if worse else ""))
+        if fixed:
+            co = [c["co_design_gap_pct"] for c in res.check]
+            sent.append("Tuning the gains with the sizes (the front) buys "
+                        f"{', '.join(f'{g:+.1f}' for g in co)} % against the grid's best at its fixed gains.")
         drop = res.history.groupby("iteration")["dropped_runs"].sum()
         if len(drop) and int(drop.iloc[0]) == spec.restarts * len(spec.cost_weights) * (
                 len(spec.train) + len(spec.failsafe_train)):

@@ -9,7 +9,8 @@ Writes
 * DIR/history.parquet: every design point's objective and values per iteration;
 * DIR/grid.parquet: the brute-force grid (when design.grid_points > 0);
 * DIR/summary.json: `gradient_best` and `grid_best` ({objective, runs, design}) at the chosen
-  weight, the comparison at every weight, the baseline (the config's design), runs, wall times;
+  weight (and `gradient_fixed_gains`, the gradient over the hardware alone at the grid's fixed
+  gains, which the check compares with the grid), the comparison at every weight, the baseline (the config's design), runs, wall times;
 * DIR/design.png: the front, the cost terms and the sizes along it, the grid's best marked.
 """
 from __future__ import annotations
@@ -35,6 +36,12 @@ def cmd_design(args) -> int:
     spec = parse_design(cfg)
     warn_idle_keys("design", cfg, args, options=options_for(
         cfg, spec.train + spec.holdout + spec.failsafe_train + spec.failsafe_holdout))
+    if spec.warnings and getattr(args, "strict", False):
+        from mmauv_jax.config.loading import ConfigError
+
+        raise ConfigError("; ".join(spec.warnings) + " (--strict: a key with no effect is an error)")
+    for line in spec.warnings:
+        print(f"mmauv design: warning: {line}", file=sys.stderr)
     if getattr(args, "check", False):
         print(f"design: config OK: hardware {', '.join(spec.hardware_keys)}; gains "
               f"{', '.join(g.key for g in spec.gains) or 'none'}; {len(spec.cost_weights)} cost "
@@ -63,9 +70,13 @@ def cmd_design(args) -> int:
               f"(held-out {r['objective_held_out']:.4g})  feasible(held-out) "
               f"{bool(r.get('feasible_held_out', r['feasible']))}  {vals}")
     for c in res.check:
-        print(f"  grid check w={c['weight']:g}: gradient {c['gradient_objective']:.4g} vs grid's "
+        what = "gradient (hardware alone, the grid's gains)" if c["compared"] == "fixed_gains" \
+            else "gradient"
+        co = (f"; co-design {c['co_design_objective']:.4g} ({c['co_design_gap_pct']:+.2f} %)"
+              if c["compared"] == "fixed_gains" else "")
+        print(f"  grid check w={c['weight']:g}: {what} {c['gradient_objective']:.4g} vs grid's "
               f"best {c['grid_objective']:.4g} ({c['gap_pct']:+.2f} %), {c['gradient_runs']} vs "
-              f"{c['grid_runs']} runs ({c['runs_ratio']:.1f}x fewer)")
+              f"{c['grid_runs']} runs ({c['runs_ratio']:.1f}x fewer){co}")
     print(f"design: chosen weight {summary['chosen_weight']:g}; wrote designs.parquet, best.toml, "
           f"design.png, summary.json to {out}/ in {time.perf_counter() - t0:.0f} s")
     return 0

@@ -122,6 +122,18 @@ class DepthForceSign(enum.StrEnum):
     PRINTED = "printed"  # eq 4.6 as printed, tau_z,d = -K_p,z e_z (linear and quadratic laws only)
 
 
+class GridGains(enum.StrEnum):
+    """`design.grid_gains`: the gains of the brute-force grid's designs (design.checks)."""
+    FIXED = "fixed"  # at their start; the check's gradient moves the hardware alone, at those gains
+    TUNED = "tuned"  # each grid design's gains tuned by the design's step rule; checked against the co-design
+
+
+class DesignCoordinates(enum.StrEnum):
+    """`design.coordinates`: the optimiser's coordinates of the design keys (design.coords)."""
+    BOX = "box"  # each key's place in its bounds, u in [0, 1]; projected steps reach a bound
+    UNBOUNDED = "unbounded"  # the tuning's sigmoid map onto (lo, hi): a bound only asymptotically
+
+
 # config key (schema.FIELDS) -> the enum of its allowed values
 CHOICES: dict[str, type[enum.StrEnum]] = {
     "control.actuation": Actuation,

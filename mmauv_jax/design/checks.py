@@ -125,26 +125,85 @@ def spacing(d, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def compare(d, front, grid_df, gvals, gev, grad_runs: int) -> list[dict]:
-    """Per cost weight: the grid's best design against the gradient's (both exact, training)."""
+def grid_tuned(d, log):
+    """Every grid design with its own gains (`design.grid_gains = "tuned"`): at each cost weight
+    the gains of every grid design start at their start values and take `design.iterations`
+    steps of the design's step rule (front._gradient) with the hardware held; then the exact
+    model on the training runs. Returns (table with a `weight` column, values (W, G, D), a
+    callable weight index -> Evaluation of that weight's G designs, runs per weight)."""
+    from mmauv_jax.design.front import _gradient
+
+    spec = d.spec
+    axes = grid_axes(d)
+    nh = len(spec.hardware)
+    pts = np.array(list(itertools.product(*axes)), float)
+    G, W, D = len(pts), len(spec.cost_weights), len(spec.params)
+    y = np.repeat(d.to_coords(spec.init_vector()), G * W, 0)
+    for i, g in enumerate(spec.hardware):  # the bounds are on the grid: in "unbounded"
+        u = np.clip(_unit(g, pts[:, i]), 1e-12, 1 - 1e-12)  # coordinates 1e-12 inside (reset below)
+        y[:, i] = np.tile(u if d.coords.lo == 0.0 else np.log(u) - np.log1p(-u), W)
+    w_pt = np.repeat(np.array(spec.cost_weights), G)
+    values, _ = _gradient(d, log, y, np.arange(D) >= nh, w_pt=w_pt)
+    values[:, :nh] = np.tile(pts, (W, 1))
+    ev = d.evaluate(values, d.train)
+    df = pd.DataFrame({k: values[:, i] for i, k in enumerate(spec.keys)})
+    df.insert(0, "weight", w_pt)
+    df["cost"] = d.cost(values, ev.power)
+    df["objective"] = ev.objective
+    df["sim"] = ev.sim
+    df["feasible"] = hard(d, ev)["feasible"]
+    runs = G * (spec.iterations + 1) * d.train.n
+    return df, values.reshape(W, G, D), (lambda wi: ev.take(np.arange(wi * G, (wi + 1) * G))), runs
+
+
+def _unit(g, x):
+    if g.transform == "log":
+        return (np.log(x) - math.log(g.lo)) / (math.log(g.hi) - math.log(g.lo))
+    return (x - g.lo) / (g.hi - g.lo)
+
+
+def compare(d, front, grid_df, gvals, gev, grad_runs: int, grid_runs: int, fixed=None) -> list[dict]:
+    """Per cost weight: the grid's best design against the gradient's (both exact, training).
+
+    The compared gradient result is the one that searched what the grid searched: with
+    `fixed` (front.Optimum of the hardware alone at the start gains: the grid's gains fixed)
+    that one, else the front (no gains, or each grid design with its own tuned gains: `gvals`
+    (W, G, D) and `gev` a callable weight index -> Evaluation). The front's co-design is
+    reported beside it (`co_design_*`)."""
     out = []
     keys = list(d.spec.keys)
-    for _, row in front.iterrows():
+    for wi, (_, row) in enumerate(front.iterrows()):
         w = float(row["weight"])
-        tot = d.totals(gev, gvals, w)
+        gv, ge = (gvals[wi], gev(wi)) if callable(gev) else (gvals, gev)
+        tot = d.totals(ge, gv, w)
         k = int(np.nanargmin(np.where(np.isfinite(tot), tot, np.inf)))
         second = np.sort(tot[np.isfinite(tot)])[1] if np.isfinite(tot).sum() > 1 else math.inf
-        gx = row[keys].to_numpy(float)
-        g_obj, b_obj = float(row["total"]), float(tot[k])
+        co_x, co_obj = row[keys].to_numpy(float), float(row["total"])
+        if fixed is not None:
+            gx, g_obj, runs, compared = fixed.values[wi], float(fixed.total[wi]), fixed.runs, \
+                "fixed_gains"
+            g_cost = float(d.cost(gx[None], fixed.ev.power[wi:wi + 1])[0])
+            g_mission = float(fixed.ev.objective[wi])
+            g_ok = bool(hard(d, fixed.ev.take([wi]))["feasible"][0])
+        else:
+            gx, g_obj, runs, compared = co_x, co_obj, grad_runs, "co_design"
+            g_cost, g_mission, g_ok = float(row["cost"]), float(row["objective"]), bool(row["feasible"])
+        b_obj = float(tot[k])
+        gap = (lambda o: 100.0 * (o - b_obj) / abs(b_obj) if b_obj else math.nan)
         out.append({
-            "weight": w, "grid_objective": b_obj, "gradient_objective": g_obj,
-            "gap_pct": 100.0 * (g_obj - b_obj) / abs(b_obj) if b_obj else math.nan,
+            "weight": w, "compared": compared, "grid_objective": b_obj, "gradient_objective": g_obj,
+            "gap_pct": gap(g_obj),
             "within_2pct": bool(g_obj <= b_obj + 0.02 * abs(b_obj)),
-            "grid_runs": gev.runs, "gradient_runs": grad_runs,
-            "runs_ratio": gev.runs / grad_runs,
+            "grid_runs": grid_runs, "gradient_runs": runs, "runs_ratio": grid_runs / runs,
             "grid_best_unique": bool(second > b_obj),
-            "grid_steps": spacing(d, gx, gvals[k]).tolist(),
-            "grid_design": dict(zip(keys, gvals[k].tolist())),
+            "grid_steps": spacing(d, gx, gv[k]).tolist(),
+            "grid_design": dict(zip(keys, gv[k].tolist())),
             "gradient_design": dict(zip(keys, gx.tolist())),
+            "grid_cost": float(d.cost(gv[k][None], ge.power[k:k + 1])[0]),
+            "grid_mission": float(ge.objective[k]),
+            "grid_feasible": bool(hard(d, ge.take([k]))["feasible"][0]),
+            "gradient_cost": g_cost, "gradient_mission": g_mission, "gradient_feasible": g_ok,
+            "co_design_objective": co_obj, "co_design_gap_pct": gap(co_obj),
+            "co_design_runs": grad_runs, "co_design": dict(zip(keys, co_x.tolist())),
         })
     return out

@@ -7,9 +7,10 @@
 Each iteration is ONE batched value-and-grad over (cost weights x restarts) design points x
 the training runs (mission and failsafe scenarios), with the optimiser's model
 (`design.smooth`); every point takes its own normalised gradient step (accepted or rejected
-per point, `_gradient`), so the points stay independent. Restart 0 starts at the configured start design, the others with
-their sizes spread over the box (a Latin hypercube, `design.seed`) and their gains around the
-start (`design.restart_spread` in the unbounded coordinates).
+per point, `_gradient`), so the points stay independent. Restart 0 starts at the configured start design, the others at
+the best of several candidates per restart with their sizes spread over the box (a Latin
+hypercube, `design.seed`) and their gains around the start (`design.restart_spread` in the
+unbounded coordinates; `_starts`).
 Each point keeps its iterate with the lowest smooth objective; the exact model then picks,
 per weight, the best restart on the training runs, and checks it on the held-out runs with the
 hard limits (design.checks). Runs with a non-finite gradient, or diverged, are left out of that
@@ -27,7 +28,9 @@ import numpy as np
 import pandas as pd
 
 from mmauv_jax.config.loading import Config
+from mmauv_jax.config.options import GridGains
 from mmauv_jax.design import checks
+from mmauv_jax.design.coords import Coords
 from mmauv_jax.design.cost import energy_coef, hardware_cost, term_values
 from mmauv_jax.design.objective import I_POWER, Weights, get_problem
 from mmauv_jax.design.spec import DesignSpec, parse_design
@@ -122,15 +125,21 @@ class Designer:
         self.tuning = get_problem(self.opts_tune, ps, self.lw, spec.tie_lookahead,
                                   spec.segment_steps, spec.devices, spec.gradient, shared)
         self.scales = np.ones(len(TERMS))
+        self.coords = Coords(spec.params, spec.coordinates)
         self._hw = jax.jit(jax.vmap(jax.value_and_grad(
             lambda y: hardware_cost(spec, self._to_values(y), jnp))))
 
     def _to_values(self, y):
-        return jnp.stack([g.to_gain(y[i], jnp) for i, g in enumerate(self.spec.params)])
+        return jnp.stack([self.coords.value(g, y[i], jnp) for i, g in enumerate(self.spec.params)])
 
     def to_values(self, y: np.ndarray) -> np.ndarray:
-        return np.stack([[g.to_gain(yy[i]) for i, g in enumerate(self.spec.params)]
-                         for yy in np.atleast_2d(y)])
+        """(P, D) values at optimiser coordinates y (P, D) (design.coords)."""
+        return self.coords.values_and_slopes(y)[0]
+
+    def to_coords(self, x: np.ndarray) -> np.ndarray:
+        """(P, D) optimiser coordinates of values x (P, D)."""
+        x = np.atleast_2d(np.asarray(x, float))
+        return np.stack([self.coords.coord(g, x[:, i]) for i, g in enumerate(self.spec.params)], 1)
 
     def normalise(self) -> float:
         """The scales: the mission terms' training means at the start design (exact model),
@@ -202,22 +211,17 @@ class DesignResult:
 
 
 def run_design(cfg: Config, spec: DesignSpec | None = None, log=print, grid: bool = True) -> DesignResult:
-    """The front (gradient), the exact checks, and (with `grid` and design.grid_points) the grid."""
+    """The front (gradient), the exact checks, and (with `grid` and design.grid_points) the grid
+    check: with design.gains and `grid_gains = "fixed"` against a second gradient run that moves
+    the hardware alone at the start gains (`fixed_gains`), else against the front."""
     spec = spec or parse_design(cfg)
     d = Designer(cfg, spec)
     compile_s = d.normalise()
     t0 = time.perf_counter()
-    best_x, hist = _gradient(d, log)
+    opt = optimise(d, np.ones(len(spec.params), bool), log)
     grad_s = time.perf_counter() - t0
-    W, R, S = len(spec.cost_weights), spec.restarts, d.train.n
-    w_pt = np.repeat(np.array(spec.cost_weights), R)
+    values, ev_tr, hist = opt.values, opt.ev, opt.history
     t0 = time.perf_counter()
-    ev = d.evaluate(best_x, d.train)
-    tot = d.totals(ev, best_x, w_pt).reshape(W, R)
-    pick = [wi * R + int(np.nanargmin(np.where(np.isfinite(tot[wi]), tot[wi], np.inf)))
-            for wi in range(W)]
-    values = best_x[pick]
-    ev_tr = ev.take(pick)
     ev_ho = d.evaluate(values, d.holdout) if d.holdout is not None else None
     base = spec.baseline_vector()[None]
     base_ok = bool(np.all(np.isfinite(base)))
@@ -227,61 +231,130 @@ def run_design(cfg: Config, spec: DesignSpec | None = None, log=print, grid: boo
     front = checks.front_table(d, values, ev_tr, ev_ho, np.array(spec.cost_weights))
     chosen = checks.choose(front)
     baseline = checks.baseline_dict(d, base, b_tr, b_ho) if base_ok else {}
-    grad_runs = (spec.iterations + 1) * R * S  # per weight: value-and-grads + the exact pick
-    runs = {"gradient_per_weight": grad_runs, "gradient": grad_runs * W,
+    runs = {"gradient_per_weight": opt.runs, "gradient": opt.runs * len(spec.cost_weights),
             "checks": (ev_ho.runs if ev_ho else 0)}  # held-out runs of the front
     wall = {"compile": compile_s, "gradient": grad_s, "checks": check_s}
-    grid_df, check = None, []
+    grid_df, check, fixed = None, [], None
     if grid and spec.grid_points:
         t0 = time.perf_counter()
-        grid_df, gvals, gev = checks.grid(d)
+        if spec.gains and spec.grid_gains == GridGains.TUNED:
+            grid_df, gvals, gev, g_runs = checks.grid_tuned(d, log)
+        else:
+            grid_df, gvals, gev = checks.grid(d)
+            g_runs = gev.runs
         wall["grid"] = time.perf_counter() - t0
-        runs["grid"] = gev.runs
-        check = checks.compare(d, front, grid_df, gvals, gev, grad_runs)
+        runs["grid"] = g_runs
+        if spec.gains and spec.grid_gains == GridGains.FIXED:
+            t0 = time.perf_counter()
+            fixed = optimise(d, np.arange(len(spec.params)) < len(spec.hardware), log)
+            wall["gradient_fixed_gains"] = time.perf_counter() - t0
+            runs["gradient_fixed_gains_per_weight"] = fixed.runs
+            hist = pd.concat([hist, fixed.history], ignore_index=True)
+        check = checks.compare(d, front, grid_df, gvals, gev, opt.runs, g_runs, fixed)
     return DesignResult(front, hist, grid_df, check, chosen, baseline, runs, wall, d.scales,
                         [t.name for t in spec.cost])
 
 
-def _starts(d: Designer) -> np.ndarray:
-    """(P, D) start coordinates: restart 0 at the configured start; restarts 1.. with their
-    hardware keys spread over the box (a Latin hypercube over 10-90 % of each key's range in
-    its transform, `design.seed`; the same starts for every weight) and their gains at the
-    start plus `design.restart_spread` x a standard normal."""
+@dataclasses.dataclass
+class Optimum:
+    """One gradient search over the cost weights: per weight the best restart (exact model)."""
+    values: np.ndarray  # (W, D) design values
+    ev: Evaluation  # exact, training runs, at `values`
+    total: np.ndarray  # (W,) design objective (sim + w cost)
+    runs: int  # simulated runs per weight (the restarts' candidates, the steps, the exact pick)
+    history: pd.DataFrame
+    search: str  # "co_design" (every key moves) or "fixed_gains" (the hardware alone)
+
+
+def optimise(d: Designer, moving: np.ndarray, log) -> Optimum:
+    """Every (weight, restart) point from its start (`_starts`), the keys `moving` (D,) only;
+    then per weight the restart with the lowest exact design objective on the training runs."""
     spec = d.spec
-    y0 = np.array([g.to_unbounded(g.init) for g in spec.params], float)
-    rng = np.random.default_rng(spec.seed)
-    n, nh = spec.restarts - 1, len(spec.hardware)
-    extra = np.repeat(y0[None], n, axis=0)
-    if n:
-        unit = np.stack([(rng.permutation(n) + rng.uniform(size=n)) / n for _ in range(nh)], 1)
-        s = 0.1 + 0.8 * unit
-        extra[:, :nh] = np.log(s) - np.log1p(-s)
-        extra[:, nh:] += spec.restart_spread * rng.standard_normal((n, len(y0) - nh))
-    one = np.concatenate([y0[None], extra])
-    return np.tile(one, (len(spec.cost_weights), 1))
+    W, R, S = len(spec.cost_weights), spec.restarts, d.train.n
+    y0, cand_runs = _starts(d, moving)
+    search = "co_design" if moving.all() else "fixed_gains"
+    best_x, hist = _gradient(d, log, y0, moving)
+    hist.insert(0, "search", search)
+    w_pt = np.repeat(np.array(spec.cost_weights), R)
+    ev = d.evaluate(best_x, d.train)
+    tot = d.totals(ev, best_x, w_pt).reshape(W, R)
+    pick = [wi * R + int(np.nanargmin(np.where(np.isfinite(tot[wi]), tot[wi], np.inf)))
+            for wi in range(W)]
+    # per weight: the restarts' candidates, value-and-grads, the exact pick
+    runs = cand_runs + (spec.iterations + 1) * R * S
+    return Optimum(best_x[pick], ev.take(pick), tot.reshape(-1)[pick], runs, hist, search)
 
 
-def _gradient(d: Designer, log):
+RESTART_CANDIDATES = 8  # drawn per random restart; the best ones at each weight start
+
+
+def _starts(d: Designer, moving: np.ndarray) -> tuple[np.ndarray, int]:
+    """(P, D) start coordinates and the simulated runs they took per weight. Restart 0 starts at
+    the configured start; restarts 1.. from candidates: RESTART_CANDIDATES x (restarts - 1)
+    hardware designs on a Latin hypercube over 10-90 % of each key's range in its transform
+    (`design.seed`), their gains at the start plus `design.restart_spread` x a standard normal
+    in the optimiser's coordinates (when the gains move; clipped to the box), evaluated once (exact model, training runs); at each weight the
+    restarts - 1 candidates with the lowest design objective start. A random start in a region
+    where the loop fails (a motor too weak to hold the failsafe, a saturated loop) sits on a
+    plateau of the penalties, far above the start design, where the normalised steps crawl:
+    drawing several and keeping the best keeps the restarts' compute where the front is."""
+    spec = d.spec
+    y0 = d.to_coords(spec.init_vector())[0]
+    W, n, nh = len(spec.cost_weights), spec.restarts - 1, len(spec.hardware)
+    if not n:
+        return np.repeat(y0[None], W, axis=0), 0
+    k = n * RESTART_CANDIDATES
+    rng_hw = np.random.default_rng([spec.seed, 0])
+    rng_gain = np.random.default_rng([spec.seed, 1])
+    unit = np.stack([(rng_hw.permutation(k) + rng_hw.uniform(size=k)) / k for _ in range(nh)], 1)
+    s = 0.1 + 0.8 * unit
+    box = d.coords.lo == 0.0
+    cand = np.repeat(y0[None], k, axis=0)
+    cand[:, :nh] = np.where(moving[:nh], s if box else np.log(s) - np.log1p(-s), cand[:, :nh])
+    spread = spec.restart_spread * rng_gain.standard_normal((k, len(y0) - nh))
+    cand[:, nh:] = np.clip(cand[:, nh:] + np.where(moving[nh:], spread, 0.0), d.coords.lo,
+                           d.coords.hi)
+    values = d.to_values(cand)
+    ev = d.evaluate(values, d.train)
+    tot = d.totals(ev, values, np.array(spec.cost_weights)[:, None])  # (W, k)
+    tot = np.where(np.isfinite(tot), tot, np.inf)
+    out = []
+    for wi in range(W):
+        out.append(y0[None])
+        out.append(cand[np.argsort(tot[wi], kind="stable")[:n]])
+    return np.concatenate(out), ev.runs
+
+
+def _gradient(d: Designer, log, y: np.ndarray, moving: np.ndarray | None = None, w_pt=None):
     """Normalised gradient steps with a per-point step that grows on an accepted step and halves
-    on a rejected one, on every (weight, restart) point at once; returns each point's best
-    iterate.
+    on a rejected one, on every (weight, restart) point of `y` (P, D) at once (weights outer,
+    restarts inner; or at cost weights `w_pt` (P,)); only the keys `moving` (D,) move. Returns each point's best iterate
+    (values, (P, D)) and the history.
 
     Each iteration evaluates every point's trial design; a trial that lowers the point's
     objective is accepted (the step grows by 1.25, up to `design.clip_norm`), one that does not is rejected: the point
     returns to its best design and its step halves (`design.learning_rate` is the first step, a
-    length in the unbounded coordinates). The step follows the gradient's direction (not
-    Adam's per-coordinate scaling, which moves a key whose gradient is only the cost as far as
-    the key that matters): a size whose cost grows while the mission stops gaining (a motor
+    length in the optimiser's coordinates, design.coords; in "box" each step is projected onto
+    the box). The step follows the gradient's direction with each
+    key's component multiplied by its `step` (default 1; a diagonal preconditioner) before
+    normalising (not Adam's per-coordinate scaling, which moves a key whose gradient is only the
+    cost as far as the key that matters): a size whose cost grows while the mission stops gaining (a motor
     force above what the loop uses) sits at the edge of a cliff (the loop saturating), and a
     point approaches that edge without stepping over it.
     """
     spec = d.spec
-    P, S, D = d.n_points, d.train.n, len(spec.params)
-    w_pt = np.repeat(np.array(spec.cost_weights), spec.restarts)
-    r_pt = np.tile(np.arange(spec.restarts), len(spec.cost_weights))
+    P, S, D = len(y), d.train.n, len(spec.params)
+    moving = np.ones(D, bool) if moving is None else np.asarray(moving, bool)
+    pre = np.where(moving, spec.step_vector(), 0.0)
+    lo, hi = d.coords.lo, d.coords.hi
+    R = spec.restarts
+    if w_pt is None:
+        w_pt = np.repeat(np.array(spec.cost_weights), R)
+        r_pt = np.tile(np.arange(R), len(spec.cost_weights))
+    else:
+        w_pt, r_pt = np.asarray(w_pt, float), np.zeros(P, int)
     params, is_fs, coef = tile(d.train, P)
     w_run = np.repeat(w_pt, S)
-    y = _starts(d)
     lr = np.full(P, spec.learning_rate)
     best_j, best_y, best_g = np.full(P, np.inf), y.copy(), np.zeros((P, D))
     rows = []
@@ -289,12 +362,15 @@ def _gradient(d: Designer, log):
     for it in range(spec.iterations):
         x = d.to_values(y)
         j, _terms, div, _lost, g = d.tuning.value_and_grad(
-            np.repeat(y, S, axis=0), params, is_fs, coef, w_run, d.term_w, d.scales, d.chunk)
+            np.repeat(y, S, axis=0), params, is_fs, coef, w_run, d.term_w, d.scales, d.chunk,
+            coords=d.coords)
         j, div, g = j.reshape(P, S), div.reshape(P, S), g.reshape(P, S, D)
         ok = np.all(np.isfinite(g), axis=2) & np.isfinite(j) & ~div.astype(bool)
         hc, hg = (np.asarray(a) for a in d._hw(jnp.asarray(y)))
         jp = j.sum(axis=1) + w_pt * hc
-        grad = np.where(ok[..., None], g, 0.0).sum(axis=1) + w_pt[:, None] * hg
+        raw = np.where(ok[..., None], g, 0.0).sum(axis=1) + w_pt[:, None] * hg
+        # projected: a key on a bound of the box whose step would leave it does not move
+        grad = np.where(((y <= lo) & (raw > 0)) | ((y >= hi) & (raw < 0)), 0.0, raw * pre)
         norm = np.linalg.norm(grad, axis=1)
         if it == 0 and not ok.any():
             log("design: every training run's gradient was dropped at the start (diverged in the "
@@ -314,10 +390,11 @@ def _gradient(d: Designer, log):
                  "accepted": bool(better[p]), "step": float(lr[p]),
                  "runs": (it + 1) * spec.restarts * S}
             r.update({k: float(v) for k, v in zip(spec.keys, x[p])})
+            r.update({f"grad.{k}": float(v) for k, v in zip(spec.keys, raw[p])})
             r["wall_s"] = time.perf_counter() - t0
             rows.append(r)
         gn = np.linalg.norm(best_g, axis=1, keepdims=True)
-        y = best_y - lr[:, None] * best_g / np.maximum(gn, 1e-300)
+        y = np.clip(best_y - lr[:, None] * best_g / np.maximum(gn, 1e-300), lo, hi)
     if not np.all(np.isfinite(best_j)):
         log("design: a point had no iterate with a finite objective; it keeps its start")
     return d.to_values(best_y), pd.DataFrame(rows)

@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mmauv_jax.config.options import Options
+from mmauv_jax.design.coords import Coords
 from mmauv_jax.sim import rollout
 from mmauv_jax.sim.batch import device_mesh, pad_batch
 from mmauv_jax.tune.objective import N_TERMS, apply_gains, rollout_terms, step_terms
@@ -106,7 +107,8 @@ class DesignProblem:
       -> (L (R,), terms (R, N_ALL), diverged (R,), lost fraction of the horizon (R,)) at design
       values, no gradient;
     * `value_and_grad(y (R, D), ...)` -> (L, terms, diverged, lost, dL/dy (R, D)) at optimiser
-      coordinates y (the transforms of `spec.params`), reverse mode through the checkpointed
+      coordinates y (`coords`, a design.coords.Coords; default "unbounded", the transforms of
+      `spec.params`), reverse mode through the checkpointed
       scan (or forward mode, `jacfwd`): the program differentiates at the values x(y) along
       dx/dy (the transforms act per key, so dL/dy_i = dL/dx_i dx_i/dy_i).
 
@@ -189,17 +191,16 @@ class DesignProblem:
                               chunk)[:4]
         return self._call(self._eval, (values,), params_r, is_fs, coef, w, term_w, scales, chunk)
 
-    def value_and_grad(self, y, params_r, is_fs, coef, w, term_w, scales, chunk=4096):
-        x, dxdy = values_and_slopes(self.gains, y)
+    def value_and_grad(self, y, params_r, is_fs, coef, w, term_w, scales, chunk=4096,
+                       coords=None):
+        x, dxdy = (coords or Coords(self.gains, "unbounded")).values_and_slopes(y)
         return self._call(self._vg, (x, dxdy), params_r, is_fs, coef, w, term_w, scales, chunk)
 
 
 def values_and_slopes(gains, y) -> tuple[np.ndarray, np.ndarray]:
-    """(x, dx/dy), each (R, D): the keys' values at optimiser coordinates y (R, D) and the
+    """(x, dx/dy), each (R, D): the keys' values at unbounded coordinates y (R, D) and the
     slopes of their transforms (tune.spec.GainSpec.to_gain / slope)."""
-    y = np.atleast_2d(np.asarray(y, float))
-    x = np.stack([g.to_gain(y[:, i]) for i, g in enumerate(gains)], axis=1)
-    return x, np.stack([g.slope(y[:, i]) for i, g in enumerate(gains)], axis=1)
+    return Coords(gains, "unbounded").values_and_slopes(y)
 
 
 def _pad_rows(a: np.ndarray, size: int) -> np.ndarray:

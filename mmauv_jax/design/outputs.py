@@ -31,8 +31,14 @@ def summary_dict(spec, res) -> dict:
     if res.check:
         c = next(c for c in res.check if c["weight"] == w)
         out["grid_best"] = {"objective": c["grid_objective"], "runs": c["grid_runs"],
-                            "design": c["grid_design"], "weight": w}
+                            "design": c["grid_design"], "weight": w,
+                            "gains": spec.grid_gains.value if spec.gains else "none"}
+        if c["compared"] == "fixed_gains":  # the gradient that searched what the grid searched
+            out["gradient_fixed_gains"] = {"objective": c["gradient_objective"],
+                                           "runs": c["gradient_runs"],
+                                           "design": c["gradient_design"], "weight": w}
         out["check"] = res.check
+        out["check_compared"] = res.check[0]["compared"]
         out["check_all_within_2pct"] = all(c["within_2pct"] for c in res.check)
         out["runs_ratio"] = res.check[0]["runs_ratio"]
     return out
@@ -52,13 +58,17 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
     f, g = res.front, res.grid
     fig, axes = plt.subplots(2, 2, figsize=(12, 9))
     ax = axes[0, 0]
+    fixed = bool(res.check) and res.check[0]["compared"] == "fixed_gains"
     if g is not None:
-        ax.scatter(g["cost"], g["objective"], s=8, c="0.7", label=f"grid ({len(g)} designs, gains fixed)")
+        how = ("gains tuned" if spec.gains and spec.grid_gains == "tuned" else
+               "gains fixed" if spec.gains else "no gains")
+        ax.scatter(g["cost"], g["objective"], s=8, c="0.7", label=f"grid ({len(g)} designs, {how})")
         for c in res.check:
-            gd = c["grid_design"]
-            k = int(np.argmin(sum((g[key] - v) ** 2 for key, v in gd.items())))
-            ax.plot(g["cost"].iloc[k], g["objective"].iloc[k], "kx", ms=9, mew=2)
+            ax.plot(c["grid_cost"], c["grid_mission"], "kx", ms=9, mew=2)
         ax.plot([], [], "kx", ms=9, mew=2, label="grid's best at each weight")
+    if fixed:
+        ax.plot([c["gradient_cost"] for c in res.check], [c["gradient_mission"] for c in res.check],
+                "+", color="C1", ms=11, mew=2, label="gradient, hardware alone at the grid's gains")
     ax.plot(f["cost"], f["objective"], "C3-", lw=1, label="front (gradient), training (o)")
     ax.plot(f["cost"], f["objective_held_out"], "C0--", lw=1, label="front, held-out (s)")
     if res.baseline.get("train"):
@@ -111,6 +121,9 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
         if i < len(spec.hardware) and res.check:
             gv = [(c["grid_design"][gs.key] - lo) / (hi - lo) for c in res.check]
             ax.plot([c["weight"] for c in res.check], gv, "x", color=f"C{i}", ms=8)
+            if fixed:
+                fv = [(c["gradient_design"][gs.key] - lo) / (hi - lo) for c in res.check]
+                ax.plot([c["weight"] for c in res.check], fv, "+", color=f"C{i}", ms=9)
     pos = np.asarray(f["weight"], float)
     pos = pos[pos > 0]
     if len(pos) and pos.max() > 30 * pos.min():  # log-spaced weights (0 on a linear stretch)
@@ -118,18 +131,24 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
     ax.set_xlabel("cost weight")
     ax.set_ylabel("(value - lo) / (hi - lo)")
     ax.set_ylim(-0.05, 1.05)
-    ax.set_title("Designs along the front (x: the grid's best)", fontsize=10)
+    ax.set_title("Designs along the front (x: the grid's best" + (
+        "; +: the gradient at the grid's gains)" if fixed else ")"), fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
     ax = axes[1, 1]
     h = res.history
-    for (w, r), d in h.groupby(["weight", "restart"]):
-        ax.plot(d["iteration"], d["objective"].cummin(), "-", lw=1,
-                color=f"C{list(spec.cost_weights).index(w)}", alpha=1.0 if r == 0 else 0.5,
-                label=f"w={w:g}" if r == 0 else None)
+    for (search, w, r), d in h.groupby(["search", "weight", "restart"]):
+        co = search == "co_design"
+        if not co and r:
+            continue
+        ax.plot(d["iteration"], d["objective"].cummin(), "-" if co else "--", lw=1,
+                color=f"C{list(spec.cost_weights).index(w) % 10}", alpha=1.0 if r == 0 else 0.5,
+                label=f"w={w:g}" if r == 0 and co else None)
+    if fixed:
+        ax.plot([], [], "k--", lw=1, label="hardware alone at the grid's gains (restart 0)")
     for c in res.check:
         ax.axhline(c["grid_objective"], ls=":", lw=1,
-                   color=f"C{list(spec.cost_weights).index(c['weight'])}")
+                   color=f"C{list(spec.cost_weights).index(c['weight']) % 10}")
     best = h["objective"].to_numpy(float)
     best = best[np.isfinite(best) & (best > 0)]
     if len(best) and best.max() > 30 * best.min():

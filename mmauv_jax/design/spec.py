@@ -4,19 +4,25 @@ Validated before any compute; every error is a ConfigError naming the key.
 
     [design]
     iterations = 30            # steps (one batched value-and-grad each; design.front._gradient)
-    learning_rate = 0.1        # the first step of each design point (length, unbounded coordinates)
-    clip_norm = 1.0            # the largest step (a step grows 1.25x when accepted, halves when not)
+    learning_rate = 0.05       # the first step of each design point (a length in the coordinates)
+    clip_norm = 0.25           # the largest step (a step grows 1.25x when accepted, halves when not)
     segment_steps = "auto"     # checkpointed segments (sim.checkpointed.segment_plan), or steps
     smooth = true              # smooth actuator models while optimising; checks use the exact ones
     gradient = "reverse"       # "reverse" (checkpointed scan), "forward" (jacfwd), "auto"
     devices = 1
     seed = 0                   # restarts' random starts
+    coordinates = "box"        # the optimiser's coordinates (design.coords): "box", u in [0, 1] per
+                               # key, steps projected onto it; "unbounded", the tuning's sigmoid map
     cost_weights = [0.0, 0.3, 1.0, 3.0]   # the front: one optimisation per weight, all in one call
     restarts = 2               # per weight: the start design and restarts - 1 random starts
-    restart_spread = 1.0       # std of the restarts' gains (unbounded coordinates); their sizes span the box
+    restart_spread = 0.25      # std of the restarts' gains (in the coordinates); their sizes span the box
     grid_points = 8            # per hardware key: the brute-force grid (0: no grid check)
+    grid_gains = "fixed"       # the grid's gains: "fixed" at their start (the check's gradient then
+                               # moves the hardware alone at those gains) or "tuned" per grid design
 
-    [design.hardware]          # continuous vehicle.* keys, {lo, hi, init, transform} as [tune.gains]
+    [design.hardware]          # continuous vehicle.* keys, {lo, hi, init, transform} as [tune.gains],
+                               # and `step` (default 1): the key's gradient component is multiplied
+                               # by it before the step is normalised (a diagonal preconditioner)
     "vehicle.m_p" = { lo = 0.2, hi = 4.0 }
     [design.gains]             # as [tune.gains] (may be empty: hardware only)
     "control.K_pz" = { lo = 0.05, hi = 5.0 }
@@ -39,6 +45,7 @@ import numpy as np
 from mmauv_jax.config import schema
 from mmauv_jax.config.errors import naming_source
 from mmauv_jax.config.loading import Config, ConfigError
+from mmauv_jax.config.options import DesignCoordinates, GridGains, allowed_text, allowed_values
 from mmauv_jax.tune.spec import (
     AUTO_FORWARD_MAX_GAINS,
     GainSpec,
@@ -53,12 +60,13 @@ from mmauv_jax.tune.spec import (
 )
 
 TOP_KEYS = {
-    "iterations": 30, "learning_rate": 0.1, "clip_norm": 1.0, "segment_steps": "auto",
+    "iterations": 30, "learning_rate": 0.05, "clip_norm": 0.25, "segment_steps": "auto",
     "smooth": True, "gradient": "reverse", "devices": 1, "seed": 0,
-    "cost_weights": [0.0, 0.3, 1.0, 3.0], "restarts": 2, "restart_spread": 1.0, "grid_points": 8,
+    "cost_weights": [0.0, 0.3, 1.0, 3.0], "restarts": 2, "restart_spread": 0.25, "grid_points": 8,
+    "grid_gains": "fixed", "coordinates": "box",
 }
 SUB_TABLES = ("hardware", "gains", "cost", "constraints", "objective", "train", "holdout")
-_BOUND_FIELDS = ("init", "lo", "hi", "transform")
+_BOUND_FIELDS = ("init", "lo", "hi", "transform", "step")
 # Forms of a cost term: "power" c prod |x_k|^p_k; "quadratic" c sum ((x_k - x0_k) / s_k)^2;
 # "energy" c x (mean actuator power of the mission runs: dive-plane drag + MMA power, W).
 COST_FORMS = ("power", "quadratic", "energy")
@@ -136,6 +144,10 @@ class DesignSpec:
     devices: int
     seed: int
     tie_lookahead: bool
+    grid_gains: str = "fixed"  # config.options.GridGains
+    coordinates: str = "box"  # config.options.DesignCoordinates (design.coords)
+    steps: tuple[float, ...] = ()  # per key of `params`: the preconditioner (default 1 each)
+    warnings: tuple[str, ...] = ()  # keys given that have no effect (the CLI prints them)
 
     @property
     def params(self) -> tuple[GainSpec, ...]:
@@ -149,6 +161,9 @@ class DesignSpec:
     @property
     def hardware_keys(self) -> tuple[str, ...]:
         return tuple(g.key for g in self.hardware)
+
+    def step_vector(self) -> np.ndarray:
+        return np.array(self.steps or (1.0,) * len(self.params), float)
 
     def init_vector(self) -> np.ndarray:
         return np.array([g.init for g in self.params], float)
@@ -343,6 +358,14 @@ def _top(raw: Mapping[str, Any]) -> dict:
     if top["gradient"] not in ("auto", "reverse", "forward"):
         raise ConfigError(f"design.gradient = {top['gradient']!r}: allowed 'auto', 'reverse', "
                           "'forward'")
+    if top["grid_gains"] not in allowed_values(GridGains):
+        raise ConfigError(f"design.grid_gains = {top['grid_gains']!r}: allowed "
+                          f"{allowed_text(GridGains)} (the gains of the grid's designs)")
+    top["grid_gains"] = GridGains(top["grid_gains"])
+    if top["coordinates"] not in allowed_values(DesignCoordinates):
+        raise ConfigError(f"design.coordinates = {top['coordinates']!r}: allowed "
+                          f"{allowed_text(DesignCoordinates)} (the optimiser's coordinates)")
+    top["coordinates"] = DesignCoordinates(top["coordinates"])
     if not isinstance(top["smooth"], bool):
         raise ConfigError(f"design.smooth = {top['smooth']!r} must be true or false")
     cw = _float_list("design.cost_weights", top["cost_weights"])
@@ -358,17 +381,19 @@ def _parse_design(cfg: Config) -> DesignSpec:
     if "hardware" not in raw:
         raise ConfigError("design.hardware: missing: give at least one hardware key with bounds, "
                           "e.g. \"vehicle.m_p\" = {lo = 0.2, hi = 4.0}")
-    hw = []
+    hw, steps = [], []
     for k, v in _bounded_table("design.hardware", raw["hardware"]).items():
         _check_hardware_key(f"design.hardware.{k}", k, cfg)
-        hw.append(parse_bounded(f"design.hardware.{k}", k, v, cfg))
+        hw.append(parse_bounded(f"design.hardware.{k}", k, v, cfg, extra_fields=("step",)))
+        steps.append(_step(f"design.hardware.{k}", v))
     if not hw:
         raise ConfigError("design.hardware: no hardware keys (give e.g. \"vehicle.m_p\" = "
                           "{lo = 0.2, hi = 4.0})")
     gains = []
     for k, v in _bounded_table("design.gains", raw.get("gains", {})).items():
         _check_gain_key(f"design.gains.{k}", k)
-        gains.append(parse_bounded(f"design.gains.{k}", k, v, cfg))
+        gains.append(parse_bounded(f"design.gains.{k}", k, v, cfg, extra_fields=("step",)))
+        steps.append(_step(f"design.gains.{k}", v))
     keys = tuple(g.key for g in hw + gains)
     cost, constants = _parse_cost(raw.get("cost", {}), cfg, keys)
     weights, normalise = parse_objective("design.objective", raw.get("objective", {"ise": 1.0}))
@@ -385,6 +410,17 @@ def _parse_design(cfg: Config) -> DesignSpec:
     tie = ("control.K_pz" in keys and "control.lookahead" not in keys
            and cfg.values.get("control.lookahead") is None
            and not any("control.lookahead" in s for s in scen))
+    warnings = []
+    if "grid_gains" in raw and not gains:
+        warnings.append(f"design.grid_gains = {top['grid_gains'].value!r} has no effect: no "
+                        "design.gains (the grid and the gradient search the same sizes)")
+    elif "grid_gains" in raw and not top["grid_points"]:
+        warnings.append(f"design.grid_gains = {top['grid_gains'].value!r} has no effect: "
+                        "design.grid_points = 0 (no grid check)")
+    if "restart_spread" in raw and (top["restarts"] == 1 or not gains):
+        why = "design.restarts = 1 (no random restarts)" if top["restarts"] == 1 else \
+            "no design.gains (it spreads the restarts' gains; their sizes span the box)"
+        warnings.append(f"design.restart_spread = {top['restart_spread']:g} has no effect: {why}")
     return DesignSpec(hardware=tuple(hw), gains=tuple(gains), cost=cost, constants=constants,
                       constraints=constraints, weights=weights, normalise=normalise, train=train,
                       holdout=holdout, failsafe_train=fs_train, failsafe_holdout=fs_hold,
@@ -393,4 +429,17 @@ def _parse_design(cfg: Config) -> DesignSpec:
                       iterations=top["iterations"], learning_rate=top["learning_rate"],
                       clip_norm=top["clip_norm"], segment_steps=top["segment_steps"],
                       smooth=top["smooth"], gradient=gradient, devices=top["devices"],
-                      seed=top["seed"], tie_lookahead=tie)
+                      seed=top["seed"], tie_lookahead=tie, grid_gains=top["grid_gains"],
+                      coordinates=top["coordinates"],
+                      steps=tuple(steps), warnings=tuple(warnings))
+
+
+def _step(where: str, body) -> float:
+    """The key's `step` (preconditioner, > 0; default 1)."""
+    if "step" not in body:
+        return 1.0
+    v = number(f"{where}.step", body["step"])
+    if not 0 < v <= 1e3:
+        raise ConfigError(f"{where}.step = {v:g}: allowed (0, 1000] (the factor on the key's "
+                          "gradient component before the step is normalised)")
+    return v

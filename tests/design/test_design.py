@@ -101,6 +101,10 @@ BAD = {
     "cost key inf in the config": (_set(["design", "cost", "servo"], {"coef": 1.0, "of": {"vehicle.dp_rate_max_deg": 1.0}}),
                                    "design.cost.servo.of: vehicle.dp_rate_max_deg = inf"),
     "unknown constraint": (_set(["design", "constraints", "stall"], 1.0), "design.constraints.stall: unknown key"),
+    "grid gains not a choice": (_set(["design", "grid_gains"], "tune"),
+                                "design.grid_gains = 'tune': allowed one of 'fixed', 'tuned'"),
+    "step not positive": (_set(["design", "hardware", "vehicle.m_p", "step"], 0.0),
+                          "design.hardware.vehicle.m_p.step = 0: allowed (0, 1000]"),
     "failsafe time past the horizon": (_set(["design", "constraints", "failsafe"], {"from_s": 50.0, "e_z_max": 1.0}),
                                        "design.constraints.failsafe.from_s = 50 must lie in [0, scenario.t_end = 20)"),
 }
@@ -133,11 +137,11 @@ def test_remus_forward_mode_is_finite_and_equals_central_differences(designed):
     d = front.Designer(cfg, spec)
     params, is_fs, coef = front.tile(d.train, 1)
     n = d.train.n
-    y0 = np.array([g.to_unbounded(g.init) for g in spec.params])  # 1.7 kg, 10 N: no saturation
+    y0 = d.to_coords(spec.init_vector())[0]  # 1.7 kg, 10 N: no saturation
     prob = d.tuning
     assert prob.mode == "forward"
     args = (params, is_fs, coef, np.ones(n), d.term_w, np.ones(5), d.chunk)
-    g = prob.value_and_grad(np.repeat(y0[None], n, axis=0), *args)[-1]
+    g = prob.value_and_grad(np.repeat(y0[None], n, axis=0), *args, coords=d.coords)[-1]
     # finite in both keys (a NaN at rest would spread to every tangent); the mass matters, the
     # unsaturated motor's limit does not (0 on both sides)
     assert np.all(np.isfinite(g)) and np.all(np.abs(g[:, 0]) > 1e-3), g
@@ -162,7 +166,7 @@ def test_step_rule_approaches_a_cliff_edge_without_stepping_over():
     edge = y0 - 1.0
 
     class Problem:
-        def value_and_grad(self, y, *args):
+        def value_and_grad(self, y, *args, **kw):
             y = np.asarray(y)[:, 0]
             on = y >= edge
             return (np.where(on, y - edge, 100.0), None, np.zeros(len(y)), None,
@@ -170,12 +174,13 @@ def test_step_rule_approaches_a_cliff_edge_without_stepping_over():
 
     spec = types.SimpleNamespace(cost_weights=(0.0,), restarts=1, params=(g,), hardware=(g,),
                                  keys=(g.key,), learning_rate=0.3, clip_norm=1.0, iterations=25,
-                                 seed=0, restart_spread=1.0)
+                                 seed=0, restart_spread=1.0, step_vector=lambda: np.ones(1))
     d = types.SimpleNamespace(spec=spec, n_points=1, tuning=Problem(), to_values=lambda y: np.asarray(y),
+                              coords=types.SimpleNamespace(lo=-np.inf, hi=np.inf),
                               train=front.Batch({"a": np.zeros(1)}, np.zeros(1), np.ones(1), ()),
                               _hw=lambda y: (np.zeros(1), np.zeros((1, 1))), term_w=None,
                               scales=None, chunk=1)
-    best, hist = front._gradient(d, log=lambda *a: None)
+    best, hist = front._gradient(d, lambda *a: None, np.array([[y0]]))
     assert 0.0 <= best[0, 0] - edge < 0.05, best
     assert (hist["objective"] >= 100).any() and not hist.loc[hist["objective"] >= 100, "accepted"].any()
 
@@ -198,3 +203,209 @@ def test_overshoot_scale_is_floored_by_the_depth_step(monkeypatch):
     scales = dict(zip(TERMS, d.scales))
     assert scales["overshoot"] == pytest.approx(0.018)
     assert scales["ise"] == TERM_FLOOR["ise"]  # the other terms keep the tuning's floors
+
+
+def _with_gain(raw, **top):
+    raw["design"]["gains"] = {"control.K_pz": {"lo": 0.05, "hi": 5.0}}
+    raw["design"].update({"iterations": 12, "grid_points": 3, "restarts": 2, **top})
+    return raw
+
+
+@pytest.fixture(scope="module")
+def with_gain(tmp_path_factory):
+    """The known-optimum case with a gain designed too (K_pz), a 3 x 3 grid, 2 restarts: the
+    grid with its gains fixed (the default) and with each grid design's gains tuned."""
+    out = {}
+    for how in ("fixed", "tuned"):
+        p = tmp_path_factory.mktemp(how) / "c.toml"
+        p.write_text(dumps_toml(_with_gain(_raw(), grid_gains=how)))
+        assert cli.main(["design", str(p), "--out", str(p.parent / "out")]) == 0
+        out[how] = p.parent / "out"
+    return out
+
+
+def test_fixed_gains_grid_is_checked_against_the_hardware_alone_at_those_gains(with_gain):
+    s = json.loads((with_gain["fixed"] / "summary.json").read_text())
+    (c,) = s["check"]
+    k0 = 1.0  # the config's K_pz (the start)
+    assert s["check_compared"] == c["compared"] == "fixed_gains"
+    assert s["grid_best"]["gains"] == "fixed"
+    g = pd.read_parquet(with_gain["fixed"] / "grid.parquet")
+    assert (g["control.K_pz"] == k0).all() and len(g) == 9
+    # the compared gradient kept the grid's gains and searched the sizes; it is what the grid is
+    # checked against, the co-design (gains too) is reported beside it
+    fx = s["gradient_fixed_gains"]
+    assert fx["design"]["control.K_pz"] == k0 and fx["design"]["vehicle.m_p"] != 1.7
+    assert c["gradient_design"] == fx["design"] and c["gradient_objective"] == fx["objective"]
+    assert c["co_design_objective"] == pytest.approx(s["gradient_best"]["objective"])
+    assert s["gradient_best"]["design"]["control.K_pz"] != k0
+    assert c["gap_pct"] == pytest.approx(100 * (fx["objective"] - c["grid_objective"]) / c["grid_objective"])
+    # the bowl's centre is on this 3 x 3 grid (exactly its best): within one grid step
+    assert c["grid_design"] == {"vehicle.m_p": 1.0, "vehicle.mma_force_max": 4.0, "control.K_pz": k0}
+    assert max(c["grid_steps"]) < 1.0, c
+    # runs per weight: 8 restart candidates + (iterations + 1) x restarts, x 2 training runs
+    assert fx["runs"] == s["gradient_best"]["runs"] == (8 + 13 * 2) * 2
+    assert s["grid_best"]["runs"] == 9 * 2
+    h = pd.read_parquet(with_gain["fixed"] / "history.parquet")
+    hf = h[h["search"] == "fixed_gains"]
+    assert len(hf) == 12 * 2 and (hf["control.K_pz"] == k0).all()
+    assert h.loc[h["search"] == "co_design", "control.K_pz"].nunique() > 1
+
+
+def test_tuned_gains_grid_tunes_each_design_and_is_checked_against_the_co_design(with_gain):
+    s = json.loads((with_gain["tuned"] / "summary.json").read_text())
+    (c,) = s["check"]
+    assert c["compared"] == "co_design" and "gradient_fixed_gains" not in s
+    g = pd.read_parquet(with_gain["tuned"] / "grid.parquet")
+    assert len(g) == 9 and (g["weight"] == 1.0).all()
+    # each design its own gains (designs whose motor never saturates, 4 and 64 N, fly alike)
+    assert g["control.K_pz"].nunique() >= 5 and not (g["control.K_pz"] == 1.0).any()
+    assert s["grid_best"]["runs"] == 9 * (12 + 1) * 2  # each grid design's tuning
+    assert c["gradient_objective"] == pytest.approx(s["gradient_best"]["objective"])
+    # tuning the grid's gains cannot make its best worse than the fixed-gains grid's
+    fixed = json.loads((with_gain["fixed"] / "summary.json").read_text())
+    assert c["grid_objective"] < fixed["check"][0]["grid_objective"]
+
+
+def test_a_key_with_no_effect_is_warned_about(tmp_path, capsys):
+    raw = _raw()
+    raw["design"]["grid_gains"] = "tuned"  # no design.gains
+    raw["design"]["restart_spread"] = 0.5  # restarts = 1
+    spec = parse_design(config_from_dict(raw))
+    assert any(w.startswith("design.grid_gains = 'tuned' has no effect: no design.gains")
+               for w in spec.warnings), spec.warnings
+    assert any(w.startswith("design.restart_spread = 0.5 has no effect") for w in spec.warnings)
+    p = tmp_path / "c.toml"
+    p.write_text(dumps_toml(raw))
+    assert cli.main(["design", str(p), "--out", str(tmp_path / "o"), "--check"]) == 0
+    assert "mmauv design: warning: design.grid_gains = 'tuned' has no effect" in capsys.readouterr().err
+    assert cli.main(["design", str(p), "--out", str(tmp_path / "o"), "--check", "--strict"]) == 2
+    assert not parse_design(config_from_dict(_raw())).warnings
+
+
+def _fake_designer(params, objective, restarts=1, weights=(0.0,), iterations=25, steps=None,
+                   coordinates="unbounded"):
+    """A Designer stand-in whose problem is `objective(y) -> (value, gradient)` over the
+    optimiser coordinates (no simulation): for the step rule and the restarts' starts."""
+    import types
+
+    from mmauv_jax.design import front
+    from mmauv_jax.design.coords import Coords
+
+    class Problem:
+        def value_and_grad(self, y, *args, **kw):
+            j, g = objective(np.asarray(y))
+            return j, None, np.zeros(len(j)), None, g
+
+    steps = np.ones(len(params)) if steps is None else np.asarray(steps, float)
+    spec = types.SimpleNamespace(cost_weights=tuple(weights), restarts=restarts, params=params,
+                                 hardware=params, keys=tuple(g.key for g in params),
+                                 learning_rate=0.3, clip_norm=1.0, iterations=iterations, seed=0,
+                                 restart_spread=1.0, step_vector=lambda: steps,
+                                 init_vector=lambda: np.array([g.init for g in params]))
+    c = Coords(params, coordinates)
+    to_coords = (lambda x: np.stack([c.coord(g, np.atleast_2d(x)[:, i]) for i, g in enumerate(params)], 1))
+    return types.SimpleNamespace(spec=spec, tuning=Problem(), coords=c,
+                                 to_values=lambda y: c.values_and_slopes(y)[0], to_coords=to_coords,
+                                 train=front.Batch({"a": np.zeros(1)}, np.zeros(1), np.ones(1), ()),
+                                 _hw=lambda y: (np.zeros(len(y)), np.zeros(np.shape(y))),
+                                 term_w=None, scales=None, chunk=1)
+
+
+def test_a_key_with_a_weak_slope_moves_with_its_step_scale():
+    """A bowl in two keys whose slopes differ 300-fold (as the stroke's against the motor's):
+    with the default steps the weak key hardly leaves its start; with `step` 30 on it (the
+    direction's component x 30 before normalising) it reaches its optimum too, and the strong
+    key still does."""
+    from mmauv_jax.design import front
+    from mmauv_jax.tune.spec import GainSpec
+
+    gs = (GainSpec("vehicle.m_p", 0.0, -10.0, 10.0, "sigmoid", 0.0),
+          GainSpec("vehicle.r_max", 0.0, -10.0, 10.0, "sigmoid", 0.0))
+    c = np.array([1.0, 1.0])  # the optimum (coordinates)
+    a = np.array([1.0, 1.0 / 300.0])
+
+    def bowl(y):
+        return (a * (y - c) ** 2).sum(axis=1), 2 * a * (y - c)
+
+    y0 = np.zeros((1, 2))
+    plain, _ = front._gradient(_fake_designer(gs, bowl), lambda *m: None, y0)
+    scaled, h = front._gradient(_fake_designer(gs, bowl, steps=[1.0, 30.0]), lambda *m: None, y0)
+    to_y = [g.to_unbounded(v) for g, v in zip(gs, plain[0])], \
+        [g.to_unbounded(v) for g, v in zip(gs, scaled[0])]  # the unbounded coordinates
+    assert abs(to_y[0][0] - 1.0) < 0.05 and abs(to_y[0][1]) < 0.1, to_y  # weak key stuck
+    assert abs(to_y[1][0] - 1.0) < 0.05 and abs(to_y[1][1] - 1.0) < 0.1, to_y  # both move
+    # the history's per-key gradient is the raw dJ/dy (before the step scale)
+    assert h.loc[0, "grad.vehicle.r_max"] == pytest.approx(-2.0 / 300.0)
+
+
+def test_restarts_start_from_the_best_candidates_not_a_plateau():
+    """Random restarts: candidates on a plateau (the objective 1000 with a zero gradient, as a
+    loop that fails the failsafe) are not started from; at each weight the restarts - 1 best
+    of RESTART_CANDIDATES x (restarts - 1) candidates start, restart 0 at the start design."""
+    from types import SimpleNamespace
+
+    from mmauv_jax.design import front
+    from mmauv_jax.tune.spec import GainSpec
+
+    gs = (GainSpec("vehicle.m_p", 1.0, 0.2, 4.0, "log", 1.0),
+          GainSpec("vehicle.mma_force_max", 5.0, 0.5, 20.0, "log", 5.0))
+    d = _fake_designer(gs, None, restarts=3, weights=(0.0, 1.0))
+
+    seen = []
+
+    def evaluate(values, batch):
+        seen.append(values)
+        f = values[:, 1]
+        sim = np.where(f < 5.0, 1000.0, (values[:, 0] - 2.0) ** 2)  # a plateau below 5 N
+        return SimpleNamespace(sim=sim, power=np.zeros(len(values)), runs=len(values) * 3)
+
+    d.evaluate = evaluate
+    d.totals = lambda ev, v, w: ev.sim + np.asarray(w) * v[:, 0]  # cost: the mass
+    y, runs = front._starts(d, np.ones(2, bool))
+    assert runs == 2 * front.RESTART_CANDIDATES * 3
+    x = d.to_values(y).reshape(2, 3, 2)
+    np.testing.assert_allclose(x[:, 0], [[1.0, 5.0]] * 2)  # restart 0: the start
+    assert (x[:, 1:, 1] >= 5.0).all(), x  # no restart on the plateau
+    # at each weight the two candidates with the lowest design objective (sim + w x mass)
+    (cand,) = seen
+    for wi, w in enumerate((0.0, 1.0)):
+        tot = np.where(cand[:, 1] < 5.0, 1000.0, (cand[:, 0] - 2.0) ** 2) + w * cand[:, 0]
+        np.testing.assert_allclose(x[wi, 1:], cand[np.argsort(tot)[:2]])
+    assert not np.allclose(x[0, 1:], x[1, 1:])  # the cost moved the choice
+    # without the selection, the hypercube's draws put some restarts on the plateau
+    rng = np.random.default_rng([0, 0])
+    k = 2 * front.RESTART_CANDIDATES
+    u = np.stack([(rng.permutation(k) + rng.uniform(size=k)) / k for _ in range(2)], 1)
+    assert (u[:, 1] * 0.8 + 0.1 < np.log(5.0 / 0.5) / np.log(20.0 / 0.5)).any()
+
+
+def test_box_coordinates_reach_an_optimum_on_a_bound():
+    """Two keys: a motor whose force only helps (J falls as -log F: the optimum on its upper
+    bound, as at cost weight 0) and a mass with an interior optimum (2 kg). In the box
+    coordinates the projected steps put the motor on its bound and the mass at 2 kg; in the
+    unbounded ones (the tuning's sigmoid) the motor's share of the normalised step vanishes
+    near the bound (its slope dx/dy -> 0), and it stops short."""
+    from mmauv_jax.design import front
+    from mmauv_jax.design.coords import Coords
+    from mmauv_jax.tune.spec import GainSpec
+
+    gs = (GainSpec("vehicle.m_p", 1.0, 0.5, 8.0, "log", 1.0),
+          GainSpec("vehicle.mma_force_max", 5.0, 0.5, 20.0, "log", 5.0))
+    out = {}
+    for mode in ("box", "unbounded"):
+        c = Coords(gs, mode)
+
+        def objective(y, c=c):  # J = 10 log(m / 2)^2 - log F
+            x, dxdy = c.values_and_slopes(y)
+            lm = np.log(x[:, 0] / 2.0)
+            dj = np.stack([20.0 * lm / x[:, 0], -1.0 / x[:, 1]], 1)
+            return 10.0 * lm ** 2 - np.log(x[:, 1]), dj * dxdy
+
+        d = _fake_designer(gs, objective, iterations=30, coordinates=mode)
+        # the studies' steps in each: box 0.075 (at most 0.25), unbounded 0.3 (at most 1)
+        d.spec.learning_rate, d.spec.clip_norm = (0.075, 0.25) if mode == "box" else (0.3, 1.0)
+        out[mode] = front._gradient(d, lambda *m: None, d.to_coords(np.array([[1.0, 5.0]])))[0][0]
+    assert out["box"][1] == pytest.approx(20.0, rel=1e-12), out
+    assert out["box"][0] == pytest.approx(2.0, rel=0.02), out
+    assert out["unbounded"][1] < 19.0, out
