@@ -285,12 +285,10 @@ def optimise(d: Designer, moving: np.ndarray, log) -> Optimum:
     return Optimum(best_x[pick], ev.take(pick), tot.reshape(-1)[pick], runs, hist, search)
 
 
-RESTART_CANDIDATES = 8  # drawn per random restart; the best ones at each weight start
-
 
 def _starts(d: Designer, moving: np.ndarray) -> tuple[np.ndarray, int]:
     """(P, D) start coordinates and the simulated runs they took per weight. Restart 0 starts at
-    the configured start; restarts 1.. from candidates: RESTART_CANDIDATES x (restarts - 1)
+    the configured start; restarts 1.. from candidates: `design.restart_candidates` x (restarts - 1)
     hardware designs on a Latin hypercube over 10-90 % of each key's range in its transform
     (`design.seed`), their gains at the start plus `design.restart_spread` x a standard normal
     in the optimiser's coordinates (when the gains move; clipped to the box), evaluated once (exact model, training runs); at each weight the
@@ -303,7 +301,7 @@ def _starts(d: Designer, moving: np.ndarray) -> tuple[np.ndarray, int]:
     W, n, nh = len(spec.cost_weights), spec.restarts - 1, len(spec.hardware)
     if not n:
         return np.repeat(y0[None], W, axis=0), 0
-    k = n * RESTART_CANDIDATES
+    k = n * spec.restart_candidates
     rng_hw = np.random.default_rng([spec.seed, 0])
     rng_gain = np.random.default_rng([spec.seed, 1])
     unit = np.stack([(rng_hw.permutation(k) + rng_hw.uniform(size=k)) / k for _ in range(nh)], 1)

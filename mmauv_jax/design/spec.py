@@ -16,6 +16,7 @@ Validated before any compute; every error is a ConfigError naming the key.
     cost_weights = [0.0, 0.3, 1.0, 3.0]   # the front: one optimisation per weight, all in one call
     restarts = 2               # per weight: the start design and restarts - 1 random starts
     restart_spread = 0.25      # std of the restarts' gains (in the coordinates); their sizes span the box
+    restart_candidates = 8     # drawn per random restart; the best at each weight start (front._starts)
     grid_points = 8            # per hardware key: the brute-force grid (0: no grid check)
     grid_gains = "fixed"       # the grid's gains: "fixed" at their start (the check's gradient then
                                # moves the hardware alone at those gains) or "tuned" per grid design
@@ -63,7 +64,7 @@ TOP_KEYS = {
     "iterations": 30, "learning_rate": 0.05, "clip_norm": 0.25, "segment_steps": "auto",
     "smooth": True, "gradient": "reverse", "devices": 1, "seed": 0,
     "cost_weights": [0.0, 0.3, 1.0, 3.0], "restarts": 2, "restart_spread": 0.25, "grid_points": 8,
-    "grid_gains": "fixed", "coordinates": "box",
+    "grid_gains": "fixed", "coordinates": "box", "restart_candidates": 8,
 }
 SUB_TABLES = ("hardware", "gains", "cost", "constraints", "objective", "train", "holdout")
 _BOUND_FIELDS = ("init", "lo", "hi", "transform", "step")
@@ -146,6 +147,7 @@ class DesignSpec:
     tie_lookahead: bool
     grid_gains: str = "fixed"  # config.options.GridGains
     coordinates: str = "box"  # config.options.DesignCoordinates (design.coords)
+    restart_candidates: int = 8
     steps: tuple[float, ...] = ()  # per key of `params`: the preconditioner (default 1 each)
     warnings: tuple[str, ...] = ()  # keys given that have no effect (the CLI prints them)
 
@@ -338,7 +340,7 @@ def _top(raw: Mapping[str, Any]) -> dict:
     top = {k: raw.get(k, d) for k, d in TOP_KEYS.items()}
     if top["segment_steps"] == "auto":
         top["segment_steps"] = None
-    for k in ("iterations", "segment_steps", "devices", "restarts"):
+    for k in ("iterations", "segment_steps", "devices", "restarts", "restart_candidates"):
         v = top[k]
         if k == "segment_steps" and v is None:
             continue
@@ -417,6 +419,9 @@ def _parse_design(cfg: Config) -> DesignSpec:
     elif "grid_gains" in raw and not top["grid_points"]:
         warnings.append(f"design.grid_gains = {top['grid_gains'].value!r} has no effect: "
                         "design.grid_points = 0 (no grid check)")
+    if "restart_candidates" in raw and top["restarts"] == 1:
+        warnings.append(f"design.restart_candidates = {top['restart_candidates']} has no effect: "
+                        "design.restarts = 1 (no random restarts)")
     if "restart_spread" in raw and (top["restarts"] == 1 or not gains):
         why = "design.restarts = 1 (no random restarts)" if top["restarts"] == 1 else \
             "no design.gains (it spreads the restarts' gains; their sizes span the box)"
@@ -430,7 +435,7 @@ def _parse_design(cfg: Config) -> DesignSpec:
                       clip_norm=top["clip_norm"], segment_steps=top["segment_steps"],
                       smooth=top["smooth"], gradient=gradient, devices=top["devices"],
                       seed=top["seed"], tie_lookahead=tie, grid_gains=top["grid_gains"],
-                      coordinates=top["coordinates"],
+                      coordinates=top["coordinates"], restart_candidates=top["restart_candidates"],
                       steps=tuple(steps), warnings=tuple(warnings))
 
 

@@ -103,6 +103,8 @@ BAD = {
     "unknown constraint": (_set(["design", "constraints", "stall"], 1.0), "design.constraints.stall: unknown key"),
     "grid gains not a choice": (_set(["design", "grid_gains"], "tune"),
                                 "design.grid_gains = 'tune': allowed one of 'fixed', 'tuned'"),
+    "coordinates not a choice": (_set(["design", "coordinates"], "boxed"),
+                                 "design.coordinates = 'boxed': allowed one of 'box', 'unbounded'"),
     "step not positive": (_set(["design", "hardware", "vehicle.m_p", "step"], 0.0),
                           "design.hardware.vehicle.m_p.step = 0: allowed (0, 1000]"),
     "failsafe time past the horizon": (_set(["design", "constraints", "failsafe"], {"from_s": 50.0, "e_z_max": 1.0}),
@@ -301,7 +303,7 @@ def _fake_designer(params, objective, restarts=1, weights=(0.0,), iterations=25,
     spec = types.SimpleNamespace(cost_weights=tuple(weights), restarts=restarts, params=params,
                                  hardware=params, keys=tuple(g.key for g in params),
                                  learning_rate=0.3, clip_norm=1.0, iterations=iterations, seed=0,
-                                 restart_spread=1.0, step_vector=lambda: steps,
+                                 restart_spread=1.0, step_vector=lambda: steps, restart_candidates=8,
                                  init_vector=lambda: np.array([g.init for g in params]))
     c = Coords(params, coordinates)
     to_coords = (lambda x: np.stack([c.coord(g, np.atleast_2d(x)[:, i]) for i, g in enumerate(params)], 1))
@@ -342,7 +344,7 @@ def test_a_key_with_a_weak_slope_moves_with_its_step_scale():
 def test_restarts_start_from_the_best_candidates_not_a_plateau():
     """Random restarts: candidates on a plateau (the objective 1000 with a zero gradient, as a
     loop that fails the failsafe) are not started from; at each weight the restarts - 1 best
-    of RESTART_CANDIDATES x (restarts - 1) candidates start, restart 0 at the start design."""
+    of restart_candidates x (restarts - 1) candidates start, restart 0 at the start design."""
     from types import SimpleNamespace
 
     from mmauv_jax.design import front
@@ -363,7 +365,7 @@ def test_restarts_start_from_the_best_candidates_not_a_plateau():
     d.evaluate = evaluate
     d.totals = lambda ev, v, w: ev.sim + np.asarray(w) * v[:, 0]  # cost: the mass
     y, runs = front._starts(d, np.ones(2, bool))
-    assert runs == 2 * front.RESTART_CANDIDATES * 3
+    assert runs == 2 * d.spec.restart_candidates * 3
     x = d.to_values(y).reshape(2, 3, 2)
     np.testing.assert_allclose(x[:, 0], [[1.0, 5.0]] * 2)  # restart 0: the start
     assert (x[:, 1:, 1] >= 5.0).all(), x  # no restart on the plateau
@@ -375,7 +377,7 @@ def test_restarts_start_from_the_best_candidates_not_a_plateau():
     assert not np.allclose(x[0, 1:], x[1, 1:])  # the cost moved the choice
     # without the selection, the hypercube's draws put some restarts on the plateau
     rng = np.random.default_rng([0, 0])
-    k = 2 * front.RESTART_CANDIDATES
+    k = 2 * d.spec.restart_candidates
     u = np.stack([(rng.permutation(k) + rng.uniform(size=k)) / k for _ in range(2)], 1)
     assert (u[:, 1] * 0.8 + 0.1 < np.log(5.0 / 0.5) / np.log(20.0 / 0.5)).any()
 
@@ -402,10 +404,12 @@ def test_box_coordinates_reach_an_optimum_on_a_bound():
             dj = np.stack([20.0 * lm / x[:, 0], -1.0 / x[:, 1]], 1)
             return 10.0 * lm ** 2 - np.log(x[:, 1]), dj * dxdy
 
-        d = _fake_designer(gs, objective, iterations=30, coordinates=mode)
+        d = _fake_designer(gs, objective, iterations=15, coordinates=mode)
         # the studies' steps in each: box 0.075 (at most 0.25), unbounded 0.3 (at most 1)
         d.spec.learning_rate, d.spec.clip_norm = (0.075, 0.25) if mode == "box" else (0.3, 1.0)
         out[mode] = front._gradient(d, lambda *m: None, d.to_coords(np.array([[1.0, 5.0]])))[0][0]
     assert out["box"][1] == pytest.approx(20.0, rel=1e-12), out
-    assert out["box"][0] == pytest.approx(2.0, rel=0.02), out
+    # the motor's outward component is dropped from the direction once it sits on its bound,
+    # so the whole step goes to the mass (clipping alone: 1.88 kg after these 15 steps)
+    assert out["box"][0] == pytest.approx(2.0, rel=0.01), out
     assert out["unbounded"][1] < 19.0, out
