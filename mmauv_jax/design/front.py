@@ -10,7 +10,7 @@ the training runs (mission and failsafe scenarios), with the optimiser's model
 per point, `_gradient`), so the points stay independent. Restart 0 starts at the configured start design, the others at
 the best of several candidates per restart with their sizes spread over the box (a Latin
 hypercube, `design.seed`) and their gains around the start (`design.restart_spread` in the
-unbounded coordinates; `_starts`).
+optimiser's coordinates, design.coords; `_starts`).
 Each point keeps its iterate with the lowest smooth objective; the exact model then picks,
 per weight, the best restart on the training runs, and checks it on the held-out runs with the
 hard limits (design.checks). Runs with a non-finite gradient, or diverged, are left out of that
