@@ -1,5 +1,6 @@
 """Co-design studies: `mmauv design` on the study's own config ([design] table), with the front,
 the brute-force grid check and what the chosen design buys against the config's (thesis) hardware."""
+import sys
 from pathlib import Path
 
 from mmauv_jax.config.loading import load_config
@@ -26,6 +27,8 @@ def analyse(ctx):
 
     cfg = _cfg(ctx.path, ctx.study, ctx.quick)
     spec = parse_design(cfg)
+    for line in spec.warnings:  # a [design] key with no effect
+        print(f"report: warning: {Path(ctx.path).name}: {line}", file=sys.stderr)
     res = run_design(cfg, spec)
     s = write_outputs(cfg, spec, res, Path(ctx.out_dir), [Path(ctx.path).name],
                       title=ctx.study["title"])
