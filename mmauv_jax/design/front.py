@@ -378,7 +378,10 @@ def _gradient(d: Designer, log, y: np.ndarray, moving: np.ndarray | None = None,
         better = finite & (jp < best_j)
         best_j = np.where(better, jp, best_j)
         best_y = np.where(better[:, None], y, best_y)
-        best_g = np.where(better[:, None], grad, best_g)
+        unit = lambda v: v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)  # noqa: E731
+        tried = np.all(np.isfinite(grad), axis=1) & finite & ~better & np.isfinite(best_j)
+        best_g = np.where(better[:, None], grad,
+                          np.where(tried[:, None], unit(best_g) + unit(grad), best_g))
         if it:
             lr = np.where(better, np.minimum(1.25 * lr, spec.clip_norm), 0.5 * lr)
         for p in range(P):

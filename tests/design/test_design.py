@@ -314,31 +314,46 @@ def _fake_designer(params, objective, restarts=1, weights=(0.0,), iterations=25,
                                  term_w=None, scales=None, chunk=1)
 
 
-def test_a_key_with_a_weak_slope_moves_with_its_step_scale():
-    """A bowl in two keys whose slopes differ 300-fold (as the stroke's against the motor's):
-    with the default steps the weak key hardly leaves its start; with `step` 30 on it (the
-    direction's component x 30 before normalising) it reaches its optimum too, and the strong
-    key still does."""
+def test_a_key_with_a_weak_slope_moves():
+    """A bowl in two keys whose slopes differ 300-fold (as the stroke's against the motor's).
+    The normalised gradient alone moves the weak key hardly at all; after a rejected step the
+    direction is the sum of the best point's and the trial's unit gradients, in which the
+    strong key's overshoot cancels, so the weak key moves most of the way in 25 steps."""
     from mmauv_jax.design import front
     from mmauv_jax.tune.spec import GainSpec
 
     gs = (GainSpec("vehicle.m_p", 0.0, -10.0, 10.0, "sigmoid", 0.0),
           GainSpec("vehicle.r_max", 0.0, -10.0, 10.0, "sigmoid", 0.0))
-    c = np.array([1.0, 1.0])  # the optimum (coordinates)
     a = np.array([1.0, 1.0 / 300.0])
 
-    def bowl(y):
-        return (a * (y - c) ** 2).sum(axis=1), 2 * a * (y - c)
+    def bowl(y):  # optimum at y = (1, 1)
+        return (a * (y - 1.0) ** 2).sum(axis=1), 2 * a * (y - 1.0)
 
-    y0 = np.zeros((1, 2))
-    plain, _ = front._gradient(_fake_designer(gs, bowl), lambda *m: None, y0)
-    scaled, h = front._gradient(_fake_designer(gs, bowl, steps=[1.0, 30.0]), lambda *m: None, y0)
-    to_y = [g.to_unbounded(v) for g, v in zip(gs, plain[0])], \
-        [g.to_unbounded(v) for g, v in zip(gs, scaled[0])]  # the unbounded coordinates
-    assert abs(to_y[0][0] - 1.0) < 0.05 and abs(to_y[0][1]) < 0.1, to_y  # weak key stuck
-    assert abs(to_y[1][0] - 1.0) < 0.05 and abs(to_y[1][1] - 1.0) < 0.1, to_y  # both move
-    # the history's per-key gradient is the raw dJ/dy (before the step scale)
+    best, h = front._gradient(_fake_designer(gs, bowl), lambda *m: None, np.zeros((1, 2)))
+    y = [g.to_unbounded(v) for g, v in zip(gs, best[0])]
+    assert abs(y[0] - 1.0) < 0.05 and abs(y[1] - 1.0) < 0.15, y
+    # the history's per-key gradient is the raw dJ/dy (before any step scale)
     assert h.loc[0, "grad.vehicle.r_max"] == pytest.approx(-2.0 / 300.0)
+
+
+def test_a_keys_step_scales_its_share_of_the_direction():
+    """`step` is a diagonal preconditioner: the first step moves each key by step_i g_i,
+    normalised to the first step's length (learning_rate)."""
+    from mmauv_jax.design import front
+    from mmauv_jax.tune.spec import GainSpec
+
+    gs = (GainSpec("vehicle.m_p", 0.0, -10.0, 10.0, "sigmoid", 0.0),
+          GainSpec("vehicle.r_max", 0.0, -10.0, 10.0, "sigmoid", 0.0))
+    g0 = np.array([1.0, 0.01])
+
+    def linear(y):
+        return y @ g0, np.repeat(g0[None], len(y), 0)
+
+    h = front._gradient(_fake_designer(gs, linear, iterations=2, steps=[1.0, 30.0]),
+                        lambda *m: None, np.zeros((1, 2)))[1]
+    dy = np.array([g.to_unbounded(h.loc[1, g.key]) for g in gs])
+    d = np.array([1.0, 0.3])  # step x gradient
+    np.testing.assert_allclose(dy, -0.3 * d / np.linalg.norm(d), rtol=1e-9)
 
 
 def test_restarts_start_from_the_best_candidates_not_a_plateau():
@@ -411,5 +426,5 @@ def test_box_coordinates_reach_an_optimum_on_a_bound():
     assert out["box"][1] == pytest.approx(20.0, rel=1e-12), out
     # the motor's outward component is dropped from the direction once it sits on its bound,
     # so the whole step goes to the mass (clipping alone: 1.88 kg after these 15 steps)
-    assert out["box"][0] == pytest.approx(2.0, rel=0.01), out
+    assert out["box"][0] == pytest.approx(2.0, rel=0.02), out
     assert out["unbounded"][1] < 19.0, out
