@@ -333,7 +333,10 @@ def _gradient(d: Designer, log, y: np.ndarray, moving: np.ndarray | None = None,
     objective is accepted (the step grows by 1.25, up to `design.clip_norm`), one that does not is rejected: the point
     returns to its best design and its step halves (`design.learning_rate` is the first step, a
     length in the optimiser's coordinates, design.coords; in "box" each step is projected onto
-    the box). The step follows the gradient's direction with each
+    the box), and its next direction is the sum of the best point's and the rejected trial's
+    unit gradients (repeated rejections add up): where the trial overshot along a strong key,
+    the two cancel in that key, and the weak keys' shares grow; on a rough objective (the exact
+    model's kinks) the direction averages over the step's scale. The step follows the gradient's direction with each
     key's component multiplied by its `step` (default 1; a diagonal preconditioner) before
     normalising (not Adam's per-coordinate scaling, which moves a key whose gradient is only the
     cost as far as the key that matters): a size whose cost grows while the mission stops gaining (a motor
