@@ -24,15 +24,23 @@ def _selections(chk):
     return [chk.get("where", {})] + [chk[k] for k in ("than", "relative_to") if k in chk]
 
 
+def _grid_runs(name, quick):
+    """(study table, DataFrame of the axis values of every run of its grid, or None: no sweep),
+    from the plan alone (no compute)."""
+    st, cfg = report.load_study(STUDIES[name], quick=quick)
+    if cfg is None:
+        return st, None
+    plan = build_plan(cfg)
+    return st, pd.DataFrame(plan.axis_columns(np.arange(plan.n_runs)))
+
+
 @pytest.mark.parametrize("name", sorted(STUDIES))
 def test_checks_read_runs_of_the_quick_grid(name):
     """Each config check selects runs that the --quick grid has (no compute: the plan's axis values),
     so that --quick evaluates every check on real runs."""
-    st, cfg = report.load_study(STUDIES[name], quick=True)
-    if cfg is None:
+    st, runs = _grid_runs(name, quick=True)
+    if runs is None:
         return
-    plan = build_plan(cfg)
-    runs = pd.DataFrame(plan.axis_columns(np.arange(plan.n_runs)))
     for chk in st.get("checks", []):
         for sel in _selections(chk):
             assert len(checks.select(runs, sel)) > 0, (chk["claim"], sel)
@@ -42,11 +50,9 @@ def test_checks_read_runs_of_the_quick_grid(name):
 def test_figures_select_runs_of_the_full_grid(name):
     """Each study figure's `where` selects runs of the full grid (no compute): a full report draws
     every figure it names."""
-    st, cfg = report.load_study(STUDIES[name], quick=False)
-    if cfg is None:
+    st, runs = _grid_runs(name, quick=False)
+    if runs is None:
         return
-    plan = build_plan(cfg)
-    runs = pd.DataFrame(plan.axis_columns(np.arange(plan.n_runs)))
     for spec in st.get("figures", []):
         assert len(checks.select(runs, spec.get("where") or {})) > 0, (spec.get("file"), spec.get("where"))
 
