@@ -9,7 +9,7 @@ Each mode runs in a fresh subprocess (peak RSS is per process):
 
 The problem is `sweeps/design_thesis.toml` (5 hardware keys + 2 gains = 7 parameters, 4 mission
 + 2 stuck-plane runs) with `--points` design points (cost weights x restarts, default 8: 48 runs
-per call) and the horizon of `--t-end`. Times are the second call (process CPU time is the fair
+per call) and the horizon of `--t-end`. Times are the best of `--reps` calls after the first (medians printed too; process CPU time is the fair
 ratio on a shared machine); memory is the process high-water mark and XLA's buffer plan.
 
     python benchmarks/design_memory.py                 # 150 s horizon (15,000 steps)
@@ -24,12 +24,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-from gradient_timing import time_two_calls  # beside this script
+from gradient_timing import print_ratios, time_calls  # beside this script
 
 CONFIG = Path(__file__).resolve().parent.parent / "sweeps" / "design_thesis.toml"
 
 
-def _child(mode: str, t_end: float, points: int, segment: int) -> dict:
+def _child(mode: str, t_end: float, points: int, segment: int, reps: int) -> dict:
     import dataclasses
     import resource
 
@@ -69,10 +69,10 @@ def _child(mode: str, t_end: float, points: int, segment: int) -> dict:
     if ma is not None:
         buffers_mb = (ma.temp_size_in_bytes + ma.argument_size_in_bytes + ma.output_size_in_bytes) / 2**20
     run = lambda: jax.block_until_ready(fn(*args))
-    out, t_first, t_second, cpu_second = time_two_calls(run)
+    out, t_first, tm = time_calls(run, reps)
     finite = bool(np.all(np.isfinite(np.asarray(out[-1])))) if mode == "vg" else True
     return {"mode": mode, "t_end": t_end, "runs": P * S, "params": len(spec.params),
-            "segment": segment or "auto", "first_s": t_first, "time_s": t_second, "cpu_s": cpu_second,
+            "segment": segment or "auto", "first_s": t_first, **tm,
             "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "xla_buffers_MB": buffers_mb, "grad_finite": finite}
 
@@ -83,15 +83,16 @@ def main(argv=None) -> int:
     ap.add_argument("--points", type=int, default=8)
     ap.add_argument("--segment", type=int, default=0, help="steps per segment (0: auto)")
     ap.add_argument("--modes", nargs="+", default=["forward", "vg"])
+    ap.add_argument("--reps", type=int, default=5, help="timed calls after the first (best and median printed)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        print(json.dumps(_child(args.child, args.t_end, args.points, args.segment)))
+        print(json.dumps(_child(args.child, args.t_end, args.points, args.segment, args.reps)))
         return 0
     res = {}
     for mode in args.modes:
         cmd = [sys.executable, __file__, "--child", mode, "--t-end", str(args.t_end), "--points",
-               str(args.points), "--segment", str(args.segment)]
+               str(args.points), "--segment", str(args.segment), "--reps", str(args.reps)]
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(
             [str(CONFIG.parent.parent)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
         p = subprocess.run(cmd, check=False, capture_output=True, text=True, env=env)
@@ -106,8 +107,8 @@ def main(argv=None) -> int:
               flush=True)
     if "vg" in res and "forward" in res:
         f, v = res["forward"], res["vg"]
-        print(f"vg / forward: wall {v['time_s'] / f['time_s']:.2f}, CPU {v['cpu_s'] / f['cpu_s']:.2f}, "
-              f"XLA buffers {v['xla_buffers_MB'] / f['xla_buffers_MB']:.2f}")
+        print_ratios(res, ("forward",), grads=("vg",))
+        print(f"XLA buffers vg / forward: {v['xla_buffers_MB'] / f['xla_buffers_MB']:.2f}")
     return 0
 
 

@@ -12,7 +12,7 @@ Each measurement runs in a fresh subprocess (peak RSS from resource.getrusage is
 The logs are synthetic Seaglider replay files (the `seaglider` preset, written to a temporary
 folder): 3 h of dive cycles (battery +-1 cm and VBD -+150 cc every 25 min, a battery roll of
 +-10 deg every 10 min), logged outputs from a replay of the preset itself. Parameters: hd_a, hd_b,
-hd_c, zeta_pitch. Times are the second call (the first compiles); wall and process CPU time.
+hd_c, zeta_pitch. Times are the best of `--reps` calls after the first (which compiles; medians printed too); wall and process CPU time.
 
     python benchmarks/fit_memory.py                       # 8 logs x 3 h at dt = 0.05 s (the largest dt allowed)
     python benchmarks/fit_memory.py --hours 0.5 --logs 4  # quicker
@@ -27,7 +27,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from gradient_timing import print_ratios, time_two_calls  # beside this script
+from gradient_timing import print_ratios, time_calls  # beside this script
 
 PARAMS = {"vehicle.hd_a": (0.001, 0.02), "vehicle.hd_b": (0.001, 0.05),
           "vehicle.hd_c": (1e-6, 1e-4), "vehicle.zeta_pitch": (0.05, 5.0)}
@@ -51,7 +51,7 @@ def make_logs(folder: Path, n_logs: int, hours: float, every_s: float = 5.0):
     return paths
 
 
-def _child(mode: str, n_logs: int, hours: float, dt: float, segment: int) -> dict:
+def _child(mode: str, n_logs: int, hours: float, dt: float, segment: int, reps: int) -> dict:
     import dataclasses
     import resource
 
@@ -97,12 +97,12 @@ def _child(mode: str, n_logs: int, hours: float, dt: float, segment: int) -> dic
             run = lambda: prob.evaluate(x, batch.params, grid.target, grid.mask, w_norm)  # noqa: E731
         else:
             run = lambda: prob.value_and_grad(y, batch.params, grid.target, grid.mask, w_norm)  # noqa: E731
-    out, t_first, t_second, cpu_second = time_two_calls(run)
+    out, t_first, tm = time_calls(run, reps)
     finite = bool(np.all(np.isfinite(out[3]))) if mode.startswith("vg") else True
     rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     _ = dataclasses
     return {"mode": mode, "logs": n_logs, "hours": hours, "dt": dt, "steps": opts.n_steps,
-            "segment_samples": seg, "first_s": t_first, "time_s": t_second, "cpu_s": cpu_second,
+            "segment_samples": seg, "first_s": t_first, **tm,
             "peak_rss_MB": rss_kb / 1024.0, "grad_finite": finite}
 
 
@@ -113,15 +113,16 @@ def main(argv=None) -> int:
     ap.add_argument("--dt", type=float, default=0.05)
     ap.add_argument("--segment", type=int, default=0, help="steps per segment (0: ~sqrt(steps))")
     ap.add_argument("--modes", nargs="+", default=["replay", "forward", "vg", "vg_forward"])
+    ap.add_argument("--reps", type=int, default=3, help="timed calls after the first (best and median printed)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        print(json.dumps(_child(args.child, args.logs, args.hours, args.dt, args.segment)))
+        print(json.dumps(_child(args.child, args.logs, args.hours, args.dt, args.segment, args.reps)))
         return 0
     results = {}
     for mode in args.modes:
         cmd = [sys.executable, __file__, "--child", mode, "--logs", str(args.logs), "--hours",
-               str(args.hours), "--dt", str(args.dt), "--segment", str(args.segment)]
+               str(args.hours), "--dt", str(args.dt), "--segment", str(args.segment), "--reps", str(args.reps)]
         env = dict(os.environ)
         env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1]) + os.pathsep + env.get("PYTHONPATH", "")
         p = subprocess.run(cmd, check=False, capture_output=True, text=True, env=env)

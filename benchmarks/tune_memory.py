@@ -9,7 +9,7 @@ Each measurement runs in a fresh subprocess (peak RSS from resource.getrusage is
 
 Peak RSS is the process high-water mark (it includes the XLA compiler); the program's own
 memory is XLA's buffer plan (`compiled.memory_analysis()`: temporaries + arguments + outputs).
-Times are the second call (the first one compiles); wall and process CPU time are both printed
+Times are the best of `--reps` calls after the first (which compiles; medians printed too); wall and process CPU time are both printed
 (CPU time is the fairer ratio on a machine shared with other jobs). Default: 64 scenarios (8 speeds x 8 north
 currents), the full 600 s baseline manoeuvre at dt = 0.01 (60 000 steps), the segments of
 `sim.checkpointed.segment_plan` (`--segment N` sets them), gains K_pz, kappa, omega_mma, smooth model.
@@ -25,10 +25,10 @@ import os
 import subprocess
 import sys
 
-from gradient_timing import print_ratios, time_two_calls  # beside this script
+from gradient_timing import print_ratios, time_calls  # beside this script
 
 
-def _child(mode: str, t_end: float, batch: int, segment: int, devices: int) -> dict:
+def _child(mode: str, t_end: float, batch: int, segment: int, devices: int, reps: int) -> dict:
     import resource
 
     import jax
@@ -90,17 +90,17 @@ def _child(mode: str, t_end: float, batch: int, segment: int, devices: int) -> d
             buffers_mb = (ma.temp_size_in_bytes + ma.argument_size_in_bytes
                           + ma.output_size_in_bytes) / 2**20
         rss_compiled = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    out, t_first, t_second, cpu_second = time_two_calls(run)
+    out, t_first, tm = time_calls(run, reps)
     finite = True
     if mode.startswith("vg"):
         finite = bool(np.all(np.isfinite(out[3])))
     rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     _ = simulate
     return {"mode": mode, "t_end": t_end, "batch": len(spec.train), "segment": segment,
-            "devices": devices, "first_s": t_first, "time_s": t_second, "cpu_s": cpu_second,
+            "devices": devices, "first_s": t_first, **tm,
             "peak_rss_MB": rss_kb / 1024.0, "grad_finite": finite,
             "peak_rss_after_compile_MB": rss_compiled, "xla_buffers_MB": buffers_mb,
-            "steps_per_s": len(spec.train) * opts.n_steps / t_second}
+            "steps_per_s": len(spec.train) * opts.n_steps / tm["time_s"]}
 
 
 def main(argv=None) -> int:
@@ -110,10 +110,11 @@ def main(argv=None) -> int:
     ap.add_argument("--segment", type=int, default=0, help="steps per checkpointed segment (0: auto)")
     ap.add_argument("--devices", type=int, default=1)
     ap.add_argument("--modes", nargs="+", default=["simulate", "forward", "vg", "vg_forward"])
+    ap.add_argument("--reps", type=int, default=3, help="timed calls after the first (best and median printed)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        print(json.dumps(_child(args.child, args.t_end, args.batch, args.segment, args.devices)))
+        print(json.dumps(_child(args.child, args.t_end, args.batch, args.segment, args.devices, args.reps)))
         return 0
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from throughput import commit, machine  # the header of every benchmark's output
@@ -122,7 +123,7 @@ def main(argv=None) -> int:
     results = {}
     for mode in args.modes:
         cmd = [sys.executable, __file__, "--child", mode, "--t-end", str(args.t_end), "--batch",
-               str(args.batch), "--segment", str(args.segment), "--devices", str(args.devices)]
+               str(args.batch), "--segment", str(args.segment), "--devices", str(args.devices), "--reps", str(args.reps)]
         p = subprocess.run(cmd, check=False, capture_output=True, text=True, env=dict(os.environ))
         if p.returncode:
             print(p.stderr, file=sys.stderr)
