@@ -106,7 +106,8 @@ def test_same_seed_same_bits_and_batch_lanes_are_independent():
 def test_noise_off_is_the_ideal_program():
     """No sensor value set: the switch is off and z_meas is the true depth."""
     assert not model_switches(P.default_values())["sensor_noise"]
-    tr, _ = simulate_jit(default_options(t_end=2.0))(P.default_params())
+    # 20 s: the default program that other tests (test_effects, test_tune) compile too
+    tr, _ = simulate_jit(default_options(t_end=20.0))(P.default_params())
     np.testing.assert_array_equal(np.asarray(tr["z_meas"]), np.asarray(tr["z"]))
 
 

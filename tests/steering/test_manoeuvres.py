@@ -104,7 +104,7 @@ def test_survey_follows_the_legs_in_depth():
 
 
 def test_manoeuvre_metrics_are_nan_for_the_thesis_reference():
-    _, _, m = _run(default_options(t_end=1.0))
+    _, _, m = _run(default_options(t_end=20.0))  # 20 s: the program of other default-config tests
     assert set(NEW) <= set(METRICS)
     for k in NEW:
         assert np.isnan(m[k])

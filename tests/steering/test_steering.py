@@ -77,7 +77,9 @@ def test_gradient_through_the_heading_loop_is_finite():
         _, m = simulate(p, opts)
         return m["mean_abs_cross_track"]
 
-    g = jax.jacfwd(loss)(1.0)  # forward mode, as the tuner (the time loop is a while loop)
+    # forward mode, as the tuner (the time loop is a while loop); jitted: one program, not one
+    # per eager op around the loop
+    g = jax.jit(jax.jacfwd(loss))(1.0)
     assert np.isfinite(float(g)) and float(g) != 0.0
 
 
