@@ -42,7 +42,6 @@ def _child(mode: str, t_end: float, points: int, segment: int, reps: int) -> dic
     mmauv_jax.configure_jax()
     from mmauv_jax.config.loading import load_config
     from mmauv_jax.design.front import Designer, tile
-    from mmauv_jax.design.objective import values_and_slopes
     from mmauv_jax.design.spec import parse_design
 
     cfg = load_config(str(CONFIG), [f"scenario.t_end={t_end}", f"scenario.t_rise={0.6 * t_end}",
@@ -54,14 +53,13 @@ def _child(mode: str, t_end: float, points: int, segment: int, reps: int) -> dic
     prob = d.tuning
     P, S = points, d.train.n
     params, is_fs, coef = tile(d.train, P)
-    y0 = np.array([g.to_unbounded(g.init) for g in spec.params])
-    y = np.repeat(y0[None], P * S, axis=0)
+    y = np.repeat(d.to_coords(spec.init_vector()), P * S, axis=0)  # the study's coordinates
     x = np.repeat(spec.init_vector()[None], P * S, axis=0)
     w = np.ones(P * S)
     if mode == "forward":
         fn, first = prob._eval, (x,)
     else:
-        fn, first = prob._vg, values_and_slopes(spec.params, y)
+        fn, first = prob._vg, d.coords.values_and_slopes(y)
     args = (*(jnp.asarray(a) for a in first), params, jnp.asarray(is_fs), jnp.asarray(coef),
             jnp.asarray(w), jnp.asarray(d.term_w), jnp.asarray(d.scales))
     buffers_mb = float("nan")

@@ -140,7 +140,7 @@ def grid_tuned(d, log):
     G, W, D = len(pts), len(spec.cost_weights), len(spec.params)
     y = np.repeat(d.to_coords(spec.init_vector()), G * W, 0)
     for i, g in enumerate(spec.hardware):  # the bounds are on the grid: in "unbounded"
-        u = np.clip(_unit(g, pts[:, i]), 1e-12, 1 - 1e-12)  # coordinates 1e-12 inside (reset below)
+        u = np.clip(g.unit(pts[:, i]), 1e-12, 1 - 1e-12)  # coordinates 1e-12 inside (reset below)
         y[:, i] = np.tile(u if d.coords.lo == 0.0 else np.log(u) - np.log1p(-u), W)
     w_pt = np.repeat(np.array(spec.cost_weights), G)
     values, _ = _gradient(d, log, y, np.arange(D) >= nh, w_pt=w_pt)
@@ -154,12 +154,6 @@ def grid_tuned(d, log):
     df["feasible"] = hard(d, ev)["feasible"]
     runs = G * (spec.iterations + 1) * d.train.n
     return df, values.reshape(W, G, D), (lambda wi: ev.take(np.arange(wi * G, (wi + 1) * G))), runs
-
-
-def _unit(g, x):
-    if g.transform == "log":
-        return (np.log(x) - math.log(g.lo)) / (math.log(g.hi) - math.log(g.lo))
-    return (x - g.lo) / (g.hi - g.lo)
 
 
 def compare(d, front, grid_df, gvals, gev, grad_runs: int, grid_runs: int, fixed=None) -> list[dict]:

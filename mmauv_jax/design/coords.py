@@ -1,7 +1,8 @@
 """The optimiser's coordinates of the design keys (`design.coordinates`).
 
 * "box": u in [0, 1] per key, the key's place in its bounds in its transform (log-spaced for
-  "log": x = lo (hi / lo)^u; linear for "sigmoid": x = lo + (hi - lo) u). Steps are projected
+  "log": x = lo (hi / lo)^u; linear for "sigmoid": x = lo + (hi - lo) u; tune.spec.GainSpec.unit
+  and from_unit). Steps are projected
   onto the box (front._gradient), so a key reaches its bound in finite steps and its slope
   dx/du does not vanish near it.
 * "unbounded": y in R per key, the tuning's sigmoid map (tune.spec.GainSpec.to_gain); a bound
@@ -16,29 +17,6 @@ import numpy as np
 from mmauv_jax.config.options import DesignCoordinates
 
 
-def _ends(g):
-    return (math.log(g.lo), math.log(g.hi)) if g.transform == "log" else (g.lo, g.hi)
-
-
-def unit(g, x):
-    """Value x -> u in [0, 1] (numpy)."""
-    a, b = _ends(g)
-    x = np.asarray(x, float)
-    return ((np.log(x) if g.transform == "log" else x) - a) / (b - a)
-
-
-def box_value(g, u, xp=np):
-    a, b = _ends(g)
-    v = a + (b - a) * u
-    return xp.exp(v) if g.transform == "log" else v
-
-
-def box_slope(g, u):
-    a, b = _ends(g)
-    return box_value(g, np.asarray(u, float)) * (b - a) if g.transform == "log" else \
-        np.full(np.shape(u), b - a)
-
-
 class Coords:
     """Values, slopes dx/dy and coordinates of the keys `params` in one mode; `lo`, `hi` the
     coordinates' bounds (0 and 1 for "box", -inf and inf for "unbounded")."""
@@ -49,14 +27,14 @@ class Coords:
         self.lo, self.hi = (0.0, 1.0) if box else (-math.inf, math.inf)
 
     def value(self, g, y, xp=np):
-        return box_value(g, y, xp) if self.mode == DesignCoordinates.BOX else g.to_gain(y, xp)
+        return g.from_unit(y, xp) if self.mode == DesignCoordinates.BOX else g.to_gain(y, xp)
 
     def slope(self, g, y):
-        return box_slope(g, y) if self.mode == DesignCoordinates.BOX else g.slope(y)
+        return g.unit_slope(y) if self.mode == DesignCoordinates.BOX else g.slope(y)
 
     def coord(self, g, x):
         """Value(s) x -> coordinate(s); in "unbounded" x must lie strictly inside (lo, hi)."""
-        return unit(g, x) if self.mode == DesignCoordinates.BOX else g.to_unbounded(x)
+        return g.unit(x) if self.mode == DesignCoordinates.BOX else g.to_unbounded(x)
 
     def values_and_slopes(self, y) -> tuple[np.ndarray, np.ndarray]:
         """(x, dx/dy), each (R, D), at coordinates y (R, D)."""

@@ -107,9 +107,8 @@ class DesignProblem:
       -> (L (R,), terms (R, N_ALL), diverged (R,), lost fraction of the horizon (R,)) at design
       values, no gradient;
     * `value_and_grad(y (R, D), ...)` -> (L, terms, diverged, lost, dL/dy (R, D)) at optimiser
-      coordinates y (`coords`, a design.coords.Coords; default "unbounded", the transforms of
-      `spec.params`), reverse mode through the checkpointed
-      scan (or forward mode, `jacfwd`): the program differentiates at the values x(y) along
+      coordinates y (`coords`, a design.coords.Coords of `spec.params`), reverse mode through
+      the checkpointed scan (or forward mode, `jacfwd`): the program differentiates at the values x(y) along
       dx/dy (the transforms act per key, so dL/dy_i = dL/dx_i dx_i/dy_i).
 
     With `shared`, `evaluate` runs the gradient's program too (tangents along 0, discarded):
@@ -191,16 +190,10 @@ class DesignProblem:
                               chunk)[:4]
         return self._call(self._eval, (values,), params_r, is_fs, coef, w, term_w, scales, chunk)
 
-    def value_and_grad(self, y, params_r, is_fs, coef, w, term_w, scales, chunk=4096,
-                       coords=None):
-        x, dxdy = (coords or Coords(self.gains, "unbounded")).values_and_slopes(y)
+    def value_and_grad(self, y, params_r, is_fs, coef, w, term_w, scales, chunk=4096, *,
+                       coords: Coords):
+        x, dxdy = coords.values_and_slopes(y)
         return self._call(self._vg, (x, dxdy), params_r, is_fs, coef, w, term_w, scales, chunk)
-
-
-def values_and_slopes(gains, y) -> tuple[np.ndarray, np.ndarray]:
-    """(x, dx/dy), each (R, D): the keys' values at unbounded coordinates y (R, D) and the
-    slopes of their transforms (tune.spec.GainSpec.to_gain / slope)."""
-    return Coords(gains, "unbounded").values_and_slopes(y)
 
 
 def _pad_rows(a: np.ndarray, size: int) -> np.ndarray:

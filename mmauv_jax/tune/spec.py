@@ -96,18 +96,38 @@ class GainSpec:
     transform: str
     config_value: float  # the value in the config (the baseline, e.g. Table 4.3)
 
+    def _ends(self) -> tuple[float, float]:
+        """The bounds in the transform's scale: (ln lo, ln hi) for "log", else (lo, hi)."""
+        if self.transform == "log":
+            return math.log(self.lo), math.log(self.hi)
+        return self.lo, self.hi
+
+    def unit(self, x):
+        """Gain value -> u in [0, 1], its place between lo and hi in the transform's scale (numpy)."""
+        a, b = self._ends()
+        x = np.asarray(x, float)
+        return ((np.log(x) if self.transform == "log" else x) - a) / (b - a)
+
+    def from_unit(self, u, xp=np):
+        """u in [0, 1] -> gain value: lo (hi / lo)^u for "log", lo + (hi - lo) u else."""
+        a, b = self._ends()
+        v = a + (b - a) * u
+        return xp.exp(v) if self.transform == "log" else v
+
+    def unit_slope(self, u):
+        """d gain / d u at u (numpy)."""
+        a, b = self._ends()
+        u = np.asarray(u, float)
+        return self.from_unit(u) * (b - a) if self.transform == "log" else np.full(u.shape, b - a)
+
     def to_unbounded(self, x):
         """Gain value -> optimiser coordinate y (numpy; x strictly inside (lo, hi))."""
-        s = _unit(self, np.asarray(x, float))
+        s = self.unit(x)
         return np.log(s) - np.log1p(-s)
 
     def to_gain(self, y, xp=np):
         """Optimiser coordinate y (any real) -> gain in (lo, hi); `xp` = numpy or jax.numpy."""
-        s = 1.0 / (1.0 + xp.exp(-y))
-        if self.transform == "log":
-            a, b = math.log(self.lo), math.log(self.hi)
-            return xp.exp(a + (b - a) * s)
-        return self.lo + (self.hi - self.lo) * s
+        return self.from_unit(1.0 / (1.0 + xp.exp(-y)), xp)
 
     def slope(self, y):
         """d gain / d y at optimiser coordinates y (numpy): (hi - lo) s (1 - s), or gain x
@@ -115,17 +135,7 @@ class GainSpec:
         cancellation of 1 - s near s = 1)."""
         y = np.asarray(y, float)
         q = np.exp(-np.abs(y))
-        ds = q / (1.0 + q) ** 2
-        if self.transform == "log":
-            return self.to_gain(y) * (math.log(self.hi) - math.log(self.lo)) * ds
-        return (self.hi - self.lo) * ds
-
-
-def _unit(g: GainSpec, x):
-    if g.transform == "log":
-        a, b = math.log(g.lo), math.log(g.hi)
-        return (np.log(x) - a) / (b - a)
-    return (x - g.lo) / (g.hi - g.lo)
+        return self.unit_slope(1.0 / (1.0 + np.exp(-y))) * (q / (1.0 + q) ** 2)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -251,7 +261,7 @@ def parse_bounded(where: str, key: str, body, cfg: Config, extra_fields=(),
                           "use transform = 'sigmoid'")
     g = GainSpec(key, init, lo, hi, transform, config_value)
     # The transforms map R onto the open interval: a start on a bound is moved 0.1 % inside.
-    u = float(_unit(g, np.asarray(init)))
+    u = float(g.unit(init))
     if u < 1e-3 or u > 1 - 1e-3:
         u = min(max(u, 1e-3), 1 - 1e-3)
         g = dataclasses.replace(g, init=float(g.to_gain(np.log(u) - np.log1p(-u))))

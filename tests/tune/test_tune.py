@@ -57,6 +57,15 @@ def test_transforms_keep_gains_inside_bounds(transform, lo, hi):
     np.testing.assert_allclose(g.slope(inner), (g.to_gain(inner + h) - g.to_gain(inner - h)) / (2 * h),
                                rtol=1e-6)
     assert np.all(g.slope(np.array([-40.0, 40.0])) > 0)  # no cancellation far out
+    # the box map (the design's "box" coordinates): lo at 0, hi at 1, geometric or linear midway,
+    # the inverse of `unit`, its slope equal to central differences
+    np.testing.assert_allclose(g.from_unit(np.array([0.0, 1.0])), [lo, hi], rtol=1e-12)
+    mid = np.sqrt(lo * hi) if transform == "log" else 0.5 * (lo + hi)
+    np.testing.assert_allclose(g.from_unit(0.5), mid, rtol=1e-12, atol=1e-15)
+    u = rng.uniform(0.01, 0.99, 200)
+    np.testing.assert_allclose(g.unit(g.from_unit(u)), u, rtol=1e-12)
+    np.testing.assert_allclose(g.unit_slope(u), (g.from_unit(u + h) - g.from_unit(u - h)) / (2 * h),
+                               rtol=1e-6)
 
 
 def test_start_on_a_bound_is_moved_inside():
