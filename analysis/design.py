@@ -41,7 +41,7 @@ def analyse(ctx):
     tables = [("Front (exact model; objective: training mission objective, normalised)",
                ["weight"] + short + ["cost", "objective", "objective held-out", "all constraints held-out"],
                front_rows)]
-    fixed = bool(res.check) and res.check[0]["compared"] == "fixed_gains"
+    fixed = res.fixed_gains_check
     if res.check:
         head = ["weight", "grid's best", "gradient" + (" (hardware alone, grid's gains)" if fixed else ""),
                 "gap [%]", "within 2 %", "grid runs", "gradient runs", "fewer runs"]

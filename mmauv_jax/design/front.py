@@ -209,6 +209,12 @@ class DesignResult:
     scales: np.ndarray
     cost_names: list
 
+    @property
+    def fixed_gains_check(self) -> bool:
+        """Whether the grid check compares the grid with the gradient over the hardware alone at
+        the grid's (fixed) gains, rather than with the co-design."""
+        return bool(self.check) and self.check[0]["compared"] == "fixed_gains"
+
 
 def run_design(cfg: Config, spec: DesignSpec | None = None, log=print, grid: bool = True) -> DesignResult:
     """The front (gradient), the exact checks, and (with `grid` and design.grid_points) the grid

@@ -2,6 +2,7 @@
 history.parquet, grid.parquet, summary.json, design.png (`mmauv design` and the report)."""
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 
@@ -58,7 +59,7 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
     f, g = res.front, res.grid
     fig, axes = plt.subplots(2, 2, figsize=(12, 9))
     ax = axes[0, 0]
-    fixed = bool(res.check) and res.check[0]["compared"] == "fixed_gains"
+    fixed = res.fixed_gains_check
     if g is not None:
         how = ("gains tuned" if spec.gains and spec.grid_gains == "tuned" else
                "gains fixed" if spec.gains else "no gains")
@@ -158,8 +159,8 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
     ax.set_title("Every weight and restart in one batched call per iteration", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    if title:
-        fig.suptitle(title)
+    if title:  # a long list of keys is wrapped, not cut at the figure's edges
+        fig.suptitle("\n".join(textwrap.wrap(title, 100)))
     fig.tight_layout()
     buf = _io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)

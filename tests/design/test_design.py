@@ -269,6 +269,18 @@ def test_tuned_gains_grid_tunes_each_design_and_is_checked_against_the_co_design
     assert c["grid_objective"] < fixed["check"][0]["grid_objective"]
 
 
+@pytest.mark.parametrize("check, expected", [([{"compared": "fixed_gains"}], True),
+                                               ([{"compared": "co_design"}], False), ([], False)])
+def test_the_figure_and_report_know_which_search_the_grid_is_checked_against(check, expected):
+    """`DesignResult.fixed_gains_check` (the figure's + marks, the report's co-design columns)
+    follows the check's `compared`; no grid check, no fixed-gains search."""
+    from mmauv_jax.design.front import DesignResult
+
+    res = DesignResult(front=None, history=None, grid=None, check=check, chosen=0, baseline={},
+                       runs={}, wall={}, scales=None, cost_names=[])
+    assert res.fixed_gains_check is expected
+
+
 def test_a_key_with_no_effect_is_warned_about(tmp_path, capsys):
     raw = _raw()
     raw["design"]["grid_gains"] = "tuned"  # no design.gains
