@@ -155,7 +155,7 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
     if len(best) and best.max() > 30 * best.min():
         ax.set_yscale("log")
     ax.set_xlabel("iteration")
-    ax.set_ylabel("best objective so far (optimiser's model; dotted: grid's best, exact)")
+    ax.set_ylabel("best objective so far\n(optimiser's model; dotted: grid's best, exact)", fontsize=9)
     ax.set_title("Every weight and restart in one batched call per iteration", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
