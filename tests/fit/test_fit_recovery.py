@@ -111,7 +111,10 @@ def test_remus_damping_from_replays_of_its_own_runs(tmp_path):
     """The REMUS 100's heave and pitch damping from open-loop replays of its own plane steps; the
     same batch gives the reverse-mode gradient (`loss_sums`, sim.checkpointed) equal to the
     forward-mode one and to central differences."""
-    t = np.arange(0.0, 20.0 + 1e-9, 0.1)
+    # 200 samples: 400 steps, whole checkpointed segments (sim.checkpointed.SEGMENT) and whole
+    # fit segments; a remainder would add a second copy of the step to the reverse-mode program
+    # (a third more compile time)
+    t = np.arange(0.0, 19.9 + 1e-9, 0.1)
     inputs = {"step4": remus_inputs(t, 6.0, 10.0), "step8": remus_inputs(t, -8.0, 12.0),
               "step6": remus_inputs(t, 4.0, 8.0)}
     cfg = tmp_path / "fit.toml"
