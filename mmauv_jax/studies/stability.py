@@ -86,10 +86,16 @@ def surge_speed(s, params, opts: Options, with_zint: bool):
     return mass.velocities(consts.plant, st.momenta(x), x.r_px).nu1[0]
 
 
-@functools.partial(jax.jit, static_argnums=(2, 3, 4))
-def settle(s0, params, opts: Options, with_zint: bool, n_steps: int):
-    """s after n_steps closed-loop steps from s0."""
-    return jax.lax.fori_loop(0, n_steps, lambda i, s: closed_loop_step(s, params, opts, with_zint), s0)
+@functools.partial(jax.jit, static_argnums=(2, 3))
+def settle(s0, params, opts: Options, with_zint: bool, n_steps):
+    """(s after n_steps closed-loop steps from s0, |F(s) - s| there). n_steps is a runtime
+    value: one program serves every settling time."""
+    # n_steps + 1 steps keeping the last two states: the step appears once in the program
+    def body(i, st):
+        return st[1], closed_loop_step(st[1], params, opts, with_zint)
+
+    s, nxt = jax.lax.fori_loop(0, n_steps + 1, body, (s0, s0))
+    return s, jnp.linalg.norm(nxt - s)
 
 
 @functools.partial(jax.jit, static_argnums=(2, 3, 4))
@@ -174,9 +180,8 @@ def stability_map(cfg: Config, u_values: Sequence[float], actuations: Sequence[s
                       and abs(float(s[theta_i])) < np.deg2rad(80.0))
                 return (s, float(res), jac) if ok else None
 
-            start = settle(rest_state(params, opts, zi), params, opts, zi, int(round(settle_s / opts.dt)))
-            settled = bool(jnp.all(jnp.isfinite(start))) and float(
-                jnp.linalg.norm(closed_loop_step(start, params, opts, zi) - start)) < 1e-3
+            start, moved = settle(rest_state(params, opts, zi), params, opts, zi, int(round(settle_s / opts.dt)))
+            settled = bool(jnp.all(jnp.isfinite(start))) and float(moved) < 1e-3
             # from the settled run where the trim is stable, else continued from the last trim
             found = solve(start) if settled else None
             if found is None and s_prev is not None:
