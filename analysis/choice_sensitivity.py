@@ -17,7 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mmauv_jax.studies.checks import row  # noqa: E402
+from mmauv_jax.studies.checks import row, untested  # noqa: E402
 from mmauv_jax.studies.stability import stability_map  # noqa: E402
 
 PARAM_DEFAULTS = {"vehicle.zeta_pitch": 0.6, "vehicle.Cl_max": 1.0, "control.theta_cap_deg": 45.0,
@@ -196,8 +196,10 @@ def analyse(ctx):
         unst = st[(st["max_real"] > 0) | ~st["trim_found"].astype(bool)]
         u_lin = float(unst["u_ref"].min()) if len(unst) else np.inf
         lin_rows.append(["on" if munk else "off", u_lin, float(st["max_real"].max())])
-        checks.append(row("s5_2_stability_boundary", f"combined, Munk moments {'on' if munk else 'off'}: first "
-                          "linearly unstable u_ref", u_lin, 7.5, "~", 2.5, 5.0, "m/s"))
+        chk = row("s5_2_stability_boundary", f"combined, Munk moments {'on' if munk else 'off'}: first "
+                  "linearly unstable u_ref", u_lin, 7.5, "~", 2.5, 5.0, "m/s")
+        # a speed without a trim counts as unstable; a map without any trim measured nothing
+        checks.append(chk if st["trim_found"].astype(bool).any() else untested(chk, "no trim found at any speed"))
     repro = [r[0] + f" (Munk {r[1]})" for r in rows if r[8]]
     hold5 = [r[0] + f" (Munk {r[1]})" for r in rows if not (r[4] == r[4] or r[5] == r[5])]
     sent.append("Choices whose 5 m/s holds survive 300 s (dp and combined): " + (", ".join(hold5) or "none") + ".")

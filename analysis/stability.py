@@ -5,7 +5,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mmauv_jax.studies.checks import row
+from mmauv_jax.studies.checks import row, untested
 from mmauv_jax.studies.stability import stability_map
 
 
@@ -40,7 +40,10 @@ def analyse(ctx):
         u_bound[act] = u_lin
         rows.append([act, prev, u_lin, mode, freq, u_sim, int(r["diverged"].sum()), len(r),
                      float(np.nanmin(d["lateral_max_real"])) if d["lateral_max_real"].notna().any() else np.nan])
-        sent.append(f"{act}: longitudinal max Re > 0 from u_ref = {u_lin:g} m/s (last stable grid speed {prev:g}; mode {mode}, {freq:.2f} rad/s); simulated holds diverge from u_ref = {u_sim:g} m/s ({int(r['diverged'].sum())} of {len(r)}).")
+        lin_part = (f"longitudinal max Re > 0 from u_ref = {u_lin:g} m/s (last stable grid speed {prev:g}; mode "
+                    f"{mode}, {freq:.2f} rad/s)" if d["trim_found"].astype(bool).any() else "no trim found")
+        sent.append(f"{act}: {lin_part}; simulated holds diverge from u_ref = {u_sim:g} m/s "
+                    f"({int(r['diverged'].sum())} of {len(r)}).")
     for act, c in (("dp", "C0"), ("combined", "C1")):
         none = st[(st["actuation"] == act) & ~st["trim_found"].astype(bool)]
         if len(none):
@@ -65,13 +68,17 @@ def analyse(ctx):
     plt.close(fig)
     found = [u for u in u_bound.values() if np.isfinite(u)]
     lat = st["lateral_max_real"].dropna()
+    no_trim = [a for a in u_bound if not st.loc[st["actuation"] == a, "trim_found"].astype(bool).any()]
+    if no_trim:  # nothing was linearised: the boundary is not measured (not "stable everywhere")
+        sent.append(f"{', '.join(no_trim)}: no trim found at any speed of this grid (the settling runs of "
+                    f"{settle:g} s from rest did not settle to one): the linearisation measures nothing here.")
     if found:
         where = ("below" if max(found) < 10.0 else "at or above")
         sent.append(
             f"The thesis (s5.2) saw the instability only near u_ref = 10 m/s and attributed it to Coriolis "
             f"terms; the linearisation puts the first unstable speed {where} that, at "
             f"{', '.join(f'{a} {u:g}' for a, u in u_bound.items())} m/s, in the mode named above.")
-    else:
+    elif len(no_trim) < len(u_bound):
         sent.append("No unstable longitudinal trim on this grid: the thesis's divergence near u_ref = 10 m/s "
                     "(s5.2) is not reproduced by the linearisation.")
     if len(lat):
@@ -83,6 +90,8 @@ def analyse(ctx):
             "(5, 10], 7.5 +- 2.5 m/s; an unstable speed beyond the grid counts as inf.")
     checks = [row("s5_2_stability_boundary", f"{a}: first linearly unstable u_ref",
                   u if np.isfinite(u) else np.inf, 7.5, "~", 2.5, 5.0, "m/s", note) for a, u in u_bound.items()]
+    checks = [untested(c, "no trim found at any speed") if a in no_trim else c
+              for a, c in zip(u_bound, checks)]
     return dict(checks=checks, figures=[(path, "max real part of the closed-loop exponents (top) and simulated t_diverged (bottom) over u_ref")],
                 tables=[("Boundary", ["actuation", "last stable u_ref [m/s]", "first unstable u_ref [m/s]", "mode", "frequency [rad/s]",
                                       "first diverged sim u_ref [m/s]", "diverged sims", "sims", "min lateral max Re [1/s]"], rows)],

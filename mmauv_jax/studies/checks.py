@@ -287,6 +287,14 @@ def row(claim: str, measure: str, ours: float, reference: float, op: str, tol: f
                 kind=kind)
 
 
+def untested(check: dict, why: str) -> dict:
+    """`check` (a `row` result) for a measurement that did not happen (e.g. no trim found at any
+    speed): ours "–", the verdict Untested, and `why` added to its note."""
+    note, unit = check.get("note", ""), check["ours"].partition(" ")[2]
+    return dict(check, ours=_fmt(math.nan) + (f" {unit}" if unit else ""), verdict="Untested",
+                note=(note + " " if note else "") + f"Untested here: {why}.")
+
+
 def _fmt(v: float) -> str:
     return "–" if isinstance(v, float) and math.isnan(v) else f"{v:.4g}"
 

@@ -70,3 +70,31 @@ def test_both_linearisations_and_why_the_unstable_holds_do_not_diverge(tmp_path,
     assert "max |theta| 10 to 30 deg, below the theta_max cap of 45 deg" in text
     assert "With the Munk moments (same row) the simulated holds diverge at u_ref = 2, 3 m/s." in text
     assert len([c for c in res["checks"] if c["claim"] == "s5_2_stability_boundary"]) == 2
+
+
+def test_a_map_without_any_trim_is_untested_not_unstable(tmp_path, monkeypatch):
+    """Without the Munk moments the fake map finds no trim at any speed: that check measured
+    nothing (Untested, ours '–'), while the map with them keeps its measured boundary."""
+    mod = _module()
+
+    def fake_map(cfg, us, acts, settle_s):
+        m = _map(bool(cfg.values["vehicle.munk_moment"]))
+        if not cfg.values["vehicle.munk_moment"]:
+            m = m.assign(trim_found=False, max_real=np.nan)
+        return m
+
+    monkeypatch.setattr(mod, "stability_map", fake_map)
+    import mmauv_jax.sweep.run as run
+
+    summ = _summary({1.0: 1.0, 2.0: 10.0, 3.0: 30.0})
+    monkeypatch.setattr(run, "run_sweep", lambda *a, **k: None)
+    monkeypatch.setattr(run, "load_sweep", lambda *a, **k: types.SimpleNamespace(summary=summ))
+    from mmauv_jax.config.loading import load_config
+
+    cfg = load_config(ROOT / "sweeps" / "choice_sensitivity.toml")
+    ctx = types.SimpleNamespace(out_dir=tmp_path, quick=True, cfg=cfg, study={"extra_choices": []},
+                                result=types.SimpleNamespace(summary=summ))
+    on, off = [c for c in mod.analyse(ctx)["checks"] if c["claim"] == "s5_2_stability_boundary"]
+    assert "Munk moments on" in on["measure"] and on["verdict"] != "Untested" and on["ours"] == "2 m/s"
+    assert "Munk moments off" in off["measure"] and off["verdict"] == "Untested" and off["ours"] == "– m/s"
+    assert "no trim found at any speed" in off["note"]
