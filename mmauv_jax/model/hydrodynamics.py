@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 
 from mmauv_jax.xla import vmath as vm
+from mmauv_jax.xla.stages import Stage, direct, gate_of, make_stage
 
 if TYPE_CHECKING:  # annotations only: dynamics (which defines Plant) imports this module
     from mmauv_jax.model.dynamics import Plant
@@ -44,13 +45,8 @@ class Flow(NamedTuple):
     sb: jax.Array  # () per run: sin(beta)
 
 
-def relative_flow(nu_r1) -> Flow:
-    """U_r = |nu1 - v_c^b|, alpha = atan2(w_r, u_r), beta = asin(v_r / U_r) of R_f^b (eq 2.4).
-
-    cos/sin of alpha and beta come from ratios of the components, not from trig calls, and every
-    division is guarded so that U_r = 0 (start-up) gives alpha = beta = 0 with finite gradients.
-    One reciprocal per norm serves both ratios (two divisions per step instead of four).
-    """
+def _flow_parts(nu_r1):
+    """`relative_flow`'s intermediates: (uw_ok, U_ok, 1/|(u, w)|, 1/U_r, Flow)."""
     u, v, w = nu_r1
     uw2 = u * u + w * w
     U2 = uw2 + v * v
@@ -64,7 +60,48 @@ def relative_flow(nu_r1) -> Flow:
     cb = jnp.where(U_ok, uw * inv_U, 1.0)
     sb = jnp.where(U_ok, v * inv_U, 0.0)
     alpha = jnp.where(uw_ok, vm.atan2(jnp.where(uw_ok, w, 0.0), jnp.where(uw_ok, u, 1.0)), 0.0)
-    return Flow(U2, alpha, ca, sa, cb, sb)
+    return uw_ok, U_ok, inv_uw, inv_U, Flow(U2, alpha, ca, sa, cb, sb)
+
+
+def relative_flow(nu_r1, stage: Stage = direct) -> Flow:
+    """U_r = |nu1 - v_c^b|, alpha = atan2(w_r, u_r), beta = asin(v_r / U_r) of R_f^b (eq 2.4).
+
+    cos/sin of alpha and beta come from ratios of the components, not from trig calls, and every
+    division is guarded so that U_r = 0 (start-up) gives alpha = beta = 0 with finite gradients.
+    One reciprocal per norm serves both ratios (two divisions per step instead of four).
+    With a `stages.make_stage` stage the derivative is the written-out `_flow_tangent`,
+    evaluated as one stage (so is its transpose in reverse mode: XLA cannot re-fuse it into
+    every consumer); with `direct`, autodiff's. The values are the same either way, bit for bit.
+    """
+    gate = gate_of(stage)
+    return _flow_parts(nu_r1)[-1] if gate is None else _flow_gated(nu_r1, gate)
+
+
+@jax.custom_jvp
+def _flow_gated(nu_r1, gate):
+    return _flow_parts(nu_r1)[-1]
+
+
+@_flow_gated.defjvp
+def _flow_gated_jvp(primals, tangents):
+    (nu, gate), (dnu, _) = primals, tangents
+    uw_ok, U_ok, inv_uw, inv_U, f = _flow_parts(nu)
+    a = jnp.where(uw_ok, inv_uw, 0.0)
+    b = jnp.where(U_ok, inv_U, 0.0)
+    return f, make_stage(gate)(lambda: _flow_tangent(nu, dnu, a, b, f))
+
+
+def _flow_tangent(nu, dnu, a, b, f: Flow) -> Flow:
+    """The chain rule of `_flow_parts` in its own factors: with p = u du + w dw, q = p + v dv,
+    a = 1/|(u, w)| and b = 1/U_r (each 0 where guarded): dU2 = 2q, dalpha = a (ca dw - sa du),
+    dca = a (du - ca a p), dsa = a (dw - sa a p), dcb = b (a p - cb b q), dsb = b (dv - sb b q)."""
+    (u, v, w), (du, dv, dw) = nu, dnu
+    p = u * du + w * dw
+    q = p + v * dv
+    d_uw = a * p
+    dU = b * q
+    return Flow(2.0 * q, a * (f.ca * dw - f.sa * du), a * (du - f.ca * d_uw),
+                a * (dw - f.sa * d_uw), b * (d_uw - f.cb * dU), b * (dv - f.sb * dU))
 
 
 def flow_to_body(f: Flow, fx, fz):

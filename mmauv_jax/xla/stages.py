@@ -55,4 +55,10 @@ def make_stage(pred) -> Stage:
         flat = jax.lax.cond(pred, run, zeros)
         return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(out_shape), flat)
 
+    stage.pred = pred  # gate_of: functions whose derivative is staged make their own stage
     return stage
+
+
+def gate_of(stage: Stage):
+    """The predicate of a `make_stage` stage, None for `direct` (or any other callable)."""
+    return getattr(stage, "pred", None)
