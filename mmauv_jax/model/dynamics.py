@@ -255,10 +255,9 @@ def measure(c: Plant, x: PlantState, smooth: bool = False, stage: Stage = direct
     def rest():
         vel = mass.velocities(c, st.momenta(x), x.r_px)
         nu_r1 = sub(vel.nu1, ned_to_body(att, current_at(c.current_ned, x.z, c.current_profile)))
-        flow = relative_flow(nu_r1, stage)  # stage: their derivatives are staged too
+        flow = relative_flow(nu_r1, stage)  # stage: its derivative is staged too
         if c.glider is not None:  # Seaglider flight model (model/glider.py)
-            drag, lift, side = glider.lift_drag(c.glider, flow.U2, flow.alpha, flow.sb, flow.cb,
-                                                stage)
+            drag, lift, side = glider.lift_drag(c.glider, flow.U2, flow.alpha, flow.sb, flow.cb)
             return Measurement(vel, att, nu_r1, flow, drag, lift, side)
         hull_drag, hull_lift = hull_lift_drag(c, flow, smooth)
         return Measurement(vel, att, nu_r1, flow, hull_drag, hull_lift)

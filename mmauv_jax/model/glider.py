@@ -23,7 +23,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from mmauv_jax.xla import vmath as vm
-from mmauv_jax.xla.stages import Stage, direct, gate_of, make_stage
 
 RAD2DEG = 180.0 / math.pi
 CC = 1e-6  # m^3 per cc
@@ -51,61 +50,20 @@ def glider_constants(vp, ep) -> GliderConsts:
         x_side=vp.side_force_x)
 
 
-def lift_drag(gc: GliderConsts, U2, alpha, sb, cb, stage: Stage = direct):
+def lift_drag(gc: GliderConsts, U2, alpha, sb, cb):
     """(drag, lift, side) magnitudes, N, of Eriksen et al. (2001) eq 1-2 at U_r^2, alpha (rad)
     and beta (by its sine and cosine): q l^2 (b q^-1/4 + c (alpha^2 + beta^2)), q l^2 a alpha,
-    q l^2 a beta. Square roots and vmath polynomials only (no libm pow or asin in the step).
-    With a `stages.make_stage` stage the derivative is the written-out `_lift_drag_tangent`, as
-    one stage (hydrodynamics.relative_flow); with `direct`, autodiff's. Same values either way."""
-    gate = gate_of(stage)
-    if gate is None:
-        return _lift_drag_parts(gc, U2, alpha, sb, cb)[1]
-    return _lift_drag_gated(gc, U2, alpha, sb, cb, gate)
-
-
-def _lift_drag_parts(gc: GliderConsts, U2, alpha, sb, cb):
-    """(intermediates, (drag, lift, side)) of `lift_drag`."""
+    q l^2 a beta. Square roots and vmath polynomials only (no libm pow or asin in the step)."""
     q = gc.half_rho * U2
     ok = q > _TINY
     qs = jnp.where(ok, q, 1.0)  # q^(3/4) has an infinite slope at 0: guarded for gradients
     rq = jnp.sqrt(qs)
-    r4 = jnp.sqrt(rq)
-    q34 = jnp.where(ok, rq * r4, 0.0)  # q^(3/4) = q^(1/2) q^(1/4)
+    q34 = jnp.where(ok, rq * jnp.sqrt(rq), 0.0)  # q^(3/4) = q^(1/2) q^(1/4)
     a_deg = alpha * RAD2DEG
     b_deg = vm.atan2(sb, cb) * RAD2DEG
     ql2 = q * gc.area
     drag = gc.area * gc.hd_b * q34 + ql2 * gc.hd_c * (a_deg * a_deg + b_deg * b_deg)
-    return (ok, q, rq, r4, q34, a_deg, b_deg, ql2), (drag, ql2 * gc.hd_a * a_deg, ql2 * gc.hd_a * b_deg)
-
-
-@jax.custom_jvp
-def _lift_drag_gated(gc, U2, alpha, sb, cb, gate):
-    return _lift_drag_parts(gc, U2, alpha, sb, cb)[1]
-
-
-@_lift_drag_gated.defjvp
-def _lift_drag_gated_jvp(primals, tangents):
-    *args, gate = primals
-    parts, out = _lift_drag_parts(*args)
-    return out, make_stage(gate)(lambda: _lift_drag_tangent(*args, parts, *tangents[:5]))
-
-
-def _lift_drag_tangent(gc, U2, alpha, sb, cb, parts, dgc, dU2, dalpha, dsb, dcb):
-    """The chain rule of `_lift_drag_parts`: dq = rho/2 dU2 + U2 d(rho/2), d q^(3/4) = 3/4
-    q^(-1/4) dq, d beta = (cb dsb - sb dcb) / (sb^2 + cb^2) (atan2's), then the products."""
-    ok, q, rq, r4, q34, a, b, ql2 = parts
-    dq = gc.half_rho * dU2 + U2 * dgc.half_rho
-    dq34 = jnp.where(ok, 0.75 * r4 / rq, 0.0) * dq
-    r2 = sb * sb + cb * cb
-    db = RAD2DEG * jnp.where(r2 > 0.0, (cb * dsb - sb * dcb) / jnp.where(r2 > 0.0, r2, 1.0), 0.0)
-    da = RAD2DEG * dalpha
-    dql2 = gc.area * dq + q * dgc.area
-    ab2 = a * a + b * b
-    ddrag = ((dgc.area * gc.hd_b + gc.area * dgc.hd_b) * q34 + gc.area * gc.hd_b * dq34
-             + gc.hd_c * ab2 * dql2 + ql2 * ab2 * dgc.hd_c + 2.0 * ql2 * gc.hd_c * (a * da + b * db))
-    dlift = gc.hd_a * a * dql2 + ql2 * a * dgc.hd_a + ql2 * gc.hd_a * da
-    dside = gc.hd_a * b * dql2 + ql2 * b * dgc.hd_a + ql2 * gc.hd_a * db
-    return ddrag, dlift, dside
+    return drag, ql2 * gc.hd_a * a_deg, ql2 * gc.hd_a * b_deg
 
 
 def vbd_buoyancy(gc: GliderConsts, vbd_cc):

@@ -1,15 +1,13 @@
-"""The written-out, staged derivatives of the relative flow (eq 2.4) and the glider's lift/drag
-(Eriksen et al. 2001 eq 1-2): the same values as the plain formulas, bit for bit and in the same
-compiled program; derivatives equal to autodiff's (to 1e-13) and to central differences; the
-transposed derivative is a stage (a cond) in reverse mode."""
+"""The written-out, staged derivative of the relative flow (eq 2.4): the same values as the plain
+formula, bit for bit and in the same compiled program; the derivative equal to autodiff's (to
+1e-13) and to central differences; the transposed derivative is a stage (a cond) in reverse mode."""
 import re
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
-from mmauv_jax.model import glider, hydrodynamics
+from mmauv_jax.model import hydrodynamics
 from mmauv_jax.xla.stages import make_stage
 
 RNG = np.random.default_rng(7)
@@ -32,17 +30,6 @@ def _flow_staged(nu, k):
     return hydrodynamics.relative_flow(nu, make_stage(k >= 0))
 
 
-def _glider_args():
-    gc = glider.GliderConsts(*(jnp.asarray(RNG.uniform(0.5, 2.0, N)) for _ in range(8)))
-    beta = RNG.normal(size=N) * 0.1
-    U2 = jnp.asarray(RNG.uniform(0.0, 0.3, N)).at[0].set(0.0)  # q = 0: the guarded root
-    return gc, U2, jnp.asarray(RNG.normal(size=N) * 0.1), jnp.asarray(np.sin(beta)), jnp.asarray(np.cos(beta))
-
-
-def _ld_staged(gc, U2, alpha, sb, cb, k):
-    return glider.lift_drag(gc, U2, alpha, sb, cb, make_stage(k >= 0))
-
-
 def _rel(a, b):
     la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
     return max(float(jnp.max(jnp.abs(x - y)) / max(float(jnp.max(jnp.abs(y))), 1e-300))
@@ -58,21 +45,13 @@ def _hlo(fn, *args):
 K0 = jnp.int32(0)
 
 
-@pytest.mark.parametrize("case", ["flow", "lift_drag"])
-def test_values_and_forward_program_unchanged(case):
-    if case == "flow":
-        nu = _nu()
-        staged, plain = jax.jit(_flow_staged)(nu, K0), jax.jit(_flow_plain)(nu)
-        h1 = _hlo(lambda n, k: _flow_staged(n, k), nu, K0)
-        h0 = _hlo(lambda n, k: _flow_plain(n), nu, K0)
-    else:
-        args = _glider_args()
-        staged, plain = jax.jit(_ld_staged)(*args, K0), jax.jit(glider.lift_drag)(*args)
-        h1 = _hlo(lambda *a: _ld_staged(*a), *args, K0)
-        h0 = _hlo(lambda *a: glider.lift_drag(*a[:5]), *args, K0)
+def test_values_and_forward_program_unchanged():
+    nu = _nu()
+    staged, plain = jax.jit(_flow_staged)(nu, K0), jax.jit(_flow_plain)(nu)
     for a, b in zip(staged, plain):
         assert np.array_equal(np.asarray(a), np.asarray(b))
-    assert h1 == h0  # the custom derivative leaves the forward program as it was
+    # the custom derivative leaves the forward program as it was
+    assert _hlo(lambda n, k: _flow_staged(n, k), nu, K0) == _hlo(lambda n, k: _flow_plain(n), nu, K0)
 
 
 def test_flow_derivative_equals_autodiff():
@@ -90,19 +69,7 @@ def test_flow_derivative_equals_autodiff():
     assert float(jvp1.alpha[1]) == float(jvp1.ca[1]) == float(jvp1.sa[1]) == 0.0
 
 
-def test_lift_drag_derivative_equals_autodiff():
-    args = _glider_args()
-    tan = jax.tree_util.tree_map(lambda a: jnp.asarray(RNG.normal(size=a.shape)), args)
-    ct = tuple(jnp.asarray(RNG.normal(size=N)) for _ in range(3))
-    jvp1 = jax.jit(lambda a, d, k: jax.jvp(lambda *p: _ld_staged(*p, k), a, d)[1])(args, tan, K0)
-    jvp0 = jax.jvp(glider.lift_drag, args, tan)[1]
-    assert _rel(jvp1, jvp0) < 1e-13
-    vjp1 = jax.jit(lambda a, c, k: jax.vjp(lambda *p: _ld_staged(*p, k), *a)[1](c))(args, ct, K0)
-    vjp0 = jax.vjp(glider.lift_drag, *args)[1](ct)
-    assert _rel(vjp1, vjp0) < 1e-13
-
-
-def test_derivatives_equal_central_differences():
+def test_derivative_equals_central_differences():
     nu = _nu()
     w = hydrodynamics.Flow(*(jnp.asarray(RNG.normal(size=N)) for _ in range(6)))
     j = lambda n: sum(jnp.sum(a * b) for a, b in zip(_flow_staged(n, K0), w))  # noqa: E731
@@ -115,29 +82,13 @@ def test_derivatives_equal_central_differences():
             dn = tuple(a - e if m == i else a for m, a in enumerate(nu))
             fd = (j(up) - j(dn)) / (2 * h)
             assert abs(float(g[i][r]) - float(fd)) < 1e-7 * max(1.0, abs(float(fd)))
-    args = _glider_args()
-    wl = tuple(jnp.asarray(RNG.normal(size=N)) for _ in range(3))
-    jl = lambda gc: sum(jnp.sum(a * b) for a, b in zip(_ld_staged(gc, *args[1:], K0), wl))  # noqa: E731
-    gl = jax.grad(jl)(args[0])
-    for name in ("hd_a", "hd_b", "hd_c", "area", "half_rho"):
-        for r in (4, 9):
-            e = jnp.zeros(N).at[r].set(h)
-            up = args[0]._replace(**{name: getattr(args[0], name) + e})
-            dn = args[0]._replace(**{name: getattr(args[0], name) - e})
-            fd = (jl(up) - jl(dn)) / (2 * h)
-            assert abs(float(getattr(gl, name)[r]) - float(fd)) < 1e-7 * max(1.0, abs(float(fd)))
 
 
 def test_transposed_derivative_is_a_stage():
-    """Reverse mode evaluates the adjoint of each as a cond (one unit XLA does not re-fuse);
-    with `direct` neither has a cond."""
+    """Reverse mode evaluates the flow's adjoint as a cond (one unit XLA does not re-fuse);
+    with `direct` there is none."""
     nu = _nu()
     ct = hydrodynamics.Flow(*(jnp.ones(N) for _ in range(6)))
     staged = jax.make_jaxpr(lambda n, k: jax.vjp(lambda m: _flow_staged(m, k), n)[1](ct))(nu, K0)
     plain = jax.make_jaxpr(lambda n: jax.vjp(hydrodynamics.relative_flow, n)[1](ct))(nu)
-    assert "cond[" in str(staged) and "cond[" not in str(plain)
-    args = _glider_args()
-    ctl = tuple(jnp.ones(N) for _ in range(3))
-    staged = jax.make_jaxpr(lambda a, k: jax.vjp(lambda *p: _ld_staged(*p, k), *a)[1](ctl))(args, K0)
-    plain = jax.make_jaxpr(lambda a: jax.vjp(glider.lift_drag, *a)[1](ctl))(args)
     assert "cond[" in str(staged) and "cond[" not in str(plain)
