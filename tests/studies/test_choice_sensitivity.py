@@ -1,21 +1,20 @@
 """analysis/choice_sensitivity.py: the linearised boundary with AND without the Munk moments, and
 what the simulated holds do where the linearisation without them is unstable (synthetic data:
 the stability map and the sweeps are stubbed, the analysis's own logic runs)."""
-import importlib.util
 import types
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from mmauv_jax.studies import report
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("_cs", ROOT / "analysis" / "choice_sensitivity.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """A fresh copy of the analysis module (its stability_map is patched per test)."""
+    return report.load_analysis(ROOT / "analysis", "choice_sensitivity")
 
 
 def _summary(theta):

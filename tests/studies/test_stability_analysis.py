@@ -1,21 +1,20 @@
 """analysis/stability.py on a stubbed stability map (no compute): a mode whose map found no trim
 at any speed has measured no boundary (Untested, said in the text), a mode with trims keeps its
 measured boundary."""
-import importlib.util
 import types
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from mmauv_jax.studies import report
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("_stab", ROOT / "analysis" / "stability.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """A fresh copy of the analysis module (its stability_map is patched per test)."""
+    return report.load_analysis(ROOT / "analysis", "stability")
 
 
 def _summary():
