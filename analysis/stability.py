@@ -22,7 +22,7 @@ def analyse(ctx):
     st = stability_map(ctx.cfg, us_lin, ("dp", "combined"), settle_s=settle)
     st.to_csv(ctx.out_dir / "stability_map.csv", index=False)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 7.5), sharex=True, layout="constrained")
-    rows, sent, u_bound = [], [], {}
+    rows, sent, u_bound, no_trim = [], [], {}, []
     for act, c in (("dp", "C0"), ("combined", "C1")):
         d = st[st["actuation"] == act]
         a1.plot(d["u_ref"], d["max_real"], "-o", color=c, ms=3, label=f"{act}: longitudinal")
@@ -40,8 +40,10 @@ def analyse(ctx):
         u_bound[act] = u_lin
         rows.append([act, prev, u_lin, mode, freq, u_sim, int(r["diverged"].sum()), len(r),
                      float(np.nanmin(d["lateral_max_real"])) if d["lateral_max_real"].notna().any() else np.nan])
+        if not d["trim_found"].astype(bool).any():  # nothing linearised: no boundary measured
+            no_trim.append(act)
         lin_part = (f"longitudinal max Re > 0 from u_ref = {u_lin:g} m/s (last stable grid speed {prev:g}; mode "
-                    f"{mode}, {freq:.2f} rad/s)" if d["trim_found"].astype(bool).any() else "no trim found")
+                    f"{mode}, {freq:.2f} rad/s)" if act not in no_trim else "no trim found")
         sent.append(f"{act}: {lin_part}; simulated holds diverge from u_ref = {u_sim:g} m/s "
                     f"({int(r['diverged'].sum())} of {len(r)}).")
     for act, c in (("dp", "C0"), ("combined", "C1")):
@@ -68,8 +70,7 @@ def analyse(ctx):
     plt.close(fig)
     found = [u for u in u_bound.values() if np.isfinite(u)]
     lat = st["lateral_max_real"].dropna()
-    no_trim = [a for a in u_bound if not st.loc[st["actuation"] == a, "trim_found"].astype(bool).any()]
-    if no_trim:  # nothing was linearised: the boundary is not measured (not "stable everywhere")
+    if no_trim:  # the boundary is not measured there (not "stable everywhere")
         sent.append(f"{', '.join(no_trim)}: no trim found at any speed of this grid (the settling runs of "
                     f"{settle:g} s from rest did not settle to one): the linearisation measures nothing here.")
     if found:
