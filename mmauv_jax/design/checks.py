@@ -141,7 +141,7 @@ def grid_tuned(d, log):
     y = np.repeat(d.to_coords(spec.init_vector()), G * W, 0)
     for i, g in enumerate(spec.hardware):  # the bounds are on the grid: in "unbounded"
         u = np.clip(g.unit(pts[:, i]), 1e-12, 1 - 1e-12)  # coordinates 1e-12 inside (reset below)
-        y[:, i] = np.tile(u if d.coords.lo == 0.0 else np.log(u) - np.log1p(-u), W)
+        y[:, i] = np.tile(d.coords.of_unit(u), W)
     w_pt = np.repeat(np.array(spec.cost_weights), G)
     values, _ = _gradient(d, log, y, np.arange(D) >= nh, w_pt=w_pt)
     values[:, :nh] = np.tile(pts, (W, 1))

@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from mmauv_jax.config.options import DesignCoordinates
+from mmauv_jax.tune.spec import logit
 
 
 class Coords:
@@ -31,6 +32,11 @@ class Coords:
 
     def slope(self, g, y):
         return g.unit_slope(y) if self.mode == DesignCoordinates.BOX else g.slope(y)
+
+    def of_unit(self, u):
+        """Coordinate(s) of a key's place u in (0, 1) between its bounds (any key: the map from
+        u is the same for every key): u itself in "box", logit(u) in "unbounded"."""
+        return u if self.mode == DesignCoordinates.BOX else logit(u)
 
     def coord(self, g, x):
         """Value(s) x -> coordinate(s); in "unbounded" x must lie strictly inside (lo, hi)."""

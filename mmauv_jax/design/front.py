@@ -312,9 +312,8 @@ def _starts(d: Designer, moving: np.ndarray) -> tuple[np.ndarray, int]:
     rng_gain = np.random.default_rng([spec.seed, 1])
     unit = np.stack([(rng_hw.permutation(k) + rng_hw.uniform(size=k)) / k for _ in range(nh)], 1)
     s = 0.1 + 0.8 * unit
-    box = d.coords.lo == 0.0
     cand = np.repeat(y0[None], k, axis=0)
-    cand[:, :nh] = np.where(moving[:nh], s if box else np.log(s) - np.log1p(-s), cand[:, :nh])
+    cand[:, :nh] = np.where(moving[:nh], d.coords.of_unit(s), cand[:, :nh])
     spread = spec.restart_spread * rng_gain.standard_normal((k, len(y0) - nh))
     cand[:, nh:] = np.clip(cand[:, nh:] + np.where(moving[nh:], spread, 0.0), d.coords.lo,
                            d.coords.hi)

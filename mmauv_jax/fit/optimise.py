@@ -43,6 +43,7 @@ from mmauv_jax.fit.logs import Grid, Log, grid_targets, replay_options, window_l
 from mmauv_jax.fit.objective import FitProblem, residuals, segment_samples
 from mmauv_jax.fit.spec import CHANNELS, FitSpec
 from mmauv_jax.tune.optimise import scenario_batch
+from mmauv_jax.tune.spec import logit
 from mmauv_jax.xla.setup import check_dtype
 
 
@@ -189,7 +190,7 @@ def _starts(spec: FitSpec, lay: Layout) -> np.ndarray:
     ys = [np.array([g.to_unbounded(x) for g, x in zip(gains, lay.start)], float)]
     for _ in range(spec.starts - 1):
         u = rng.uniform(0.02, 0.98, size=len(gains))
-        ys.append(np.log(u) - np.log1p(-u))
+        ys.append(logit(u))
     return np.stack(ys)
 
 

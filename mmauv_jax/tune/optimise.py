@@ -44,7 +44,7 @@ from mmauv_jax.config.loading import Config
 from mmauv_jax.config.options import SWITCH_KEYS, Options, model_switches
 from mmauv_jax.config.params import params_from_values, resolve_derived
 from mmauv_jax.tune.objective import Problem, get_problem
-from mmauv_jax.tune.spec import TERM_FLOOR, TERMS, TuneSpec, parse_tune
+from mmauv_jax.tune.spec import TERM_FLOOR, TERMS, TuneSpec, logit, parse_tune
 from mmauv_jax.xla.setup import check_dtype
 
 __all__ = ["TuneResult", "parse_tune", "run_tune", "scenario_batch", "tune_options", "tuned_config"]
@@ -236,7 +236,7 @@ def _random_search(spec: TuneSpec, prob: Problem, train, weights, scales, rows, 
             x = spec.init_vector()
         else:
             u = rng.uniform(size=len(spec.gains))
-            x = np.array([g.to_gain(np.log(ui) - np.log1p(-ui)) for g, ui in zip(spec.gains, u)])
+            x = np.array([g.to_gain(logit(ui)) for g, ui in zip(spec.gains, u)])
         j, terms, div = prob.evaluate(x, train, weights, scales)
         jm = float(np.mean(j)) if np.all(np.isfinite(j)) else math.inf
         if jm < best_j:

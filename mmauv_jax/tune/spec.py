@@ -87,6 +87,11 @@ SUB_TABLES = ("gains", "objective", "train", "holdout")
 NOT_GAINS = ("control.u_ref",)
 
 
+def logit(u):
+    """u in (0, 1) -> ln(u / (1 - u)), the optimiser coordinate whose sigmoid is u (numpy)."""
+    return np.log(u) - np.log1p(-u)
+
+
 @dataclasses.dataclass(frozen=True)
 class GainSpec:
     key: str
@@ -122,8 +127,7 @@ class GainSpec:
 
     def to_unbounded(self, x):
         """Gain value -> optimiser coordinate y (numpy; x strictly inside (lo, hi))."""
-        s = self.unit(x)
-        return np.log(s) - np.log1p(-s)
+        return logit(self.unit(x))
 
     def to_gain(self, y, xp=np):
         """Optimiser coordinate y (any real) -> gain in (lo, hi); `xp` = numpy or jax.numpy."""
@@ -264,7 +268,7 @@ def parse_bounded(where: str, key: str, body, cfg: Config, extra_fields=(),
     u = float(g.unit(init))
     if u < 1e-3 or u > 1 - 1e-3:
         u = min(max(u, 1e-3), 1 - 1e-3)
-        g = dataclasses.replace(g, init=float(g.to_gain(np.log(u) - np.log1p(-u))))
+        g = dataclasses.replace(g, init=float(g.to_gain(logit(u))))
     return g
 
 

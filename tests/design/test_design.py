@@ -409,6 +409,22 @@ def test_restarts_start_from_the_best_candidates_not_a_plateau():
     assert (u[:, 1] * 0.8 + 0.1 < np.log(5.0 / 0.5) / np.log(20.0 / 0.5)).any()
 
 
+@pytest.mark.parametrize("mode", ["box", "unbounded"])
+def test_a_keys_place_in_its_bounds_has_one_coordinate_in_each_mode(mode):
+    """`Coords.of_unit` (the restart candidates' and the tuned grid's sizes): the coordinate of
+    place u is the one whose value is the key's value at place u, in both modes."""
+    from mmauv_jax.design.coords import Coords
+    from mmauv_jax.tune.spec import GainSpec
+
+    gs = (GainSpec("vehicle.m_p", 1.0, 0.2, 4.0, "log", 1.0),
+          GainSpec("vehicle.r_max", 0.95, 0.2, 1.01, "sigmoid", 1.01))
+    c = Coords(gs, mode)
+    u = np.linspace(0.05, 0.95, 7)
+    for g in gs:
+        np.testing.assert_allclose(c.value(g, c.of_unit(u)), g.from_unit(u), rtol=1e-12)
+    assert bool((c.of_unit(u) == u).all()) is (mode == "box")
+
+
 def test_box_coordinates_reach_an_optimum_on_a_bound():
     """Two keys: a motor whose force only helps (J falls as -log F: the optimum on its upper
     bound, as at cost weight 0) and a mass with an interior optimum (2 kg). In the box
