@@ -20,11 +20,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 from pathlib import Path
 
-from gradient_timing import print_ratios, time_calls  # beside this script
+from gradient_timing import child_runs, print_ratios, round_label, time_calls  # beside this script
 
 CONFIG = Path(__file__).resolve().parent.parent / "sweeps" / "design_thesis.toml"
 
@@ -82,27 +81,31 @@ def main(argv=None) -> int:
     ap.add_argument("--segment", type=int, default=0, help="steps per segment (0: auto)")
     ap.add_argument("--modes", nargs="+", default=["forward", "vg"])
     ap.add_argument("--reps", type=int, default=5, help="timed calls after the first (best and median printed)")
+    ap.add_argument("--rounds", type=int, default=1, help="fresh processes per mode, the order rotated "
+                    "(best and median of the rounds printed)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
         print(json.dumps(_child(args.child, args.t_end, args.points, args.segment, args.reps)))
         return 0
-    res = {}
-    for mode in args.modes:
-        cmd = [sys.executable, __file__, "--child", mode, "--t-end", str(args.t_end), "--points",
-               str(args.points), "--segment", str(args.segment), "--reps", str(args.reps)]
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-            [str(CONFIG.parent.parent)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
-        p = subprocess.run(cmd, check=False, capture_output=True, text=True, env=env)
-        if p.returncode:
-            print(p.stderr, file=sys.stderr)
-            return 1
-        r = res[mode] = json.loads(p.stdout.strip().splitlines()[-1])
-        print(f"{mode:8s} {r['runs']} runs x {r['t_end']:g} s, {r['params']} parameters, segment "
-              f"{r['segment']}: {r['time_s']:.2f} s wall, {r['cpu_s']:.2f} s CPU (first call "
-              f"{r['first_s']:.1f} s), peak RSS {r['peak_rss_MB']:.0f} MB, XLA buffers "
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from throughput import commit, machine  # the header of every benchmark's output
+
+    print(f"machine: {machine()}; commit {commit()}; load average {os.getloadavg()}", flush=True)
+
+    def show(rnd, r):
+        print(f"{round_label(rnd, args.rounds)}{r['mode']:8s} {r['runs']} runs x {r['t_end']:g} s, {r['params']} "
+              f"parameters, segment {r['segment']}: {r['time_s']:.2f} s wall, {r['cpu_s']:.2f} s CPU (first "
+              f"call {r['first_s']:.1f} s), peak RSS {r['peak_rss_MB']:.0f} MB, XLA buffers "
               f"{r['xla_buffers_MB']:.0f} MB" + ("" if r["grad_finite"] else "  GRADIENT NOT FINITE"),
               flush=True)
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(CONFIG.parent.parent)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    res = child_runs(__file__, args.modes, ["--t-end", args.t_end, "--points", args.points, "--segment",
+                                            args.segment, "--reps", args.reps], args.rounds, env, show)
+    if res is None:
+        return 1
     if "vg" in res and "forward" in res:
         f, v = res["forward"], res["vg"]
         print_ratios(res, ("forward",), grads=("vg",))

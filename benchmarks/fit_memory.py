@@ -22,12 +22,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-from gradient_timing import print_ratios, time_calls  # beside this script
+from gradient_timing import child_runs, print_ratios, round_label, time_calls  # beside this script
 
 PARAMS = {"vehicle.hd_a": (0.001, 0.02), "vehicle.hd_b": (0.001, 0.05),
           "vehicle.hd_c": (1e-6, 1e-4), "vehicle.zeta_pitch": (0.05, 5.0)}
@@ -114,28 +113,32 @@ def main(argv=None) -> int:
     ap.add_argument("--segment", type=int, default=0, help="steps per segment (0: ~sqrt(steps))")
     ap.add_argument("--modes", nargs="+", default=["replay", "forward", "vg", "vg_forward"])
     ap.add_argument("--reps", type=int, default=3, help="timed calls after the first (best and median printed)")
+    ap.add_argument("--rounds", type=int, default=1, help="fresh processes per mode, the order rotated "
+                    "(best and median of the rounds printed)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
         print(json.dumps(_child(args.child, args.logs, args.hours, args.dt, args.segment, args.reps)))
         return 0
-    results = {}
-    for mode in args.modes:
-        cmd = [sys.executable, __file__, "--child", mode, "--logs", str(args.logs), "--hours",
-               str(args.hours), "--dt", str(args.dt), "--segment", str(args.segment), "--reps", str(args.reps)]
-        env = dict(os.environ)
-        env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1]) + os.pathsep + env.get("PYTHONPATH", "")
-        p = subprocess.run(cmd, check=False, capture_output=True, text=True, env=env)
-        if p.returncode:
-            print(p.stderr, file=sys.stderr)
-            return 1
-        r = json.loads(p.stdout.strip().splitlines()[-1])
-        results[mode] = r
-        print(f"{mode:10s} {r['logs']} logs x {r['hours']:g} h, dt {r['dt']:g} s ({r['steps']} steps, "
-              f"segments of {r['segment_samples']} samples): {r['time_s']:8.2f} s wall, "
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from throughput import commit, machine  # the header of every benchmark's output
+
+    print(f"machine: {machine()}; commit {commit()}; load average {os.getloadavg()}", flush=True)
+
+    def show(rnd, r):
+        print(f"{round_label(rnd, args.rounds)}{r['mode']:10s} {r['logs']} logs x {r['hours']:g} h, dt {r['dt']:g} s "
+              f"({r['steps']} steps, segments of {r['segment_samples']} samples): {r['time_s']:8.2f} s wall, "
               f"{r['cpu_s']:8.2f} s CPU (first call {r['first_s']:.1f} s), peak RSS "
               f"{r['peak_rss_MB']:7.0f} MB" + ("" if r["grad_finite"] else "  GRADIENT NOT FINITE"),
               flush=True)
+
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1]) + os.pathsep + env.get("PYTHONPATH", "")
+    results = child_runs(__file__, args.modes, ["--logs", args.logs, "--hours", args.hours, "--dt", args.dt,
+                                                "--segment", args.segment, "--reps", args.reps],
+                         args.rounds, env, show)
+    if results is None:
+        return 1
     print_ratios(results, ("replay", "forward"))
     return 0
 

@@ -22,10 +22,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 
-from gradient_timing import print_ratios, time_calls  # beside this script
+from gradient_timing import child_runs, print_ratios, round_label, time_calls  # beside this script
 
 
 def _child(mode: str, t_end: float, batch: int, segment: int, devices: int, reps: int) -> dict:
@@ -111,6 +110,8 @@ def main(argv=None) -> int:
     ap.add_argument("--devices", type=int, default=1)
     ap.add_argument("--modes", nargs="+", default=["simulate", "forward", "vg", "vg_forward"])
     ap.add_argument("--reps", type=int, default=3, help="timed calls after the first (best and median printed)")
+    ap.add_argument("--rounds", type=int, default=1, help="fresh processes per mode, the order rotated "
+                    "(best and median of the rounds printed)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -120,23 +121,21 @@ def main(argv=None) -> int:
     from throughput import commit, machine  # the header of every benchmark's output
 
     print(f"machine: {machine()}; commit {commit()}; load average {os.getloadavg()}", flush=True)
-    results = {}
-    for mode in args.modes:
-        cmd = [sys.executable, __file__, "--child", mode, "--t-end", str(args.t_end), "--batch",
-               str(args.batch), "--segment", str(args.segment), "--devices", str(args.devices), "--reps", str(args.reps)]
-        p = subprocess.run(cmd, check=False, capture_output=True, text=True, env=dict(os.environ))
-        if p.returncode:
-            print(p.stderr, file=sys.stderr)
-            return 1
-        r = json.loads(p.stdout.strip().splitlines()[-1])
-        results[mode] = r
-        print(f"{mode:9s} batch {r['batch']:3d}  t_end {r['t_end']:g} s  segment {r['segment'] or 'auto'}  "
+    def show(rnd, r):
+        print(f"{round_label(rnd, args.rounds)}{r['mode']:9s} batch {r['batch']:3d}  t_end {r['t_end']:g} s  "
+              f"segment {r['segment'] or 'auto'}  "
               f"devices {r['devices']}: {r['time_s']:8.2f} s wall, {r['cpu_s']:8.2f} s CPU "
               f"(first call {r['first_s']:.2f} s), "
               f"peak RSS {r['peak_rss_MB']:7.0f} MB (after compiling: "
               f"{r['peak_rss_after_compile_MB']:.0f} MB; XLA buffers {r['xla_buffers_MB']:.0f} MB), "
               f"{r['steps_per_s'] / 1e6:.3f} M steps/s"
               + ("" if r["grad_finite"] else "  GRADIENT NOT FINITE"), flush=True)
+
+    results = child_runs(__file__, args.modes, ["--t-end", args.t_end, "--batch", args.batch, "--segment",
+                                                args.segment, "--devices", args.devices, "--reps", args.reps],
+                         args.rounds, dict(os.environ), show)
+    if results is None:
+        return 1
     print_ratios(results, ("forward", "simulate"))
     return 0
 
