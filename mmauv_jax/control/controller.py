@@ -210,47 +210,87 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
 
     `stage` (`stages.make_stage`) evaluates theta_max, theta_d and the actuator references
     as three units, so that their transcendentals (asin, atan, tan, sin/cos of theta_d) are
-    computed once per step, not once per consumer.
+    computed once per step, not once per consumer. The order of the calls below is the order of
+    the traced program's operations (keep it: the compiled step is guarded by its HLO).
     """
-    cp, sp, mp, fp = params.control, params.scenario, params.manual, params.failure
-    smooth = opts.smooth
-    dt = opts.dt
     v_bp, nu1, nu2 = m.vel
-    theta = x.theta
-    z = x.z
     zdot = -m.att.sth * nu1[0] + m.att.cth * m.att.sphi * nu1[1] + m.att.cth * m.att.cphi * nu1[2]
     if opts.glider and opts.reference != Reference.REPLAY:  # the Seaglider's dive cycle (control/glide.py)
         return glide_control_step(t, x, m, cs, c, k)
     q_dp = dive_plane_pressure(c, m.flow.U2)
-    sens_next = None
-    if opts.sensor_noise:  # the laws read measured z, theta, q, u (control/sensors.py)
-        step_index = jnp.round(t / dt).astype(jnp.int32)
-        meas, sens_next = sensors.measure(params.sensors, cs.sens, step_index, dt, z, theta, nu2[1],
-                                          nu1[0], opts.jnp_dtype)
-        z, theta = meas.z, meas.theta
-        nu1, nu2 = (meas.u,) + tuple(nu1[1:]), (nu2[0], meas.q, nu2[2])
+    z, theta, nu1, nu2, sens_next = measured_for_laws(t, x, nu1, nu2, cs, params, opts)
     if opts.reference == Reference.REPLAY:  # open loop: the logged histories (control/replay_step.py)
         return replay_step.replay_control_step(t, x, m, cs, params, c, k, opts, sens_next)
     if opts.depth_law == DepthLaw.PVS:  # PVS's REMUS 100 autopilot replaces the laws below
         return pvs_control_step(t, x, m, z, theta, nu1, nu2, cs, params, c, k, opts, sens_next)
 
-    # surge (eq 3.4); the failsafe governor lowers u_ref once the planes are stuck (eq 5.16)
-    stuck = t >= fp.stuck_from_s
+    stuck = t >= params.failure.stuck_from_s  # the planes stuck (failure.*, s5.4)
+    thrust, e_u, thrust_next = surge_command(t, nu1[0], stuck, cs, params, k, opts)
+    z_ref, e_y_path, e_z, th_max, inp = depth_loop_inputs(t, x, m, z, zdot, q_dp, thrust, cs, params,
+                                                          c, k, opts, stage)
+    theta_d = stage(lambda: pitch_reference(t, inp, params.control, k, opts))
+    r_x, v_x = x.r_px, v_bp[0]
+    r_d, delta = stage(lambda: actuator_references(t, theta_d, theta, nu2[1], r_x, q_dp, m, stuck,
+                                                   params, c, k, opts))
+    tau_p, delta, servo_next = actuator_chain(r_d, delta, r_x, v_x, m, stuck, cs, c, k, opts, stage)
+    z_int_next, x_d, v_d, a_d = depth_states_next(z_ref, inp, cs, params.control, k, opts)
+    delta_r, rudder_next, hs_next, h_out, ms_next, m_out = rudder_command(t, x, m, nu2, cs, c, k, opts)
+    cs_next = ControllerState(cs.u_int + opts.dt * e_u, z_int_next, x_d, v_d, a_d, delta, hs_next,
+                              act=actuators.next_state(servo_next, thrust_next, opts, rudder_next),
+                              sens=sens_next, man=ms_next)
+    out = control_output(x, z, z_ref, e_y_path, e_z, theta_d, th_max, r_d, q_dp, h_out, m_out, cs, opts)
+    u = Controls(tau_p, thrust, delta, delta_r)
+    if opts.remus_form is not None:  # REMUS rudder, stern planes and propeller (static)
+        u, remus_next = remus_inputs.remus_controls(t, u, cs.remus, params, k.delta_max,
+                                                    k.heading.rudder_max, opts)
+        cs_next = cs_next._replace(remus=remus_next)
+    return u, cs_next, out
+
+
+def measured_for_laws(t, x: PlantState, nu1, nu2, cs: ControllerState, params, opts):
+    """(z m, theta rad, nu1 m/s, nu2 rad/s, next sensor state) as the laws read them: the true
+    state, or with opts.sensor_noise its measured z, theta, q, u (control/sensors.py; the
+    sensor state None without it)."""
+    z, theta = x.z, x.theta
+    sens_next = None
+    if opts.sensor_noise:
+        step_index = jnp.round(t / opts.dt).astype(jnp.int32)
+        meas, sens_next = sensors.measure(params.sensors, cs.sens, step_index, opts.dt, z, theta, nu2[1],
+                                          nu1[0], opts.jnp_dtype)
+        z, theta = meas.z, meas.theta
+        nu1, nu2 = (meas.u,) + tuple(nu1[1:]), (nu2[0], meas.q, nu2[2])
+    return z, theta, nu1, nu2, sens_next
+
+
+def surge_command(t, u, stuck, cs: ControllerState, params, k: Gains, opts):
+    """Thrust N held over the step, the surge error e_u m/s (the integrator's rate, with the
+    anti-windup of a thrust limit) and the thruster's next state: the surge PI of eq 3.4-3.5 on
+    the speed u m/s, its reference lowered by the failsafe governor once the planes are stuck
+    (eq 5.16); manual.thrust with control.actuation = manual."""
+    cp, mp = params.control, params.manual
     u_ref = cp.u_ref
     if opts.actuation != Actuation.MANUAL:  # k.u_gov: per-run constant, computed once in `gains`
         u_ref = jnp.where(stuck & (cp.governor > 0.5), k.u_gov, u_ref)
     if opts.actuation == Actuation.MANUAL:
         thrust, e_u = mp.thrust + 0.0 * t, 0.0 * t
     elif opts.actuation in (Actuation.DP, Actuation.MMA, Actuation.COMBINED):
-        thrust, e_u = surge.surge_thrust(k.kp_u, k.ki_u, u_ref, nu1[0], cs.u_int)
+        thrust, e_u = surge.surge_thrust(k.kp_u, k.ki_u, u_ref, u, cs.u_int)
         if opts.thrust_limit:
-            e_u = surge.antiwindup_rate(e_u, thrust, k.act.thrust_min, k.act.thrust_max, smooth)
+            e_u = surge.antiwindup_rate(e_u, thrust, k.act.thrust_min, k.act.thrust_max, opts.smooth)
     else:
         raise unknown("control.actuation", opts.actuation)
     thrust, thrust_next = actuators.thruster(thrust, cs.act, k.act, opts)
+    return thrust, e_u, thrust_next
 
-    # depth: reference, error, theta_max, law
-    z_ref = depth_reference(t, sp)
+
+def depth_loop_inputs(t, x: PlantState, m: Measurement, z, zdot, q_dp, thrust, cs: ControllerState,
+                      params, c: Plant, k: Gains, opts, stage: Stage):
+    """The depth loop's reference and inputs at t: (raw reference z_ref m, the survey's cross-track
+    error m (None off a survey), e_z = z_d - z m, theta_max rad of eq 3.34 capped at
+    control.theta_cap_deg, the `depth.DepthInputs` of the laws, with the plane's drag and lift of
+    the last step's angle, eq 2.101)."""
+    z_ref = depth_reference(t, params.scenario)
+    e_y_path = None
     if opts.reference == Reference.SURVEY:  # depth along the active leg (control/manoeuvres.py)
         z_ref, e_y_path = manoeuvres.leg_depth(x.x_n, x.y_n, cs.heading.seg, opts.waypoints)
     e_z = cs.x_d - z
@@ -264,82 +304,106 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     inp = depth.DepthInputs(
         e_z=e_z, zdot=zdot, zdot_ref=cs.v_d, z_int=cs.z_int, theta_max=th_max, thrust=thrust,
         drag=m.hull_drag + dp_prev_drag, lift=m.hull_lift - dp_prev_lift, tau_g=c.weight_net)
-    def pitch_reference():
-        if opts.reference == Reference.PITCH_SINE:
-            return k.pitch_amp * vm.sin(k.pitch_omega * t)
-        if opts.reference == Reference.PITCH_CONST:
-            return k.pitch_cmd + 0.0 * t
-        if opts.reference == Reference.STEP_INPUT:  # open loop (control/remus_inputs.py)
-            return 0.0 * t
-        if opts.reference == Reference.DEPTH_STEPS or opts.reference in MANOEUVRES:
-            return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz,
-                                      opts.depth_force_sign)
-        raise unknown("scenario.reference", opts.reference)
+    return z_ref, e_y_path, e_z, th_max, inp
 
-    theta_d = stage(pitch_reference)
-    r_x, v_x = x.r_px, v_bp[0]
 
-    def allocated():
-        """r_d and delta of the weighted allocation (control/allocation.py)."""
-        tau_d = allocation.pitch_moment_demand(theta_d, theta, nu2[1], c.m_v, c.r_bg[2], c.g,
-                                               k.kp_al, k.kd_al)
+def pitch_reference(t, inp: depth.DepthInputs, cp, k: Gains, opts):
+    """theta_d, rad: the depth law's pitch demand (eq 4.3-4.64, control/depth.py), or the
+    scenario's pitch reference (sine, constant; 0 for the open-loop step inputs)."""
+    if opts.reference == Reference.PITCH_SINE:
+        return k.pitch_amp * vm.sin(k.pitch_omega * t)
+    if opts.reference == Reference.PITCH_CONST:
+        return k.pitch_cmd + 0.0 * t
+    if opts.reference == Reference.STEP_INPUT:  # open loop (control/remus_inputs.py)
+        return 0.0 * t
+    if opts.reference == Reference.DEPTH_STEPS or opts.reference in MANOEUVRES:
+        return depth.pitch_demand(opts.depth_law, inp, cp.K_pz, cp.K_dz, cp.kappa * cp.K_pz,
+                                  opts.depth_force_sign)
+    raise unknown("scenario.reference", opts.reference)
+
+
+def actuator_references(t, theta_d, theta, q, r_x, q_dp, m: Measurement, stuck, params, c: Plant,
+                        k: Gains, opts):
+    """(r_d m, delta rad) before the failure: the weighted allocation (control/allocation.py) or
+    the per-actuator laws (eq 3.17 and eq 3.27 / pitch PD); q rad/s the pitch rate, r_x m the
+    mass position."""
+    if opts.pitch_law == PitchLaw.ALLOCATION and opts.actuation != Actuation.MANUAL:
+        return allocated_references(t, theta_d, theta, q, q_dp, m, stuck, params.control, c, k, opts)
+    if opts.pitch_law not in (PitchLaw.OPEN_LOOP, PitchLaw.ALLOCATION):
+        raise unknown("control.pitch_law", opts.pitch_law)
+    r_d = mass_position_reference(t, theta_d, params.manual, c, k, opts)
+    delta = plane_angle_reference(t, theta_d, theta, q, r_x, q_dp, c, k, opts)
+    return r_d, delta
+
+
+def allocated_references(t, theta_d, theta, q, q_dp, m: Measurement, stuck, cp, c: Plant, k: Gains,
+                         opts):
+    """(r_d m, delta rad) of the weighted allocation: one pitch PD's moment split between the mass
+    and the planes by U_r (control/allocation.py, restoring moment of eq 3.22-3.24); stuck
+    planes: the mass takes all of it."""
+    smooth = opts.smooth
+    tau_d = allocation.pitch_moment_demand(theta_d, theta, q, c.m_v, c.r_bg[2], c.g,
+                                           k.kp_al, k.kd_al)
+    authority = diveplane.plane_authority(q_dp, c.r_bdp[0])
+    use_mma = opts.actuation in (Actuation.MMA, Actuation.COMBINED)
+    use_dp = opts.actuation in (Actuation.DP, Actuation.COMBINED)
+    # stuck planes: the mass takes all of it (the planes' moment is a disturbance)
+    weight = allocation.mma_weight(m.flow.U2, cp.alloc_u_blend) if use_dp else 1.0 + 0.0 * t
+    weight = jnp.where(stuck, 1.0, weight) if use_mma else 0.0 * t
+    cap_mma = c.m_p * c.g * c.r_max * m.att.cth if use_mma else 0.0 * t
+    cap_dp = jnp.abs(authority) * k.delta_max if use_dp else 0.0 * t
+    tau_mma, tau_dp = allocation.allocate(tau_d, weight, cap_mma, cap_dp)
+    r_d = allocation.mass_position_for_moment(tau_mma, m.att.cth, c.m_p, c.g, c.r_max)
+    delta = saturate(tau_dp / authority, k.delta_max, smooth) if use_dp else 0.0 * t
+    return r_d, delta
+
+
+def mass_position_reference(t, theta_d, mp, c: Plant, k: Gains, opts):
+    """r_d, m: the moving mass's reference of eq 3.17 (saturated at theta_max,mma), manual.r_px
+    (clipped to +-r_max), or 0 (dive-planes only: the mass held at the centre)."""
+    if opts.actuation in (Actuation.MMA, Actuation.COMBINED):
+        sat = lambda a, lim: saturate(a, lim, opts.smooth)
+        return mma.mass_reference(theta_d, k.theta_max_mma, c.m_v, c.m_p, c.r_bg[2], sat)
+    if opts.actuation == Actuation.MANUAL:
+        return jnp.clip(mp.r_px, -c.r_max, c.r_max) + 0.0 * t
+    if opts.actuation == Actuation.DP:  # dive-planes only: the mass is held at the centre
+        return 0.0 * t
+    raise unknown("control.actuation", opts.actuation)
+
+
+def plane_angle_reference(t, theta_d, theta, q, r_x, q_dp, c: Plant, k: Gains, opts):
+    """delta, rad: the dive-plane law (eq 3.27, the pitch PD or both; the moment over the plane
+    authority, saturated at delta_max), manual.delta_dp_deg, or 0 (the mass alone)."""
+    if opts.actuation in (Actuation.DP, Actuation.COMBINED):
+        if opts.dive_plane_law not in (DivePlaneLaw.EXPLICIT, DivePlaneLaw.PD, DivePlaneLaw.PD_FF):
+            raise unknown("control.dive_plane_law", opts.dive_plane_law)
         authority = diveplane.plane_authority(q_dp, c.r_bdp[0])
-        use_mma = opts.actuation in (Actuation.MMA, Actuation.COMBINED)
-        use_dp = opts.actuation in (Actuation.DP, Actuation.COMBINED)
-        # stuck planes: the mass takes all of it (the planes' moment is a disturbance)
-        weight = allocation.mma_weight(m.flow.U2, cp.alloc_u_blend) if use_dp else 1.0 + 0.0 * t
-        weight = jnp.where(stuck, 1.0, weight) if use_mma else 0.0 * t
-        cap_mma = c.m_p * c.g * c.r_max * m.att.cth if use_mma else 0.0 * t
-        cap_dp = jnp.abs(authority) * k.delta_max if use_dp else 0.0 * t
-        tau_mma, tau_dp = allocation.allocate(tau_d, weight, cap_mma, cap_dp)
-        r_d = allocation.mass_position_for_moment(tau_mma, m.att.cth, c.m_p, c.g, c.r_max)
-        delta = saturate(tau_dp / authority, k.delta_max, smooth) if use_dp else 0.0 * t
-        return r_d, delta
+        moment = 0.0 * t
+        if opts.dive_plane_law in (DivePlaneLaw.EXPLICIT, DivePlaneLaw.PD_FF):
+            moment = moment + diveplane.restoring_moment_needed(
+                theta_d, r_x, c.m_v, c.m_p, c.r_bg[2], c.g)
+        if opts.dive_plane_law in (DivePlaneLaw.PD, DivePlaneLaw.PD_FF):
+            moment = moment + diveplane.pd_moment(theta_d, theta, q, k.kp_th, k.kd_th)
+        return saturate(moment / authority, k.delta_max, opts.smooth)
+    if opts.actuation == Actuation.MANUAL:
+        return k.delta_manual + 0.0 * t
+    if opts.actuation == Actuation.MMA:
+        return 0.0 * t
+    raise unknown("control.actuation", opts.actuation)
 
-    def references():
-        """r_d (eq 3.17) and the plane angle (eq 3.27 or pitch PD), before the failure."""
-        if opts.pitch_law == PitchLaw.ALLOCATION and opts.actuation != Actuation.MANUAL:
-            return allocated()
-        if opts.pitch_law not in (PitchLaw.OPEN_LOOP, PitchLaw.ALLOCATION):
-            raise unknown("control.pitch_law", opts.pitch_law)
-        # moving mass
-        if opts.actuation in (Actuation.MMA, Actuation.COMBINED):
-            sat = lambda a, lim: saturate(a, lim, smooth)
-            r_d = mma.mass_reference(theta_d, k.theta_max_mma, c.m_v, c.m_p, c.r_bg[2], sat)
-        elif opts.actuation == Actuation.MANUAL:
-            r_d = jnp.clip(mp.r_px, -c.r_max, c.r_max) + 0.0 * t
-        elif opts.actuation == Actuation.DP:  # dive-planes only: the mass is held at the centre
-            r_d = 0.0 * t
-        else:
-            raise unknown("control.actuation", opts.actuation)
-        # dive-planes
-        if opts.actuation in (Actuation.DP, Actuation.COMBINED):
-            if opts.dive_plane_law not in (DivePlaneLaw.EXPLICIT, DivePlaneLaw.PD, DivePlaneLaw.PD_FF):
-                raise unknown("control.dive_plane_law", opts.dive_plane_law)
-            authority = diveplane.plane_authority(q_dp, c.r_bdp[0])
-            moment = 0.0 * t
-            if opts.dive_plane_law in (DivePlaneLaw.EXPLICIT, DivePlaneLaw.PD_FF):
-                moment = moment + diveplane.restoring_moment_needed(
-                    theta_d, r_x, c.m_v, c.m_p, c.r_bg[2], c.g)
-            if opts.dive_plane_law in (DivePlaneLaw.PD, DivePlaneLaw.PD_FF):
-                moment = moment + diveplane.pd_moment(theta_d, theta, nu2[1], k.kp_th, k.kd_th)
-            delta = saturate(moment / authority, k.delta_max, smooth)
-        elif opts.actuation == Actuation.MANUAL:
-            delta = k.delta_manual + 0.0 * t
-        elif opts.actuation == Actuation.MMA:
-            delta = 0.0 * t
-        else:
-            raise unknown("control.actuation", opts.actuation)
-        return r_d, delta
 
-    r_d, delta = stage(references)
-    # moving mass force (eq 3.19)
+def actuator_chain(r_d, delta, r_x, v_x, m: Measurement, stuck, cs: ControllerState, c: Plant, k: Gains,
+                   opts, stage: Stage):
+    """From the references to what the plant gets: (tau_p N, the mass force of eq 3.19, limited
+    with opts.mma_force_limit; delta rad through the plane servo, held at failure.stuck_dp_deg
+    once stuck; the servo's next angle rad, None without opts.dp_servo). r_x m, v_x m/s: the
+    mass's position and velocity."""
     down = gravity_direction_body(m.att)
     tau_p = mma.mass_force(r_d, r_x, v_x, k.kp_mm, k.kd_mm, c.m_p, c.g, down)
     if opts.mma_force_limit:
         # staged (as every value with many consumers): the limited force feeds the rates of the
         # nine momenta, the metrics and the power; unstaged XLA recomputed it in each of them
-        tau_p = stage(lambda: actuators.limit_mass_force(tau_p, k.act, smooth))
+        tau_p = stage(lambda: actuators.limit_mass_force(tau_p, k.act, opts.smooth))
     if opts.dp_servo:
         delta, servo_next = stage(lambda: actuators.servo(delta, cs.act, k.act, k.delta_max, opts))
     else:
@@ -347,35 +411,51 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     delta = jnp.where(stuck, k.delta_stuck, delta)
     if opts.dp_servo:  # stuck planes override the servo: it stays where they stuck
         servo_next = jnp.where(stuck, k.delta_stuck, servo_next)
+    return tau_p, delta, servo_next
 
-    # controller states at t + dt
+
+def depth_states_next(z_ref, inp: depth.DepthInputs, cs: ControllerState, cp, k: Gains, opts):
+    """The depth loop's states at t + dt by forward Euler: z_int (its rate of eq 4.24 / 4.38 /
+    4.54-4.63, control/depth.py; held by laws without an integrator) and the reference model's
+    x_d m, v_d m/s, a_d m/s^2 (Fossen's third-order filter, control/reference.py)."""
     z_int_next = cs.z_int
     if (opts.reference == Reference.DEPTH_STEPS or opts.reference in MANOEUVRES) and (
             opts.depth_law in depth.LAWS_WITH_INTEGRATOR):
         rate = depth.integrator_rate(opts.z_integrator, opts.z_limiter, inp, cp.kappa,
                                      cp.lookahead, cp.zdot_ref_tol, cp.limiter_c, cp.decay_rate,
-                                     k.z_int0, smooth)
-        z_int_next = cs.z_int + dt * rate
+                                     k.z_int0, opts.smooth)
+        z_int_next = cs.z_int + opts.dt * rate
     x_d, v_d, a_d = reference_step(cs.x_d, cs.v_d, cs.a_d, z_ref, cp.omega_ref, cp.zeta_ref,
-                                   cp.v_ref_max, dt)
-    # rudder (vehicle.rudder) and heading loop (control/heading.py), beside the depth loop
+                                   cp.v_ref_max, opts.dt)
+    return z_int_next, x_d, v_d, a_d
+
+
+def rudder_command(t, x: PlantState, m: Measurement, nu2, cs: ControllerState, c: Plant, k: Gains, opts):
+    """The rudder (vehicle.rudder) beside the depth loop: (delta_r rad after the rudder servo, the
+    servo's next angle, next heading state, HeadingOutput, next manoeuvre state, ManoeuvreOutput),
+    each None where off. The manoeuvres' yaw-rate laws (control/manoeuvres.py), the heading loop
+    (PID / LOS / ILOS, Fossen 2021 eq 12.87, 12.108, control/heading.py) or manual.delta_rudder_deg."""
     delta_r, hs_next, h_out, ms_next, m_out = None, None, None, None, None
     if manoeuvres.has_state(opts.reference):  # turning circle, zig-zag: the rudder is theirs
         delta_r, ms_next, m_out = manoeuvres.rudder_step(
             opts.reference, t, x, nu2[2], heading.yaw_authority(c.q_rudder * m.flow.U2, c.r_bdp[0]),
-            k.heading.kp, k.heading.kd, k.heading.rudder_max, cs.man, k.man, dt, smooth)
+            k.heading.kp, k.heading.kd, k.heading.rudder_max, cs.man, k.man, opts.dt, opts.smooth)
     elif opts.rudder and opts.heading_law == HeadingLaw.NONE:
         delta_r = jnp.clip(k.heading.delta_manual, -k.heading.rudder_max, k.heading.rudder_max) + 0.0 * t
     elif opts.rudder:
         delta_r, hs_next, h_out = heading.heading_step(
-            opts.heading_law, x, nu2, c.q_rudder * m.flow.U2, c.r_bdp[0], cs.heading, k.heading, opts.waypoints, dt,
-            smooth)
+            opts.heading_law, x, nu2, c.q_rudder * m.flow.U2, c.r_bdp[0], cs.heading, k.heading, opts.waypoints,
+            opts.dt, opts.smooth)
     rudder_next = None
     if delta_r is not None:  # the rudder servo (vehicle.rudder_time_constant, rudder_rate_max_deg)
         delta_r, rudder_next = actuators.rudder_servo(delta_r, cs.act, k.act, k.heading.rudder_max, opts)
-    cs_next = ControllerState(cs.u_int + dt * e_u, z_int_next, x_d, v_d, a_d, delta, hs_next,
-                              act=actuators.next_state(servo_next, thrust_next, opts, rudder_next),
-                              sens=sens_next, man=ms_next)
+    return delta_r, rudder_next, hs_next, h_out, ms_next, m_out
+
+
+def control_output(x: PlantState, z, z_ref, e_y_path, e_z, theta_d, th_max, r_d, q_dp, h_out, m_out,
+                   cs: ControllerState, opts) -> ControlOutput:
+    """What the step computed, for traces and metrics: with sensor noise the true depth error (the
+    laws saw the measured one) and the measured depth z m; a survey's depth and track errors."""
     out = ControlOutput(z_ref, cs.x_d, e_z, theta_d, th_max, r_d, q_dp, h_out)
     if opts.sensor_noise:  # metrics and traces see the true error; the laws saw the measured one
         out = out._replace(e_z=cs.x_d - x.z, z_meas=z)
@@ -383,12 +463,7 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
         m_out = manoeuvres.survey_output(x.z, z_ref, e_y_path)
     if m_out is not None:
         out = out._replace(man=m_out)
-    u = Controls(tau_p, thrust, delta, delta_r)
-    if opts.remus_form is not None:  # REMUS rudder, stern planes and propeller (static)
-        u, remus_next = remus_inputs.remus_controls(t, u, cs.remus, params, k.delta_max,
-                                                    k.heading.rudder_max, opts)
-        cs_next = cs_next._replace(remus=remus_next)
-    return u, cs_next, out
+    return out
 
 
 def pvs_control_step(t, x: PlantState, m: Measurement, z, theta, nu1, nu2, cs: ControllerState, params,
