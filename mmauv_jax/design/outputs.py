@@ -5,6 +5,8 @@ from __future__ import annotations
 import textwrap
 from pathlib import Path
 
+import numpy as np
+
 
 def _toml(spec, row) -> dict:
     out: dict = {}
@@ -46,19 +48,38 @@ def summary_dict(spec, res) -> dict:
 
 
 def write_figure(spec, res, path: Path, title: str = "") -> Path:
+    """design.png (2 x 2 panels): the front, its cost terms, its designs and the optimiser's
+    history, along the cost weights; `title` is wrapped at 100 characters. Returns `path`."""
     import io as _io
 
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     from mmauv_jax.output.io import atomic_write_bytes
 
-    f, g = res.front, res.grid
     fig, axes = plt.subplots(2, 2, figsize=(12, 9))
-    ax = axes[0, 0]
+    _front_panel(axes[0, 0], spec, res)
+    _cost_panel(axes[0, 1], res)
+    _designs_panel(axes[1, 0], spec, res)
+    _history_panel(axes[1, 1], spec, res)
+    if title:  # a long list of keys is wrapped, not cut at the figure's edges
+        fig.suptitle("\n".join(textwrap.wrap(title, 100)))
+    fig.tight_layout()
+    buf = _io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def _front_panel(ax, spec, res) -> None:
+    """Cost against the mission objective: the grid, the grid's best per weight, the gradient's
+    front (training o, held-out s, one colour per weight) and the config's design."""
+    import matplotlib.pyplot as plt
+
+    f, g = res.front, res.grid
     fixed = res.fixed_gains_check
     if g is not None:
         how = ("gains tuned" if spec.gains and spec.grid_gains == "tuned" else
@@ -83,6 +104,20 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
         marks.append(ax.plot(r["cost"], r["objective"], "o", color=col, mec="k", mew=0.5,
                              ms=7)[0])
         ax.plot(r["cost"], r["objective_held_out"], "s", color=col, mec="k", mew=0.5, ms=6)
+    _front_scale(ax, f, g)
+    ax.set_xlabel("hardware cost (design.cost)")
+    ax.set_ylabel("mission objective (normalised)")
+    ax.set_title("Front: cost against performance", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    first = ax.legend(fontsize=7, loc="upper left")
+    ax.legend(marks, [f"w={w:g}" for w in f["weight"]], fontsize=7, title="cost weight",
+              title_fontsize=7, loc="upper right", ncol=2 if len(f) > 4 else 1)
+    ax.add_artist(first)
+
+
+def _front_scale(ax, f, g) -> None:
+    """A log objective axis when the objectives span more than 30x; the grid's designs more
+    than 3 decades above the front cut off (and counted), so that the front stays readable."""
     ys = np.concatenate([f["objective"].to_numpy(float), g["objective"].to_numpy(float)
                          if g is not None else []])
     ys = ys[np.isfinite(ys) & (ys > 0)]
@@ -94,15 +129,11 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
             ax.set_ylim(0.5 * ys.min(), 1e3 * near.max())
             ax.text(0.99, 0.01, f"{int(np.sum(ys > 1e3 * near.max()))} grid designs above the axis",
                     transform=ax.transAxes, ha="right", va="bottom", fontsize=7, color="0.4")
-    ax.set_xlabel("hardware cost (design.cost)")
-    ax.set_ylabel("mission objective (normalised)")
-    ax.set_title("Front: cost against performance", fontsize=10)
-    ax.grid(True, alpha=0.3)
-    first = ax.legend(fontsize=7, loc="upper left")
-    ax.legend(marks, [f"w={w:g}" for w in f["weight"]], fontsize=7, title="cost weight",
-              title_fontsize=7, loc="upper right", ncol=2 if len(f) > 4 else 1)
-    ax.add_artist(first)
-    ax = axes[0, 1]
+
+
+def _cost_panel(ax, res) -> None:
+    """The front's cost terms (design.cost), stacked, per cost weight."""
+    f = res.front
     x = np.arange(len(f))
     bottom = np.zeros(len(f))
     for i, name in enumerate(res.cost_names):
@@ -114,7 +145,13 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
     ax.set_ylabel("cost term")
     ax.set_title("Cost terms along the front", fontsize=10)
     ax.legend(fontsize=7)
-    ax = axes[1, 0]
+
+
+def _designs_panel(ax, spec, res) -> None:
+    """Each designed key's place in its bounds, (value - lo) / (hi - lo), along the front; the
+    grid's best (x) and, with fixed grid gains, the gradient at those gains (+)."""
+    f = res.front
+    fixed = res.fixed_gains_check
     for i, gs in enumerate(spec.params):
         lo, hi = gs.lo, gs.hi
         u = (f[gs.key].to_numpy(float) - lo) / (hi - lo)
@@ -136,8 +173,13 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
         "; +: the gradient at the grid's gains)" if fixed else ")"), fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    ax = axes[1, 1]
+
+
+def _history_panel(ax, spec, res) -> None:
+    """The best objective so far per iteration, every weight and restart (co-design solid; the
+    hardware alone at the grid's gains dashed, restart 0), the grid's best per weight dotted."""
     h = res.history
+    fixed = res.fixed_gains_check
     for (search, w, r), d in h.groupby(["search", "weight", "restart"]):
         co = search == "co_design"
         if not co and r:
@@ -159,14 +201,6 @@ def write_figure(spec, res, path: Path, title: str = "") -> Path:
     ax.set_title("Every weight and restart in one batched call per iteration", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    if title:  # a long list of keys is wrapped, not cut at the figure's edges
-        fig.suptitle("\n".join(textwrap.wrap(title, 100)))
-    fig.tight_layout()
-    buf = _io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
-    return path
 
 
 def write_outputs(cfg, spec, res, out: Path, sources=(), title: str = "") -> dict:
