@@ -704,6 +704,31 @@ def build_plan(cfg: Config, yes: bool = False) -> SweepPlan:
 
 
 def _build_plan(cfg: Config, yes: bool) -> SweepPlan:
+    mode, samples, seed, chunk, raw_axes = _sweep_table(cfg)
+    flat = flatten_axes(raw_axes)
+    axes = tuple(_parse_axis(k, v, mode) for k, v in flat.items())
+    cases, case_axes = _parse_cases(cfg, cfg.tables["sweep"].get("cases"), axes)
+    _check_axis_set(cfg, axes + case_axes)
+    output = parse_output(cfg)
+
+    static_axes = [a for a in axes if a.static]
+    cont = [a for a in axes if not a.static]
+    dist_axes = [a for a in cont if a.dist is not None]
+    list_axes = [a for a in cont if a.dist is None]
+    _check_mode(mode, samples, dist_axes, list_axes)
+    n_cont, n_runs = _run_counts(mode, axes, static_axes, list_axes, samples, cases, case_axes, yes)
+    draws = _all_draws(cfg, dist_axes, samples, seed)
+    variants = _variants(cfg, static_axes, list_axes, draws, cases, n_cont)
+    plan = SweepPlan(cfg, mode, axes, samples, seed, chunk, n_runs, n_cont, variants, output, draws,
+                     cases, case_axes)
+    _check_runs(plan)
+    _check_figures(output, plan.numeric_columns)
+    return plan
+
+
+def _sweep_table(cfg: Config) -> tuple[str, int | None, int, int | None, Mapping]:
+    """The [sweep] table's (mode, samples, seed, chunk, raw axes table), checked; ConfigError
+    for a replay, a missing table, an unknown key, a bad mode, seed, samples or chunk, no axes."""
     if cfg.values.get("scenario.reference") == "replay":
         raise ConfigError("scenario.reference = 'replay' is not swept: replay one log with mmauv simulate, "
                           "a batch of logs with the Python API (sim.replay.run_replays, docs/replay.md)")
@@ -732,16 +757,12 @@ def _build_plan(cfg: Config, yes: bool) -> SweepPlan:
     if not isinstance(raw_axes, Mapping) or not raw_axes:
         raise ConfigError("[sweep.axes] is missing or empty: name at least one axis, e.g. "
                           '"control.u_ref" = [0.5, 1.0, 2.0]')
-    flat = flatten_axes(raw_axes)
-    axes = tuple(_parse_axis(k, v, mode) for k, v in flat.items())
-    cases, case_axes = _parse_cases(cfg, table.get("cases"), axes)
-    _check_axis_set(cfg, axes + case_axes)
-    output = parse_output(cfg)
+    return mode, samples, seed, chunk, raw_axes
 
-    static_axes = [a for a in axes if a.static]
-    cont = [a for a in axes if not a.static]
-    dist_axes = [a for a in cont if a.dist is not None]
-    list_axes = [a for a in cont if a.dist is None]
+
+def _check_mode(mode: str, samples: int | None, dist_axes, list_axes) -> None:
+    """random needs samples and a distribution axis (samples only applies there); zip needs list
+    axes of equal length. ConfigError otherwise."""
     if mode == "random":
         if samples is None:
             names = ", ".join(a.key for a in dist_axes) or "(none)"
@@ -758,7 +779,10 @@ def _build_plan(cfg: Config, yes: bool) -> SweepPlan:
             raise ConfigError('[sweep] mode = "zip" needs axes of equal length: '
                               + ", ".join(f"{k} has {n}" for k, n in sizes.items()))
 
-    # size check before materialising anything
+
+def _run_counts(mode, axes, static_axes, list_axes, samples, cases, case_axes, yes) -> tuple[int, int]:
+    """(runs per variant, runs in all), before materialising anything: more than
+    MAX_RUNS_WITHOUT_YES without `yes` is a ConfigError listing the sizes."""
     n_static = math.prod(a.size for a in static_axes)
     if mode == "grid":
         n_cont = math.prod(a.size for a in list_axes)
@@ -777,13 +801,23 @@ def _build_plan(cfg: Config, yes: bool) -> SweepPlan:
             sizes += f", cases: {len(cases)}"
         raise ConfigError(f"the sweep has {n_runs:,} runs ({sizes}), more than "
                           f"{MAX_RUNS_WITHOUT_YES:,}: pass --yes to run it anyway")
+    return n_cont, n_runs
 
+
+def _all_draws(cfg: Config, dist_axes, samples, seed) -> dict[str, np.ndarray]:
+    """Each distribution axis's (samples,) draws (`_draw`), checked against the key's range."""
     draws: dict[str, np.ndarray] = {}
     for a in dist_axes:
         drawn = _draw(cfg, a, samples, seed)
         probe = drawn if a.component is None else _component_probe(a.base, a.component, drawn)
         _checked(a.key, a.base, probe)
         draws[a.key] = drawn
+    return draws
+
+
+def _variants(cfg: Config, static_axes, list_axes, draws, cases, n_cont: int) -> list[Variant]:
+    """One `Variant` per combination of the static axes' values, with its validated `Options`
+    (the switches on where any of its runs has the model on, `_with_axis_values`)."""
     variants: list[Variant] = []
     for vi, combo in enumerate(itertools.product(*(a.values for a in static_axes))):
         static = {a.key: v for a, v in zip(static_axes, combo)}
@@ -795,20 +829,21 @@ def _build_plan(cfg: Config, yes: bool) -> SweepPlan:
             label = Variant(vi, static, None, 0, 0).label
             raise ConfigError(f"sweep{f' (variant {label})' if static else ''}: {exc}") from None
         variants.append(Variant(vi, static, opts, vi * n_cont, n_cont))
-    plan = SweepPlan(cfg, mode, axes, samples, seed, chunk, n_runs, n_cont, variants, output, draws,
-                     cases, case_axes)
-    for v in variants:
-        _trace_stride(output, v)
-        # cross-field checks on every run, in blocks so memory stays bounded
-        for start in range(0, n_cont, VALIDATE_BLOCK):
-            block = plan.chunk_values(v, np.arange(start, min(n_cont, start + VALIDATE_BLOCK)))
+    return variants
+
+
+def _check_runs(plan: SweepPlan) -> None:
+    """Every variant's trace stride and the cross-field checks of every run, in blocks of
+    VALIDATE_BLOCK runs so that memory stays bounded. ConfigError naming the variant."""
+    for v in plan.variants:
+        _trace_stride(plan.output, v)
+        for start in range(0, plan.n_cont, VALIDATE_BLOCK):
+            block = plan.chunk_values(v, np.arange(start, min(plan.n_cont, start + VALIDATE_BLOCK)))
             try:
                 check_consistency(block)
             except ConfigError as exc:
                 where = f" (variant {v.label})" if v.static else ""
                 raise ConfigError(f"sweep{where}: {exc}") from None
-    _check_figures(output, plan.numeric_columns)
-    return plan
 
 
 def _with_axis_values(values: dict, list_axes, draws, cases=()) -> dict:
