@@ -210,8 +210,8 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
 
     `stage` (`stages.make_stage`) evaluates theta_max, theta_d and the actuator references
     as three units, so that their transcendentals (asin, atan, tan, sin/cos of theta_d) are
-    computed once per step, not once per consumer. The order of the calls below is the order of
-    the traced program's operations (keep it: the compiled step is guarded by its HLO).
+    computed once per step, not once per consumer. The calls below run in the order of the
+    step's operations: the traced program follows Python's order of evaluation (keep it).
     """
     v_bp, nu1, nu2 = m.vel
     zdot = -m.att.sth * nu1[0] + m.att.cth * m.att.sphi * nu1[1] + m.att.cth * m.att.cphi * nu1[2]
@@ -224,7 +224,7 @@ def control_step(t, x: PlantState, m: Measurement, cs: ControllerState, params, 
     if opts.depth_law == DepthLaw.PVS:  # PVS's REMUS 100 autopilot replaces the laws below
         return pvs_control_step(t, x, m, z, theta, nu1, nu2, cs, params, c, k, opts, sens_next)
 
-    stuck = t >= params.failure.stuck_from_s  # the planes stuck (failure.*, s5.4)
+    stuck = t >= params.failure.stuck_from_s  # the planes stuck from failure.stuck_from_s
     thrust, e_u, thrust_next = surge_command(t, nu1[0], stuck, cs, params, k, opts)
     z_ref, e_y_path, e_z, th_max, inp = depth_loop_inputs(t, x, m, z, zdot, q_dp, thrust, cs, params,
                                                           c, k, opts, stage)
@@ -417,7 +417,7 @@ def actuator_chain(r_d, delta, r_x, v_x, m: Measurement, stuck, cs: ControllerSt
 def depth_states_next(z_ref, inp: depth.DepthInputs, cs: ControllerState, cp, k: Gains, opts):
     """The depth loop's states at t + dt by forward Euler: z_int (its rate of eq 4.24 / 4.38 /
     4.54-4.63, control/depth.py; held by laws without an integrator) and the reference model's
-    x_d m, v_d m/s, a_d m/s^2 (Fossen's third-order filter, control/reference.py)."""
+    x_d m, v_d m/s, a_d m/s^2 (eq 3.53-3.55, Fossen eq 12.14; control/reference.py)."""
     z_int_next = cs.z_int
     if (opts.reference == Reference.DEPTH_STEPS or opts.reference in MANOEUVRES) and (
             opts.depth_law in depth.LAWS_WITH_INTEGRATOR):
@@ -433,8 +433,9 @@ def depth_states_next(z_ref, inp: depth.DepthInputs, cs: ControllerState, cp, k:
 def rudder_command(t, x: PlantState, m: Measurement, nu2, cs: ControllerState, c: Plant, k: Gains, opts):
     """The rudder (vehicle.rudder) beside the depth loop: (delta_r rad after the rudder servo, the
     servo's next angle, next heading state, HeadingOutput, next manoeuvre state, ManoeuvreOutput),
-    each None where off. The manoeuvres' yaw-rate laws (control/manoeuvres.py), the heading loop
-    (PID / LOS / ILOS, Fossen 2021 eq 12.87, 12.108, control/heading.py) or manual.delta_rudder_deg."""
+    each None where off: the manoeuvres' yaw-rate laws (control/manoeuvres.py), the heading loop
+    (PID, Fossen 2021 ch. 16; LOS eq 12.87; ILOS eq 12.108; control/heading.py) or
+    manual.delta_rudder_deg."""
     delta_r, hs_next, h_out, ms_next, m_out = None, None, None, None, None
     if manoeuvres.has_state(opts.reference):  # turning circle, zig-zag: the rudder is theirs
         delta_r, ms_next, m_out = manoeuvres.rudder_step(

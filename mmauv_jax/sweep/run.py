@@ -454,6 +454,56 @@ def run_sweep(cfg: Config, out_dir: str | Path, chunk: int | None = None, resume
         raise ConfigError(f"--chunk {chunk}: must be a whole number >= 1")
     simulated = process is not None
     p_index, p_count = process if simulated else init_distributed()
+    n_local, n_dev = _local_devices(devices)
+    out_dir = Path(out_dir)
+    old = read_manifest(out_dir)
+    n_dev = _resumed_devices(old, resume, p_count, devices, n_dev, n_local, out_dir)
+    sizes = chunk_sizes(plan, chunk, n_dev)
+    manifest = _manifest(plan, sizes)
+    manifest["devices"] = n_dev
+    # another process of a multi-host sweep may have written the same manifest first
+    joining = old is not None and p_count > 1 and old.get("fingerprint") == manifest["fingerprint"]
+    sizes = _open_out_dir(plan, out_dir, old, manifest, sizes, chunk, n_dev, resume, joining)
+
+    if resume and p_count == 1:
+        _remove_stale_temporaries(out_dir)
+    fp = manifest["fingerprint"]
+    chunks = all_chunks(manifest["sweep"]["variants"], sizes)
+    mine = process_chunks(chunks, p_index, p_count)
+    already = resume and final_done(out_dir, fp, plan.output.traces)
+    todo = [] if already else [
+        c for c in mine if not ((resume or joining) and _chunk_done(out_dir, c, fp, plan.output.traces))]
+    t0 = time.perf_counter()
+    stats = _execute(plan, out_dir, todo, n_dev, fp, progress,
+                     runs_total=sum(c.n for c in mine), after_chunk=after_chunk)
+    wall = time.perf_counter() - t0
+
+    complete = _merged(out_dir, manifest, fp, already, p_index, p_count, simulated)
+    report = _report(plan, out_dir, chunks, todo, n_dev, sizes, wall, stats, complete, p_index, p_count)
+    name = "sweep.json" if p_count == 1 else f"sweep-{p_index}.json"
+    io.write_json({k: (str(v) if isinstance(v, Path) else v)
+                   for k, v in dataclasses.asdict(report).items()}
+                  | {"versions": io.versions(), "peak_rss_mb": peak_rss_mb()}, out_dir / name)
+    return report
+
+
+def _merged(out_dir: Path, manifest, fp: str, already: bool, p_index: int, p_count: int,
+            simulated: bool) -> bool:
+    """Whether the sweep in `out_dir` is complete: done before, or merged now (process 0, once
+    no chunk is missing; a real multi-process sweep waits for every process first)."""
+    complete = already
+    if p_count > 1 and not simulated and not already:
+        _barrier(f"mmauv_jax-sweep-{fp}")
+    if not already and p_index == 0 and (p_count == 1 or not simulated) and \
+            not missing_chunks(out_dir, manifest):
+        merge_sweep(out_dir)
+        complete = True
+    return complete
+
+
+def _local_devices(devices: int | None) -> tuple[int, int]:
+    """(local device count, devices to use: `devices`, or all local ones); ConfigError for a
+    count outside 1 .. local."""
     import jax
 
     n_local = jax.local_device_count()
@@ -461,11 +511,15 @@ def run_sweep(cfg: Config, out_dir: str | Path, chunk: int | None = None, resume
     if not 1 <= n_dev <= n_local:
         raise ConfigError(f"--devices {devices}: this process has {n_local} local device(s) "
                           "(on CPU, XLA_FLAGS=--xla_force_host_platform_device_count=K makes K)")
-    out_dir = Path(out_dir)
-    old = read_manifest(out_dir)
+    return n_local, n_dev
+
+
+def _resumed_devices(old, resume: bool, p_count: int, devices, n_dev: int, n_local: int,
+                     out_dir: Path) -> int:
+    """The device count of a single-process resume: the one the sweep in `out_dir` started on
+    (the per-device batch size can change the last bits, vectorisation, so the final files stay
+    identical); ConfigError if --devices asks for another or this process has fewer. Else n_dev."""
     if old is not None and resume and p_count == 1 and old.get("devices"):
-        # the per-device batch size can change the last bits (vectorisation), so a resumed
-        # sweep runs on the device count it started with: the final files stay identical
         if devices is not None and devices != old["devices"]:
             raise ConfigError(f"--resume --devices {devices}: the sweep in {out_dir} started on "
                               f"{old['devices']} device(s); resume with --devices {old['devices']} "
@@ -474,11 +528,15 @@ def run_sweep(cfg: Config, out_dir: str | Path, chunk: int | None = None, resume
             raise ConfigError(f"--resume: the sweep in {out_dir} started on {old['devices']} "
                               f"devices, this process has {n_local}")
         n_dev = old["devices"]
-    sizes = chunk_sizes(plan, chunk, n_dev)
-    manifest = _manifest(plan, sizes)
-    manifest["devices"] = n_dev
-    # another process of a multi-host sweep may have written the same manifest first
-    joining = old is not None and p_count > 1 and old.get("fingerprint") == manifest["fingerprint"]
+    return n_dev
+
+
+def _open_out_dir(plan: SweepPlan, out_dir: Path, old, manifest: dict, sizes: list[int],
+                  chunk: int | None, n_dev: int, resume: bool, joining: bool) -> list[int]:
+    """Start the sweep in `out_dir` (config.toml and the manifest), or check that the sweep
+    there is this one, resumed (or joined by another process); returns the chunk sizes (a
+    resumed sweep keeps its own, written into `manifest`). ConfigError for an existing sweep
+    without --resume, another config, another --chunk, or chunks the devices do not divide."""
     if old is not None:
         if not resume and not joining:
             n_all = len(all_chunks(old["sweep"]["variants"], [v["chunk"] for v in old["sweep"]["variants"]]))
@@ -502,43 +560,24 @@ def run_sweep(cfg: Config, out_dir: str | Path, chunk: int | None = None, resume
         (out_dir / CHUNK_DIR).mkdir(parents=True, exist_ok=True)
         io.write_toml(plan.config_dict(), out_dir / "config.toml")
         io.write_json(manifest, out_dir / CHUNK_DIR / MANIFEST)
+    return sizes
 
-    if resume and p_count == 1:
-        _remove_stale_temporaries(out_dir)
-    fp = manifest["fingerprint"]
-    chunks = all_chunks(manifest["sweep"]["variants"], sizes)
-    mine = process_chunks(chunks, p_index, p_count)
-    already = resume and final_done(out_dir, fp, plan.output.traces)
-    todo = [] if already else [
-        c for c in mine if not ((resume or joining) and _chunk_done(out_dir, c, fp, plan.output.traces))]
-    t0 = time.perf_counter()
-    stats = _execute(plan, out_dir, todo, n_dev, fp, progress,
-                     runs_total=sum(c.n for c in mine), after_chunk=after_chunk)
+
+def _report(plan: SweepPlan, out_dir: Path, chunks, todo, n_dev: int, sizes, wall: float, stats,
+            complete: bool, p_index: int, p_count: int) -> SweepReport:
+    """The `SweepReport` of this process's part: runs and steps per second of wall time (s), the
+    steady rates of `_execute`'s stats, and (complete sweeps) the diverged runs' count."""
     steps = stats["steps"]
-    wall = time.perf_counter() - t0
     runs_run = sum(c.n for c in todo)
-
-    complete = already
-    if p_count > 1 and not simulated and not already:
-        _barrier(f"mmauv_jax-sweep-{fp}")
-    if not already and p_index == 0 and (p_count == 1 or not simulated) and \
-            not missing_chunks(out_dir, manifest):
-        merge_sweep(out_dir)
-        complete = True
     diverged = None
     if complete:
         diverged = int(pq.read_table(out_dir / "summary.parquet", columns=["diverged"])
                        .column("diverged").to_numpy().sum())
-    report = SweepReport(out_dir, plan.n_runs, len(plan.variants), len(chunks), len(todo), runs_run,
-                         n_dev, sizes, wall, runs_run / wall if wall > 0 else math.nan,
-                         steps / wall if wall > 0 else math.nan, diverged, complete, p_index, p_count,
-                         stats["steady_runs"] / stats["steady_s"] if stats["steady_s"] else None,
-                         stats["steady_steps"] / stats["steady_s"] if stats["steady_s"] else None)
-    name = "sweep.json" if p_count == 1 else f"sweep-{p_index}.json"
-    io.write_json({k: (str(v) if isinstance(v, Path) else v)
-                   for k, v in dataclasses.asdict(report).items()}
-                  | {"versions": io.versions(), "peak_rss_mb": peak_rss_mb()}, out_dir / name)
-    return report
+    return SweepReport(out_dir, plan.n_runs, len(plan.variants), len(chunks), len(todo), runs_run,
+                       n_dev, sizes, wall, runs_run / wall if wall > 0 else math.nan,
+                       steps / wall if wall > 0 else math.nan, diverged, complete, p_index, p_count,
+                       stats["steady_runs"] / stats["steady_s"] if stats["steady_s"] else None,
+                       stats["steady_steps"] / stats["steady_s"] if stats["steady_s"] else None)
 
 
 class SweepInterrupted(KeyboardInterrupt):
