@@ -23,7 +23,13 @@ import os
 import sys
 from pathlib import Path
 
-from gradient_timing import child_runs, print_ratios, round_label, time_calls  # beside this script
+from gradient_timing import (  # beside this script
+    child_runs,
+    print_header,
+    print_ratios,
+    round_label,
+    time_calls,
+)
 
 CONFIG = Path(__file__).resolve().parent.parent / "sweeps" / "design_thesis.toml"
 
@@ -88,10 +94,7 @@ def main(argv=None) -> int:
     if args.child:
         print(json.dumps(_child(args.child, args.t_end, args.points, args.segment, args.reps)))
         return 0
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from throughput import commit, machine  # the header of every benchmark's output
-
-    print(f"machine: {machine()}; commit {commit()}; load average {os.getloadavg()}", flush=True)
+    print_header()
 
     def show(rnd, r):
         print(f"{round_label(rnd, args.rounds)}{r['mode']:8s} {r['runs']} runs x {r['t_end']:g} s, {r['params']} "

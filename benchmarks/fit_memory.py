@@ -26,7 +26,13 @@ import sys
 import tempfile
 from pathlib import Path
 
-from gradient_timing import child_runs, print_ratios, round_label, time_calls  # beside this script
+from gradient_timing import (  # beside this script
+    child_runs,
+    print_header,
+    print_ratios,
+    round_label,
+    time_calls,
+)
 
 PARAMS = {"vehicle.hd_a": (0.001, 0.02), "vehicle.hd_b": (0.001, 0.05),
           "vehicle.hd_c": (1e-6, 1e-4), "vehicle.zeta_pitch": (0.05, 5.0)}
@@ -120,10 +126,7 @@ def main(argv=None) -> int:
     if args.child:
         print(json.dumps(_child(args.child, args.logs, args.hours, args.dt, args.segment, args.reps)))
         return 0
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from throughput import commit, machine  # the header of every benchmark's output
-
-    print(f"machine: {machine()}; commit {commit()}; load average {os.getloadavg()}", flush=True)
+    print_header()
 
     def show(rnd, r):
         print(f"{round_label(rnd, args.rounds)}{r['mode']:10s} {r['logs']} logs x {r['hours']:g} h, dt {r['dt']:g} s "

@@ -84,6 +84,15 @@ def pooled(results):
     return out
 
 
+def print_header() -> None:
+    """The first line of every gradient benchmark's output: machine and CPU flags, commit, load."""
+    import os
+
+    from throughput import commit, machine  # beside this script
+
+    print(f"machine: {machine()}; commit {commit()}; load average {os.getloadavg()}", flush=True)
+
+
 def round_label(rnd: int, rounds: int) -> str:
     """'round k/N  ' before a child's line when there are several rounds, else ''."""
     return f"round {rnd + 1}/{rounds}  " if rounds > 1 else ""

@@ -24,7 +24,13 @@ import json
 import os
 import sys
 
-from gradient_timing import child_runs, print_ratios, round_label, time_calls  # beside this script
+from gradient_timing import (  # beside this script
+    child_runs,
+    print_header,
+    print_ratios,
+    round_label,
+    time_calls,
+)
 
 
 def _child(mode: str, t_end: float, batch: int, segment: int, devices: int, reps: int) -> dict:
@@ -117,10 +123,8 @@ def main(argv=None) -> int:
     if args.child:
         print(json.dumps(_child(args.child, args.t_end, args.batch, args.segment, args.devices, args.reps)))
         return 0
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from throughput import commit, machine  # the header of every benchmark's output
+    print_header()
 
-    print(f"machine: {machine()}; commit {commit()}; load average {os.getloadavg()}", flush=True)
     def show(rnd, r):
         print(f"{round_label(rnd, args.rounds)}{r['mode']:9s} batch {r['batch']:3d}  t_end {r['t_end']:g} s  "
               f"segment {r['segment'] or 'auto'}  "
