@@ -106,6 +106,35 @@ def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, tit
     """
     if not traces:
         raise ValueError("time_series_panels: no traces to draw (an empty figure says nothing)")
+    fig, axes, timed = _panel_axes(panels)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, panel in zip(axes, panels):
+        ptitle, lines, ylabel = panel[:3]
+        xcol = panel[3] if len(panel) > 3 else "t"
+        _trace_lines(ax, traces, lines, xcol, colours)
+        ax.set_title(ptitle, fontsize=10)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        if xcol != "t":
+            _finish_track(ax, waypoints)
+            continue
+        _mark_events(ax, traces, t_diverged, t_lost_depth, first=ax is timed[0])
+        ax.legend(fontsize=7, loc="best", ncol=2)
+        if ptitle == "Depth" and invert_depth:
+            ax.invert_yaxis()
+    timed[-1].set_xlabel("time t [s]")
+    title = _events_title(title, t_diverged, t_lost_depth)
+    top = 1.0
+    if title:
+        fig.suptitle(title, fontsize=10)
+        top = 1.0 - (0.2 * (title.count("\n") + 1) + 0.1) / fig.get_figheight()  # inches of text
+    return save_png(fig, path, top)
+
+
+def _panel_axes(panels: Sequence) -> tuple:
+    """(figure, axes, the axes over time) of one panel per row, 10 in wide: the track 2.5 x a
+    time panel's height (~2.3 in, 1.9 past six panels); the time panels share their x axis,
+    labelled on the last one only."""
     height = 2.3 if len(panels) <= 6 else 1.9
     ratios = [2.5 if len(p) > 3 else 1.0 for p in panels]  # the track needs room for its shape
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, height * sum(ratios) + 0.6),
@@ -115,52 +144,57 @@ def time_series_panels(traces: Mapping[str, pd.DataFrame], path: str | Path, tit
     for ax in timed[:-1]:
         ax.sharex(timed[-1])
         ax.tick_params(labelbottom=False)
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ax, panel in zip(axes, panels):
-        ptitle, lines, ylabel = panel[:3]
-        xcol = panel[3] if len(panel) > 3 else "t"
-        for i, (name, df) in enumerate(traces.items()):
-            for j, (col, label, style) in enumerate(lines):
-                # with several traces, reference lines are drawn for the first one only
-                if col not in df or xcol not in df or (i > 0 and j > 0):
-                    continue
-                lab = label if len(traces) == 1 else f"{name}: {label}"
-                ax.plot(df[xcol], df[col], style, color=colours[i % len(colours)], lw=1.2,
-                        label=lab)
-        ax.set_title(ptitle, fontsize=10)
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
-        if xcol != "t":  # the track: east to the right, north up, true shape
-            if waypoints is not None:
-                ax.plot([p[1] for p in waypoints], [p[0] for p in waypoints], "k:", lw=1, marker="o",
-                        ms=3, label="waypoints")
-            ax.set_xlabel("east y [m]")
-            ax.set_aspect("equal", adjustable="datalim")
-            ax.legend(fontsize=7, loc="best")
-            continue
-        if t_diverged is not None and np.isfinite(t_diverged):
-            ax.axvspan(t_diverged, max(float(df["t"].max()) for df in traces.values()),
-                       color="red", alpha=0.12, lw=0,
-                       label=(f"diverged (t >= {t_diverged:.2f} s): frozen, not a state"
-                              if ax is timed[0] else None))
-            ax.axvline(t_diverged, color="red", lw=1)
-        if t_lost_depth is not None and np.isfinite(t_lost_depth):
-            ax.axvline(t_lost_depth, color="darkorange", lw=1.2, ls="--",
-                       label=f"lost depth (t = {t_lost_depth:.1f} s)" if ax is timed[0] else None)
-        ax.legend(fontsize=7, loc="best", ncol=2)
-        if ptitle == "Depth" and invert_depth:
-            ax.invert_yaxis()
-    timed[-1].set_xlabel("time t [s]")
+    return fig, axes, timed
+
+
+def _trace_lines(ax, traces: Mapping[str, pd.DataFrame], lines: Sequence, xcol: str,
+                 colours: Sequence) -> None:
+    """A panel's channels `lines` [(column, label, style)] over column `xcol`, one colour per
+    trace; with several traces only the first channel of each past the first trace."""
+    for i, (name, df) in enumerate(traces.items()):
+        for j, (col, label, style) in enumerate(lines):
+            # with several traces, reference lines are drawn for the first one only
+            if col not in df or xcol not in df or (i > 0 and j > 0):
+                continue
+            lab = label if len(traces) == 1 else f"{name}: {label}"
+            ax.plot(df[xcol], df[col], style, color=colours[i % len(colours)], lw=1.2,
+                    label=lab)
+
+
+def _finish_track(ax, waypoints: Sequence | None) -> None:
+    """The x-y track panel: `waypoints` ([x, y, ...]) dotted on it, east to the right, north
+    up, true shape (equal axes)."""
+    if waypoints is not None:
+        ax.plot([p[1] for p in waypoints], [p[0] for p in waypoints], "k:", lw=1, marker="o",
+                ms=3, label="waypoints")
+    ax.set_xlabel("east y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=7, loc="best")
+
+
+def _mark_events(ax, traces: Mapping[str, pd.DataFrame], t_diverged: float | None,
+                 t_lost_depth: float | None, first: bool) -> None:
+    """On a time panel: the time after divergence (s) shaded red with a line at it, and a
+    dashed line at the loss of depth (s); labelled on the `first` panel only."""
+    if t_diverged is not None and np.isfinite(t_diverged):
+        ax.axvspan(t_diverged, max(float(df["t"].max()) for df in traces.values()),
+                   color="red", alpha=0.12, lw=0,
+                   label=(f"diverged (t >= {t_diverged:.2f} s): frozen, not a state"
+                          if first else None))
+        ax.axvline(t_diverged, color="red", lw=1)
+    if t_lost_depth is not None and np.isfinite(t_lost_depth):
+        ax.axvline(t_lost_depth, color="darkorange", lw=1.2, ls="--",
+                   label=f"lost depth (t = {t_lost_depth:.1f} s)" if first else None)
+
+
+def _events_title(title: str, t_diverged: float | None, t_lost_depth: float | None) -> str:
+    """`title` with a line per event: the divergence time and the loss of depth (s)."""
     if t_diverged is not None and np.isfinite(t_diverged):
         title = (title + "\n" if title else "") + f"DIVERGED at t = {t_diverged:.2f} s (shaded after)"
     if t_lost_depth is not None and np.isfinite(t_lost_depth):
         title = (title + "\n" if title else "") + (f"LOST DEPTH at t = {t_lost_depth:.1f} s (|e_z| beyond "
                                                    "scenario.max_depth_error; dashed line)")
-    top = 1.0
-    if title:
-        fig.suptitle(title, fontsize=10)
-        top = 1.0 - (0.2 * (title.count("\n") + 1) + 0.1) / fig.get_figheight()  # inches of text
-    return save_png(fig, path, top)
+    return title
 
 
 def heatmap(x, y, c, path: str | Path, xlabel: str, ylabel: str, clabel: str, title: str = "",
