@@ -228,6 +228,8 @@ def _save(fig, path: Path, title: str | None) -> None:
 
 
 def _time_heatmap(result, spec, path: Path) -> None:
+    """A heatmap of a trace channel (default |e_z|) over time x one axis per variant, with the
+    summary metrics over that axis beside them (one panel each)."""
     axis = _need(spec, "axis", result)
     channel = spec.get("channel", "e_z")
     absolute = spec.get("abs", True)
@@ -240,17 +242,7 @@ def _time_heatmap(result, spec, path: Path) -> None:
     width = 15 if metrics else 9
     fig = plt.figure(figsize=(width, max(1.0 + 2.6 * n, 1.4 + 2.2 * len(metrics))), layout="constrained")
     gs = fig.add_gridspec(n, 2 if metrics else 1, width_ratios=[2.0, 1.1] if metrics else [1])
-    tr = result.traces
-    data = []
-    for v in variants:
-        rows = summary[summary["variant"] == v["index"]].sort_values(axis)
-        sub = tr[tr["run_id"].isin(rows["run_id"])]
-        piv = sub.pivot(index="run_id", columns="t", values=channel).loc[rows["run_id"]]
-        c = piv.to_numpy(float)
-        t = piv.columns.to_numpy(float)
-        td = rows["t_diverged"].to_numpy(float)
-        c = np.where(t[None, :] >= np.where(np.isnan(td), np.inf, td)[:, None], np.nan, c)
-        data.append((v, rows, t, np.abs(c) if absolute else c))
+    data = [_channel_over_time(result.traces, summary, v, axis, channel, absolute) for v in variants]
     vmax = spec.get("vmax")
     clipped = False
     if vmax is None:  # robust default: 99th percentile of all samples when outliers dominate
@@ -265,24 +257,8 @@ def _time_heatmap(result, spec, path: Path) -> None:
     for i, (v, rows, t, c) in enumerate(data):
         ax = fig.add_subplot(gs[i, 0])
         heat_axes.append(ax)
-        ys = rows[axis].to_numpy(float)
-        mesh = ax.pcolormesh(cell_edges(t, False), cell_edges(ys, log), np.ma.masked_invalid(c),
-                             shading="flat", cmap=cmap, vmin=vmin, vmax=vmax)
-        if log:
-            ax.set_yscale("log")
-        ax.set_ylabel(axis_label(axis))
-        title = v["label"] if n > 1 or v["label"] != "all" else ""
-        if rows["diverged"].any():
-            title += ("; " if title else "") + "grey: after divergence"
-        lost = _flags(rows, "lost_depth")
-        if lost.any():  # where |e_z| first passed the bound
-            ax.plot(rows["t_lost_depth"].to_numpy(float)[lost], ys[lost], ">", color="red", ms=6,
-                    mec="white", ls="none", label="lost depth (at t_lost_depth)")
-            ax.legend(fontsize=7, loc="upper right")
-            title += ("; " if title else "") + "red >: lost its depth"
-        ax.set_title(title, fontsize=10)
-        if i == n - 1:
-            ax.set_xlabel("time t [s]")
+        mesh = _time_heat_panel(ax, v, rows, t, c, axis, log, dict(cmap=cmap, vmin=vmin, vmax=vmax),
+                                titled=n > 1 or v["label"] != "all", last=i == n - 1)
     given = spec.get("vmax") is not None
     cb = fig.colorbar(mesh, ax=heat_axes, extend="max" if given or clipped else "neither")
     cb.set_label(channel_label(channel, absolute)
@@ -293,6 +269,45 @@ def _time_heatmap(result, spec, path: Path) -> None:
         for k, m in enumerate(metrics):
             _metric_lines(fig.add_subplot(sub[k, 0]), summary, axis, [m], variants, legend=k == 0, log=log)
     _save(fig, path, spec.get("title", f"{channel_label(channel, absolute)} over time and {axis}"))
+
+
+def _channel_over_time(traces, summary, variant, axis: str, channel: str, absolute: bool) -> tuple:
+    """(variant, its summary rows sorted by `axis`, sample times t (T,), the channel (runs, T)):
+    NaN from each run's t_diverged on (a frozen state, not a real one), |channel| if `absolute`."""
+    rows = summary[summary["variant"] == variant["index"]].sort_values(axis)
+    sub = traces[traces["run_id"].isin(rows["run_id"])]
+    piv = sub.pivot(index="run_id", columns="t", values=channel).loc[rows["run_id"]]
+    c = piv.to_numpy(float)
+    t = piv.columns.to_numpy(float)
+    td = rows["t_diverged"].to_numpy(float)
+    c = np.where(t[None, :] >= np.where(np.isnan(td), np.inf, td)[:, None], np.nan, c)
+    return variant, rows, t, np.abs(c) if absolute else c
+
+
+def _time_heat_panel(ax, variant, rows, t, c, axis: str, log: bool, colours: dict, titled: bool,
+                     last: bool):
+    """One variant's heatmap c (runs, T) over time t (s) x the axis values of `rows` (log-scaled
+    when `log`), `colours` the cmap / vmin / vmax; runs that lost their depth a red > at
+    t_lost_depth; the title names the variant (when `titled`) and the marks. Returns the mesh."""
+    ys = rows[axis].to_numpy(float)
+    mesh = ax.pcolormesh(cell_edges(t, False), cell_edges(ys, log), np.ma.masked_invalid(c),
+                         shading="flat", **colours)
+    if log:
+        ax.set_yscale("log")
+    ax.set_ylabel(axis_label(axis))
+    title = variant["label"] if titled else ""
+    if rows["diverged"].any():
+        title += ("; " if title else "") + "grey: after divergence"
+    lost = _flags(rows, "lost_depth")
+    if lost.any():  # where |e_z| first passed the bound
+        ax.plot(rows["t_lost_depth"].to_numpy(float)[lost], ys[lost], ">", color="red", ms=6,
+                mec="white", ls="none", label="lost depth (at t_lost_depth)")
+        ax.legend(fontsize=7, loc="upper right")
+        title += ("; " if title else "") + "red >: lost its depth"
+    ax.set_title(title, fontsize=10)
+    if last:
+        ax.set_xlabel("time t [s]")
+    return mesh
 
 
 def _metric_lines(ax, summary, x, metrics, variants, legend: bool = True, log: bool = False) -> None:
