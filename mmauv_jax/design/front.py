@@ -352,58 +352,124 @@ def _gradient(d: Designer, log, y: np.ndarray, moving: np.ndarray | None = None,
     P, S, D = len(y), d.train.n, len(spec.params)
     moving = np.ones(D, bool) if moving is None else np.asarray(moving, bool)
     pre = np.where(moving, spec.step_vector(), 0.0)
-    lo, hi = d.coords.lo, d.coords.hi
-    R = spec.restarts
-    if w_pt is None:
-        w_pt = np.repeat(np.array(spec.cost_weights), R)
-        r_pt = np.tile(np.arange(R), len(spec.cost_weights))
-    else:
-        w_pt, r_pt = np.asarray(w_pt, float), np.zeros(P, int)
+    w_pt, r_pt = _point_labels(spec, P, w_pt)
     params, is_fs, coef = tile(d.train, P)
     w_run = np.repeat(w_pt, S)
     lr = np.full(P, spec.learning_rate)
-    best_j, best_y, best_g = np.full(P, np.inf), y.copy(), np.zeros((P, D))
+    best = _Best(np.full(P, np.inf), y.copy(), np.zeros((P, D)))
     rows = []
     t0 = time.perf_counter()
     for it in range(spec.iterations):
-        x = d.to_values(y)
-        j, _terms, div, _lost, g = d.tuning.value_and_grad(
-            np.repeat(y, S, axis=0), params, is_fs, coef, w_run, d.term_w, d.scales, d.chunk,
-            coords=d.coords)
-        j, div, g = j.reshape(P, S), div.reshape(P, S), g.reshape(P, S, D)
-        ok = np.all(np.isfinite(g), axis=2) & np.isfinite(j) & ~div.astype(bool)
-        hc, hg = (np.asarray(a) for a in d._hw(jnp.asarray(y)))
-        jp = j.sum(axis=1) + w_pt * hc
-        raw = np.where(ok[..., None], g, 0.0).sum(axis=1) + w_pt[:, None] * hg
-        # projected: a key on a bound of the box whose step would leave it does not move
-        grad = np.where(((y <= lo) & (raw > 0)) | ((y >= hi) & (raw < 0)), 0.0, raw * pre)
-        norm = np.linalg.norm(grad, axis=1)
-        if it == 0 and not ok.any():
+        trial = _trial(d, y, (params, is_fs, coef, w_run), w_pt, pre)
+        if it == 0 and not trial.ok.any():
             log("design: every training run's gradient was dropped at the start (diverged in the "
                 "optimiser's model, or not finite): only the hardware cost moves the design; try "
                 "design.smooth = false or a shorter horizon")
-        finite = np.all(np.isfinite(j), axis=1)
-        better = finite & (jp < best_j)
-        best_j = np.where(better, jp, best_j)
-        best_y = np.where(better[:, None], y, best_y)
-        unit = lambda v: v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)  # noqa: E731
-        tried = np.all(np.isfinite(grad), axis=1) & finite & ~better & np.isfinite(best_j)
-        best_g = np.where(better[:, None], grad,
-                          np.where(tried[:, None], unit(best_g) + unit(grad), best_g))
+        best, better = _accept(best, trial, y)
         if it:
             lr = np.where(better, np.minimum(1.25 * lr, spec.clip_norm), 0.5 * lr)
-        for p in range(P):
-            r = {"iteration": it, "weight": w_pt[p], "restart": int(r_pt[p]),
-                 "objective": float(jp[p]) if finite[p] else math.inf, "cost": float(hc[p]),
-                 "grad_norm": float(norm[p]), "dropped_runs": int(np.sum(~ok[p])),
-                 "accepted": bool(better[p]), "step": float(lr[p]),
-                 "runs": (it + 1) * spec.restarts * S}
-            r.update({k: float(v) for k, v in zip(spec.keys, x[p])})
-            r.update({f"grad.{k}": float(v) for k, v in zip(spec.keys, raw[p])})
-            r["wall_s"] = time.perf_counter() - t0
-            rows.append(r)
-        gn = np.linalg.norm(best_g, axis=1, keepdims=True)
-        y = np.clip(best_y - lr[:, None] * best_g / np.maximum(gn, 1e-300), lo, hi)
-    if not np.all(np.isfinite(best_j)):
+        rows += _history_rows(spec, it, trial, better, lr, w_pt, r_pt, S, t0)
+        y = _next_design(best, lr, d.coords.lo, d.coords.hi)
+    if not np.all(np.isfinite(best.j)):
         log("design: a point had no iterate with a finite objective; it keeps its start")
-    return d.to_values(best_y), pd.DataFrame(rows)
+    return d.to_values(best.y), pd.DataFrame(rows)
+
+
+def _point_labels(spec: DesignSpec, P: int, w_pt) -> tuple[np.ndarray, np.ndarray]:
+    """(P,) cost weight and restart index of each point: weights outer, restarts inner; or the
+    given cost weights `w_pt` (P,), every point restart 0."""
+    if w_pt is None:
+        R = spec.restarts
+        return (np.repeat(np.array(spec.cost_weights), R),
+                np.tile(np.arange(R), len(spec.cost_weights)))
+    return np.asarray(w_pt, float), np.zeros(P, int)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Best:
+    """Each point's best iterate so far: objective j (P,), coordinates y (P, D) and the
+    direction (P, D) its next trial steps against (the gradient there, plus the rejected
+    trials' unit gradients)."""
+    j: np.ndarray
+    y: np.ndarray
+    g: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class _Trial:
+    """One iteration's evaluation of the P trial designs (tuning model, training runs)."""
+    x: np.ndarray  # (P, D) design values
+    ok: np.ndarray  # (P, S) runs whose gradient counts (finite, not diverged)
+    finite: np.ndarray  # (P,) every run's objective finite
+    objective: np.ndarray  # (P,) design objective: sum of the run losses + w hardware cost
+    cost: np.ndarray  # (P,) hardware cost
+    raw: np.ndarray  # (P, D) its gradient in the optimiser's coordinates (kept runs only)
+    grad: np.ndarray  # (P, D) `raw` projected on the box and preconditioned (`step`)
+    norm: np.ndarray  # (P,) |grad|
+
+
+def _trial(d: Designer, y: np.ndarray, runs: tuple, w_pt: np.ndarray, pre: np.ndarray) -> _Trial:
+    """The designs at coordinates y (P, D) on the tiled training runs `runs` (params, is_fs,
+    coef, per-run cost weight): one batched value-and-grad plus the hardware cost's; a run with a
+    non-finite gradient, or diverged, is left out of the step but charged in the objective."""
+    P, D = y.shape
+    S = d.train.n
+    params, is_fs, coef, w_run = runs
+    x = d.to_values(y)
+    j, _terms, div, _lost, g = d.tuning.value_and_grad(
+        np.repeat(y, S, axis=0), params, is_fs, coef, w_run, d.term_w, d.scales, d.chunk,
+        coords=d.coords)
+    j, div, g = j.reshape(P, S), div.reshape(P, S), g.reshape(P, S, D)
+    ok = np.all(np.isfinite(g), axis=2) & np.isfinite(j) & ~div.astype(bool)
+    hc, hg = (np.asarray(a) for a in d._hw(jnp.asarray(y)))
+    jp = j.sum(axis=1) + w_pt * hc
+    raw = np.where(ok[..., None], g, 0.0).sum(axis=1) + w_pt[:, None] * hg
+    lo, hi = d.coords.lo, d.coords.hi
+    # projected: a key on a bound of the box whose step would leave it does not move
+    grad = np.where(((y <= lo) & (raw > 0)) | ((y >= hi) & (raw < 0)), 0.0, raw * pre)
+    return _Trial(x, ok, np.all(np.isfinite(j), axis=1), jp, hc, raw, grad,
+                  np.linalg.norm(grad, axis=1))
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    """Rows of v (P, D) scaled to unit length (a zero row stays zero)."""
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
+
+
+def _accept(best: _Best, trial: _Trial, y: np.ndarray) -> tuple[_Best, np.ndarray]:
+    """(the best iterates after `trial` at coordinates y (P, D), accepted (P,)): a trial with a
+    finite objective below the point's best replaces it and its gradient is the next direction;
+    a rejected one adds its unit gradient to the best's (`_gradient`)."""
+    better = trial.finite & (trial.objective < best.j)
+    tried = (np.all(np.isfinite(trial.grad), axis=1) & trial.finite & ~better
+             & np.isfinite(best.j))
+    g = np.where(better[:, None], trial.grad,
+                 np.where(tried[:, None], _unit(best.g) + _unit(trial.grad), best.g))
+    return _Best(np.where(better, trial.objective, best.j), np.where(better[:, None], y, best.y),
+                 g), better
+
+
+def _next_design(best: _Best, lr: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(P, D) next trial coordinates: a step of length lr (P,) from each best iterate against its
+    direction, clipped to the box [lo, hi] (D,)."""
+    gn = np.linalg.norm(best.g, axis=1, keepdims=True)
+    return np.clip(best.y - lr[:, None] * best.g / np.maximum(gn, 1e-300), lo, hi)
+
+
+def _history_rows(spec: DesignSpec, it: int, trial: _Trial, better: np.ndarray, lr: np.ndarray,
+                  w_pt: np.ndarray, r_pt: np.ndarray, S: int, t0: float) -> list[dict]:
+    """One history row per point of iteration `it`: weight, restart, objective (inf when not
+    finite), hardware cost, |grad|, dropped runs, accepted, the next step, cumulative runs per
+    weight, the design values and raw gradient per key, wall seconds since t0."""
+    rows = []
+    for p in range(len(w_pt)):
+        r = {"iteration": it, "weight": w_pt[p], "restart": int(r_pt[p]),
+             "objective": float(trial.objective[p]) if trial.finite[p] else math.inf,
+             "cost": float(trial.cost[p]), "grad_norm": float(trial.norm[p]),
+             "dropped_runs": int(np.sum(~trial.ok[p])), "accepted": bool(better[p]),
+             "step": float(lr[p]), "runs": (it + 1) * spec.restarts * S}
+        r.update({k: float(v) for k, v in zip(spec.keys, trial.x[p])})
+        r.update({f"grad.{k}": float(v) for k, v in zip(spec.keys, trial.raw[p])})
+        r["wall_s"] = time.perf_counter() - t0
+        rows.append(r)
+    return rows
