@@ -245,6 +245,29 @@ def parse_fit(cfg: Config) -> FitSpec:
 
 def _parse_fit(cfg: Config) -> FitSpec:
     raw = command_table(cfg, "fit", list(TOP_KEYS) + list(SUB_TABLES), "docs/fit.md")
+    top = _top_settings(raw, cfg)
+    params = _fit_params(raw, cfg)
+    ch_raw = raw.get("channels", DEFAULT_CHANNELS)
+    if not isinstance(ch_raw, Mapping):
+        raise ConfigError("fit.channels must be a table of channel = weight")
+    channels = parse_weights("fit.channels", ch_raw, CHANNELS, "channel")
+    logs, held = _fit_logs(top, cfg.source)
+    window = _window("fit.window", top["window"]) if top["window"] is not None else (0.0, math.inf)
+    windows = _log_windows(raw.get("windows", {}), logs + held)
+    gradient = top["gradient"]
+    if gradient == "auto":
+        gradient = "forward" if len(params) <= AUTO_FORWARD_MAX_GAINS else "reverse"
+    return FitSpec(params=params, logs=logs, held_out=held, channels=channels, window=window,
+                   windows=windows, iterations=top["iterations"],
+                   learning_rate=top["learning_rate"], starts=top["starts"], seed=top["seed"],
+                   clip_norm=top["clip_norm"], segment_steps=top["segment_steps"],
+                   sample_every_s=top["sample_every_s"], gradient=gradient,
+                   log_parameters=top["log_parameters"], polish=top["polish"])
+
+
+def _top_settings(raw: Mapping, cfg: Config) -> dict:
+    """The [fit] table's own keys (TOP_KEYS, defaults filled) checked: whole counts, positive
+    numbers, sample_every_s a whole multiple of scenario.dt (s), the flags and gradient mode."""
     top = {k: raw.get(k, d) for k, d in TOP_KEYS.items()}
     for k in ("iterations", "starts"):
         top[k] = _positive_int(f"fit.{k}", top[k])
@@ -255,33 +278,36 @@ def _parse_fit(cfg: Config) -> FitSpec:
         if v <= 0:
             raise ConfigError(f"fit.{k} = {v:g} must be > 0")
         top[k] = v
-    opts = cfg.options()
-    ratio = top["sample_every_s"] / opts.dt
+    dt = cfg.options().dt
+    ratio = top["sample_every_s"] / dt
     if abs(ratio - round(ratio)) > 1e-6 * ratio or round(ratio) < 1:
         raise ConfigError(f"fit.sample_every_s = {top['sample_every_s']:g} must be a whole "
-                          f"multiple of scenario.dt = {opts.dt:g}")
+                          f"multiple of scenario.dt = {dt:g}")
     if not isinstance(top["log_parameters"], bool):
         raise ConfigError(f"fit.log_parameters = {top['log_parameters']!r} must be true or false")
     if top["gradient"] not in ("auto", "reverse", "forward"):
         raise ConfigError(f"fit.gradient = {top['gradient']!r}: allowed 'auto', 'reverse', "
                           "'forward'")
+    return top
 
+
+def _fit_params(raw: Mapping, cfg: Config) -> tuple[FitParam, ...]:
+    """The [fit.params] table (nested or dotted keys) as FitParams; at least one."""
     params_raw = raw.get("params")
     if not isinstance(params_raw, Mapping) or not params_raw:
         raise ConfigError("fit.params: no parameters to fit (give e.g. \"vehicle.hd_a\" = "
                           "{lo = 0.001, hi = 0.02})")
     flat = flatten_specs(params_raw, "",
                          lambda v: bool(set(v) & (set(GAIN_FIELDS) | set(PRIOR_FIELDS))))
-    params = tuple(_parse_param(k, v, cfg) for k, v in flat.items())
+    return tuple(_parse_param(k, v, cfg) for k, v in flat.items())
 
-    ch_raw = raw.get("channels", DEFAULT_CHANNELS)
-    if not isinstance(ch_raw, Mapping):
-        raise ConfigError("fit.channels must be a table of channel = weight")
-    channels = parse_weights("fit.channels", ch_raw, CHANNELS, "channel")
 
+def _fit_logs(top: dict, source: str | None) -> tuple[tuple[Path, ...], tuple[Path, ...]]:
+    """(fitted logs, held-out logs) from fit.logs / fit.held_out (relative paths also beside the
+    first config file `source`); a held-out log may not be a fitted one (path or file stem)."""
     if top["logs"] is None:
         raise ConfigError("fit.logs: missing: the replay files to fit (a list of files or folders)")
-    beside = Path(cfg.source.split(" + ")[0]).parent if cfg.source else None
+    beside = Path(source.split(" + ")[0]).parent if source else None
     logs = expand_logs("fit.logs", top["logs"], beside)
     held = expand_logs("fit.held_out", top["held_out"], beside) if top["held_out"] else ()
     fitted = {p.resolve(): p for p in logs}
@@ -291,25 +317,19 @@ def _parse_fit(cfg: Config) -> FitSpec:
             raise ConfigError(f"fit.held_out: {str(p)!r} is also a fitted log (fit.logs: "
                               f"{str(fitted.get(p.resolve(), fitted_stems.get(p.stem)))!r}); a "
                               "held-out log is evaluated, never fitted")
-    window = _window("fit.window", top["window"]) if top["window"] is not None else (0.0, math.inf)
-    windows_raw = raw.get("windows", {})
+    return logs, held
+
+
+def _log_windows(windows_raw, logs: tuple[Path, ...]) -> dict[str, tuple[float, float]]:
+    """The [fit.windows] table: log file stem -> (t0, t1) s, each stem one of `logs`."""
     if not isinstance(windows_raw, Mapping):
         raise ConfigError("fit.windows must be a table of log name = [t0, t1]")
-    names = {p.stem for p in logs + held}
+    names = {p.stem for p in logs}
     windows = {}
     for k, v in windows_raw.items():
         if k not in names:
             raise ConfigError(f"fit.windows.{k}: no log of that name in fit.logs or fit.held_out "
                               f"(names are file stems: {', '.join(sorted(names)[:6])}...)")
         windows[k] = _window(f"fit.windows.{k}", v)
-
-    gradient = top["gradient"]
-    if gradient == "auto":
-        gradient = "forward" if len(params) <= AUTO_FORWARD_MAX_GAINS else "reverse"
-    return FitSpec(params=params, logs=logs, held_out=held, channels=channels, window=window,
-                   windows=windows, iterations=top["iterations"],
-                   learning_rate=top["learning_rate"], starts=top["starts"], seed=top["seed"],
-                   clip_norm=top["clip_norm"], segment_steps=top["segment_steps"],
-                   sample_every_s=top["sample_every_s"], gradient=gradient,
-                   log_parameters=top["log_parameters"], polish=top["polish"])
+    return windows
 
