@@ -383,17 +383,37 @@ def _line_of(text: str, key: str) -> int | None:
 def config_from_dict(raw: Mapping[str, Any], overrides: Iterable[str] = (),
                      allowed_tables: Iterable[str] = EXTRA_TABLES, source: str | None = None,
                      origin: Mapping[str, str] | None = None) -> Config:
+    """The Config of a parsed TOML mapping `raw` (files merged), then the `--set` `overrides`;
+    `allowed_tables` are kept as tables (sweep, tune, ...), every other section is schema keys.
+    Errors name the file and line (`origin`: key -> "file:line") or `source`."""
     allowed_tables = tuple(allowed_tables)
     origin = origin or {}
     values = default_values()
-    tables: dict[str, Any] = {}
-    explicit: set[str] = set()
-    set_keys: set[str] = set()
 
     def where(key: str) -> str:
         at = origin.get(key) or source
         return f"{at}: " if at else ""
 
+    tables, explicit = _read_sections(raw, allowed_tables, values, where)
+    set_keys = _apply_overrides(overrides, allowed_tables, values, tables)
+    explicit |= set_keys
+    _apply_preset(values, explicit, tables)
+    for alias, field in schema.ALIAS_FIELD.items():
+        if alias in values and field in explicit:
+            raise ConfigError(f"{alias} and {field} are both set: give one of them")
+    try:
+        check_consistency(resolve_derived(values))
+        _check_replay(values, explicit, origin)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}" if source and not str(exc).startswith(source) else str(exc)) from None
+    return Config(values, tables, source, frozenset(explicit), frozenset(set_keys))
+
+
+def _read_sections(raw: Mapping[str, Any], allowed_tables: tuple, values: dict, where) -> tuple:
+    """(tables, keys set): each section of `raw` either an allowed table (copied) or schema
+    keys, checked and written into `values`; `where(key)` prefixes an error with its place."""
+    tables: dict[str, Any] = {}
+    explicit: set[str] = set()
     for section, body in raw.items():
         if section in allowed_tables:
             if not isinstance(body, dict):
@@ -415,6 +435,14 @@ def config_from_dict(raw: Mapping[str, Any], overrides: Iterable[str] = (),
             except ConfigError as exc:
                 raise ConfigError(f"{where(key)}{exc}") from None
             explicit.add(key)
+    return tables, explicit
+
+
+def _apply_overrides(overrides: Iterable[str], allowed_tables: tuple, values: dict,
+                     tables: dict) -> set[str]:
+    """The `--set key=value` texts in order: a key of an allowed table into `tables`, any other
+    checked into `values`; returns the schema keys set."""
+    set_keys: set[str] = set()
     for text in overrides:
         key, v = parse_override(text)
         top = key.split(".", 1)[0]
@@ -422,26 +450,20 @@ def config_from_dict(raw: Mapping[str, Any], overrides: Iterable[str] = (),
             _set_nested(tables, key, v)
             continue
         values[key] = check_scalar_value(key, v)  # the message names the key: no prefix needed
-        explicit.add(key)
         set_keys.add(key)
-    # the preset's table replaces the defaults of the keys not set (config/presets.py)
+    return set_keys
+
+
+def _apply_preset(values: dict, explicit: set, tables: Mapping) -> None:
+    """The preset's table into `values` for the keys not set (config/presets.py), and its
+    autopilot's laws for a config that sets neither and flies what it flies."""
     for key, v in presets.preset_values(values["vehicle.preset"]).items():
         if key not in explicit and not (key == "vehicle.m_p" and "vehicle.sigma_p" in values):
             values[key] = check_scalar_value(key, v)
-    # ... and its autopilot the laws, for a config that sets neither and flies what it flies
     swept = set(_flatten(tables.get("sweep", {}).get("axes", {}) or {}))
     if presets.autopilot_applies(values["vehicle.preset"], values, explicit, swept):
         for key, v in presets.AUTOPILOT[values["vehicle.preset"]].items():
             values[key] = check_scalar_value(key, v)
-    for alias, field in schema.ALIAS_FIELD.items():
-        if alias in values and field in explicit:
-            raise ConfigError(f"{alias} and {field} are both set: give one of them")
-    try:
-        check_consistency(resolve_derived(values))
-        _check_replay(values, explicit, origin)
-    except ConfigError as exc:
-        raise ConfigError(f"{source}: {exc}" if source and not str(exc).startswith(source) else str(exc)) from None
-    return Config(values, tables, source, frozenset(explicit), frozenset(set_keys))
 
 
 def _check_replay(values: dict, explicit, origin) -> None:
