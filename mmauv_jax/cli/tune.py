@@ -46,19 +46,34 @@ def _tuned_toml_dict(cfg, spec, values) -> dict:
 
 
 def write_figure(result, traces, path, title: str = "", keys=None) -> Path:
+    """tune.png at `path`: the objective over iterations, depth and pitch of the config's and the
+    tuned gains on one scenario (`traces` = (scenario, baseline trace, tuned trace)), the gains
+    and the objective terms before/after (`keys`: the gains' names)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
 
     sc, base, tuned = traces
-    h = result.history
     fig = plt.figure(figsize=(10, 13.5))
     gs = fig.add_gridspec(4, 2)
     axes = [fig.add_subplot(gs[i, :]) for i in range(3)]
     _before_after(fig.add_subplot(gs[3, 0]), fig.add_subplot(gs[3, 1]), result, keys)
-    ax = axes[0]
+    _objective_panel(axes[0], result)
+    _depth_panel(axes[1], sc, base, tuned, "held-out" if "holdout" in result.evaluation else "training")
+    _pitch_panel(axes[2], base, tuned)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _write_png(fig, path)
+
+
+def _objective_panel(ax, result) -> None:
+    """The objective per iteration (grad: tuning model) or per candidate and the best so far
+    (random: exact model), with the exact training objective of the config and tuned gains."""
+    from matplotlib.ticker import MaxNLocator
+
+    h = result.history
     if result.method == "grad":
         ax.plot(h["iteration"], h["objective"], "o-", ms=3, label="objective (tuning model)")
     else:
@@ -75,9 +90,12 @@ def write_figure(result, traces, path, title: str = "", keys=None) -> Path:
                  fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
+
+
+def _depth_panel(ax, sc, base, tuned, kind: str) -> None:
+    """Depth z (m, down) of the config's and the tuned gains with z_ref and z_d, on the scenario
+    `sc` (its settings, a `kind` = held-out or training one)."""
     what = ", ".join(f"{k} = {v if isinstance(v, (int, float)) else list(v)}" for k, v in sc.items())
-    kind = "held-out" if "holdout" in result.evaluation else "training"
-    ax = axes[1]
     ax.plot(base["t"], base["z_ref"], "k:", lw=1, label="z_ref")
     ax.plot(base["t"], base["z_d"], "k--", lw=1, label="z_d (reference model)")
     ax.plot(base["t"], base["z"], "C0", lw=1.3, label="z, config gains")
@@ -87,7 +105,10 @@ def write_figure(result, traces, path, title: str = "", keys=None) -> Path:
     ax.set_title(f"Depth on a {kind} scenario: {what}", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    ax = axes[2]
+
+
+def _pitch_panel(ax, base, tuned) -> None:
+    """Pitch theta and its reference theta_d (deg) of the config's and the tuned gains."""
     ax.plot(base["t"], base["theta_deg"], "C0", lw=1.3, label="theta, config gains")
     ax.plot(tuned["t"], tuned["theta_deg"], "C3", lw=1.3, label="theta, tuned gains")
     ax.plot(base["t"], base["theta_d_deg"], "C0:", lw=1, label="theta_d, config gains")
@@ -97,18 +118,21 @@ def write_figure(result, traces, path, title: str = "", keys=None) -> Path:
     ax.set_title("Pitch", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, ncol=2)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+
+
+def _write_png(fig, path) -> Path:
+    """`fig` as PNG (100 dpi) at `path` (folders made; written whole, atomically), closed."""
     import io as _io
 
+    import matplotlib.pyplot as plt
+
+    from mmauv_jax.output.io import atomic_write_bytes
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     buf = _io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
-    from mmauv_jax.output.io import atomic_write_bytes
-
     atomic_write_bytes(path, buf.getvalue())
     return path
 
@@ -154,10 +178,11 @@ def _before_after(ax_g, ax_t, result, keys) -> None:
 
 
 def cmd_tune(args) -> int:
+    """`mmauv tune`: parse and check the config, tune, write history.parquet, tuned.toml,
+    summary.json and tune.png into --out, print the report; 0 on success."""
     from mmauv_jax.cli.effects import warn_idle_keys
-    from mmauv_jax.output import io
-    from mmauv_jax.tune.optimise import held_out_traces, run_tune, tune_options
-    from mmauv_jax.tune.spec import TERMS, parse_tune
+    from mmauv_jax.tune.optimise import run_tune, tune_options
+    from mmauv_jax.tune.spec import parse_tune
 
     cfg = load_config(args.config, args.overrides)
     spec = parse_tune(cfg, method=getattr(args, "method", None))
@@ -180,6 +205,16 @@ def cmd_tune(args) -> int:
     t0 = time.perf_counter()
     result = run_tune(cfg, spec, progress=None)
     wall = time.perf_counter() - t0
+    _write_outputs(out, args, cfg, spec, result, wall)
+    _print_report(out, spec, result, wall)
+    return 0
+
+
+def _write_outputs(out: Path, args, cfg, spec, result, wall: float) -> None:
+    """history.parquet (config and summary in its metadata), tuned.toml (the tuned gains only,
+    with a header saying how to use it), summary.json (`wall` s) and tune.png into `out`."""
+    from mmauv_jax.output import io
+    from mmauv_jax.tune.optimise import held_out_traces
 
     summary = result.summary()
     summary.update({"gains": {g.key: {"baseline": g.config_value, "start": g.init, "lo": g.lo,
@@ -201,6 +236,12 @@ def cmd_tune(args) -> int:
                  title=f"mmauv tune ({spec.method}): {', '.join(spec.keys)}"
                  + (f"\n--set {', '.join(args.overrides)}" if args.overrides else ""), keys=spec.keys)
 
+
+def _print_report(out: Path, spec, result, wall: float) -> None:
+    """Runs and seconds, each gain config -> tuned with its bounds, and per batch (training,
+    held-out) the exact objective and active terms before -> after."""
+    from mmauv_jax.tune.spec import TERMS
+
     print(f"{result.runs} simulated runs in {result.search_wall_s:.1f} s "
           f"(+ {result.compile_s:.1f} s first call/compile), total {wall:.1f} s")
     for g, v in zip(spec.gains, result.tuned):
@@ -215,4 +256,3 @@ def cmd_tune(args) -> int:
               f"({pct:+.1f} %); {terms}; diverged {b['diverged']} -> {t['diverged']}")
     print(f"tune: wrote {len(result.history)} history rows and {len(spec.gains)} tuned gain(s) to {out}/ "
           "(history.parquet, tuned.toml, summary.json, tune.png)")
-    return 0
