@@ -147,7 +147,37 @@ def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out:
     """The accumulators after the step at t_k (counted where `live`, else unchanged); `vp` (the
     vehicle params: limits, efficiency) and `delta_prev` (plane angle of the step before, rad)
     feed the actuator-use accumulators; a time-at-limit counter runs only where `opts` switches
-    its model on (off, the limit is infinite and the counter stays 0: no work per step)."""
+    its model on (off, the limit is infinite and the counter stays 0: no work per step).
+    The parts trace in this order (the step's quantities, heading, actuator use, then Acc's
+    fields in order): moving a call reorders the operations of the compiled program."""
+    q = _step_quantities(live, t, x, out, u, sp)
+    heading = _heading_fields(a, live, q.w, out, u)
+    use = _actuator_use(u, m, vp, dt, delta_prev)
+    return Acc(
+        **_depth_pitch_effort_fields(a, live, t, q, x, m, u, c, k, dt),
+        **heading,
+        **_mma_and_rate_fields(a, live, q.w, use, dt),
+        **_limit_counts(a, q.w, use, u, vp, opts),
+        t_lost=_first_loss(a, live, t, q.e, sp),
+        man=None if a.man is None else _manoeuvre_figures(a.man, live, q.w, out.man, k),
+    )
+
+
+class _Step(NamedTuple):
+    """The step's quantities the accumulators share, each () per run."""
+
+    e: jax.Array  # m: e_z = z_d - z
+    theta: jax.Array  # rad
+    e_th: jax.Array  # rad: theta_d - theta
+    dp_drag: jax.Array  # N: the planes' drag, q_dp delta^2 (mean_dp_drag)
+    in_dive: jax.Array  # bool: t_dive <= t < t_rise
+    in_rise: jax.Array  # bool: t >= t_rise
+    outside: jax.Array  # bool: |z - z_ref| beyond scenario.settle_band
+    w: jax.Array  # 1.0 where the step counts (`live`), else 0.0
+
+
+def _step_quantities(live, t, x: PlantState, out: ControlOutput, u: Controls, sp) -> _Step:
+    """The depth and pitch errors, plane drag, the dive / rise phase and settling band at t (s)."""
     e = out.e_z
     theta = x.theta
     e_th = out.theta_d - theta
@@ -155,57 +185,100 @@ def accumulate(a: Acc, live, t, x: PlantState, m: Measurement, u: Controls, out:
     in_dive = (t >= sp.t_dive) & (t < sp.t_rise)
     in_rise = t >= sp.t_rise
     outside = jnp.abs(x.z - out.z_ref) > sp.settle_band
-    w = live.astype(e.dtype)
-    # static: without a heading law / rudder these accumulators pass through the loop unchanged
+    return _Step(e, theta, e_th, dp_drag, in_dive, in_rise, outside, live.astype(e.dtype))
+
+
+def _running_max(live, old, new):
+    """max(old, new) where the step counts, else old."""
+    return jnp.where(live, jnp.maximum(old, new), old)
+
+
+def _heading_fields(a: Acc, live, w, out: ControlOutput, u: Controls) -> dict:
+    """Cross-track error |e_y| (m; los / ilos) max and sum, and max |rudder| (rad); static:
+    without a heading law / rudder they pass through the loop unchanged."""
     max_abs_ey, sum_abs_ey, max_abs_rudder = a.max_abs_ey, a.sum_abs_ey, a.max_abs_rudder
     if out.heading is not None:
         abs_ey = jnp.abs(out.heading.e_y)
-        max_abs_ey = jnp.where(live, jnp.maximum(a.max_abs_ey, abs_ey), a.max_abs_ey)
+        max_abs_ey = _running_max(live, a.max_abs_ey, abs_ey)
         sum_abs_ey = a.sum_abs_ey + w * abs_ey
     if u.delta_rudder is not None:
-        max_abs_rudder = jnp.where(live, jnp.maximum(a.max_abs_rudder, jnp.abs(u.delta_rudder)),
-                                   a.max_abs_rudder)
-    mx = lambda old, new: jnp.where(live, jnp.maximum(old, new), old)  # noqa: E731
+        max_abs_rudder = _running_max(live, a.max_abs_rudder, jnp.abs(u.delta_rudder))
+    return dict(max_abs_ey=max_abs_ey, sum_abs_ey=sum_abs_ey, max_abs_rudder=max_abs_rudder)
+
+
+class _Use(NamedTuple):
+    """The actuators' use in the step, each () per run."""
+
+    tau_x: jax.Array  # N: |tau_p,x|, the motor force along the rail
+    v_x: jax.Array  # m/s: |v_bp,x|
+    power: jax.Array  # W: |tau_p,x v_bp,x| / vehicle.mma_efficiency (electrical)
+    ddelta: jax.Array  # rad/s: |delta_k - delta_k-1| / dt
+
+
+def _actuator_use(u: Controls, m: Measurement, vp, dt, delta_prev) -> _Use:
+    """The moving-mass motor's force, speed and electrical power, and the plane rate (dt s,
+    delta_prev rad)."""
     tau_x, v_x = jnp.abs(u.tau_p[0]), jnp.abs(m.vel.v_bp[0])
     power = tau_x * v_x / vp.mma_efficiency
     ddelta = jnp.abs(u.delta - delta_prev) * (1.0 / dt)
+    return _Use(tau_x, v_x, power, ddelta)
+
+
+def _depth_pitch_effort_fields(a: Acc, live, t, q: _Step, x: PlantState, m: Measurement,
+                               u: Controls, c: Plant, k: Gains, dt) -> dict:
+    """Counted steps; |e_z| sum, e_z^2 sum and max; max |theta| and |r_px|; the plane drag,
+    thrust and moving-mass work |tau_p . v_bp| dt (J) sums; |theta_d - theta| sum and max; the
+    steps at the plane and rail limits; the last time t (s) outside the settling band in the
+    dive and in the rise."""
+    e, w = q.e, q.w
+    return dict(
+        n=a.n + w,
+        sum_abs_ez=a.sum_abs_ez + w * jnp.abs(e),
+        sum_sq_ez=a.sum_sq_ez + w * e * e,
+        max_abs_ez=_running_max(live, a.max_abs_ez, jnp.abs(e)),
+        max_abs_theta=_running_max(live, a.max_abs_theta, jnp.abs(q.theta)),
+        max_abs_rpx=_running_max(live, a.max_abs_rpx, jnp.abs(x.r_px)),
+        sum_dp_drag=a.sum_dp_drag + w * q.dp_drag,
+        sum_thrust=a.sum_thrust + w * _thrust(u, m, c),
+        mma_work=a.mma_work + w * dt * jnp.abs(
+            u.tau_p[0] * m.vel.v_bp[0] + u.tau_p[1] * m.vel.v_bp[1] + u.tau_p[2] * m.vel.v_bp[2]),
+        sum_abs_eth=a.sum_abs_eth + w * jnp.abs(q.e_th),
+        max_abs_eth=_running_max(live, a.max_abs_eth, jnp.abs(q.e_th)),
+        n_sat_dp=a.n_sat_dp + w * (jnp.abs(u.delta) >= k.delta_max * (1.0 - 1e-6)),
+        n_sat_mma=a.n_sat_mma + w * (jnp.abs(x.r_px) >= c.r_max * (1.0 - 1e-6)),
+        last_out_dive=jnp.where(live & q.in_dive & q.outside, t, a.last_out_dive),
+        last_out_rise=jnp.where(live & q.in_rise & q.outside, t, a.last_out_rise),
+    )
+
+
+def _mma_and_rate_fields(a: Acc, live, w, use: _Use, dt) -> dict:
+    """Max and sum of the motor force (N), max rail speed (m/s), max power (W) and energy (J),
+    max and sum of the plane rate (rad/s)."""
+    return dict(
+        max_abs_taup=_running_max(live, a.max_abs_taup, use.tau_x),
+        sum_abs_taup=a.sum_abs_taup + w * use.tau_x,
+        max_abs_vpx=_running_max(live, a.max_abs_vpx, use.v_x),
+        max_power=_running_max(live, a.max_power, use.power),
+        energy=a.energy + w * dt * use.power,
+        max_abs_ddelta=_running_max(live, a.max_abs_ddelta, use.ddelta),
+        sum_abs_ddelta=a.sum_abs_ddelta + w * use.ddelta,
+    )
+
+
+def _limit_counts(a: Acc, w, use: _Use, u: Controls, vp, opts: Options) -> dict:
+    """Steps at the motor force, rail speed, plane rate and thrust limits, each counted only
+    where `opts` switches its model on (static)."""
 
     def count(on, n, at):
         return n + w * at() if on else n
 
-    return Acc(
-        n=a.n + w,
-        sum_abs_ez=a.sum_abs_ez + w * jnp.abs(e),
-        sum_sq_ez=a.sum_sq_ez + w * e * e,
-        max_abs_ez=jnp.where(live, jnp.maximum(a.max_abs_ez, jnp.abs(e)), a.max_abs_ez),
-        max_abs_theta=jnp.where(live, jnp.maximum(a.max_abs_theta, jnp.abs(theta)), a.max_abs_theta),
-        max_abs_rpx=jnp.where(live, jnp.maximum(a.max_abs_rpx, jnp.abs(x.r_px)), a.max_abs_rpx),
-        sum_dp_drag=a.sum_dp_drag + w * dp_drag,
-        sum_thrust=a.sum_thrust + w * _thrust(u, m, c),
-        mma_work=a.mma_work + w * dt * jnp.abs(
-            u.tau_p[0] * m.vel.v_bp[0] + u.tau_p[1] * m.vel.v_bp[1] + u.tau_p[2] * m.vel.v_bp[2]),
-        sum_abs_eth=a.sum_abs_eth + w * jnp.abs(e_th),
-        max_abs_eth=jnp.where(live, jnp.maximum(a.max_abs_eth, jnp.abs(e_th)), a.max_abs_eth),
-        n_sat_dp=a.n_sat_dp + w * (jnp.abs(u.delta) >= k.delta_max * (1.0 - 1e-6)),
-        n_sat_mma=a.n_sat_mma + w * (jnp.abs(x.r_px) >= c.r_max * (1.0 - 1e-6)),
-        last_out_dive=jnp.where(live & in_dive & outside, t, a.last_out_dive),
-        last_out_rise=jnp.where(live & in_rise & outside, t, a.last_out_rise),
-        max_abs_ey=max_abs_ey, sum_abs_ey=sum_abs_ey, max_abs_rudder=max_abs_rudder,
-        max_abs_taup=mx(a.max_abs_taup, tau_x),
-        sum_abs_taup=a.sum_abs_taup + w * tau_x,
-        max_abs_vpx=mx(a.max_abs_vpx, v_x),
-        max_power=mx(a.max_power, power),
-        energy=a.energy + w * dt * power,
-        max_abs_ddelta=mx(a.max_abs_ddelta, ddelta),
-        sum_abs_ddelta=a.sum_abs_ddelta + w * ddelta,
-        n_lim_force=count(opts.mma_force_limit, a.n_lim_force, lambda: _at_limit(tau_x, vp.mma_force_max)),
-        n_lim_speed=count(opts.mma_speed_limit, a.n_lim_speed, lambda: _at_limit(v_x, vp.mma_speed_max)),
+    return dict(
+        n_lim_force=count(opts.mma_force_limit, a.n_lim_force, lambda: _at_limit(use.tau_x, vp.mma_force_max)),
+        n_lim_speed=count(opts.mma_speed_limit, a.n_lim_speed, lambda: _at_limit(use.v_x, vp.mma_speed_max)),
         n_lim_rate=count(opts.dp_servo, a.n_lim_rate,
-                         lambda: _at_limit(ddelta, jnp.deg2rad(vp.dp_rate_max_deg))),
+                         lambda: _at_limit(use.ddelta, jnp.deg2rad(vp.dp_rate_max_deg))),
         n_lim_thrust=count(opts.thrust_limit, a.n_lim_thrust, lambda: _at_limit(u.thrust, vp.thrust_max)
                            | _at_limit(-u.thrust, -vp.thrust_min)),
-        t_lost=_first_loss(a, live, t, e, sp),
-        man=None if a.man is None else _manoeuvre_figures(a.man, live, w, out.man, k),
     )
 
 
