@@ -166,3 +166,40 @@ def test_a_bad_extra_choice_exits_2_before_compute(tmp_path, capsys, old, new, n
     err = capsys.readouterr().err
     assert rc == 2 and "choice_sensitivity.toml" in err and "extra_choices[0]" in err and named in err
     assert not (tmp_path / "out" / "choice_sensitivity").exists()  # nothing ran
+
+
+AGG = pd.DataFrame({"u": [0.5, 0.1 * 3, 1.0, 2.0],  # 0.1 * 3 = 0.30000000000000004
+                    "m": [-4.0, 2.0, -1.0, 3.0]})
+
+
+@pytest.mark.parametrize("chk, want", [
+    (dict(agg="mean"), 0.0),
+    (dict(agg="mean", abs=True), 2.5),                      # |m|
+    (dict(agg="first"), -4.0),                              # the first selected row
+    (dict(agg="max"), 3.0), (dict(agg="min"), -4.0), (dict(agg="median"), 0.5),
+    (dict(agg="fraction", ok={"op": "<", "value": 2.0}), 0.5),  # 2.0 is not < 2.0
+    (dict(agg="fraction", ok={"op": ">", "value": -1.0}), 0.5),
+    (dict(agg="argmax", of="u"), 2.0), (dict(agg="argmin", of="u"), 0.5),
+    (dict(agg="min_of", of="u", ok={"op": ">", "value": 0.0}), 0.1 * 3),
+    (dict(agg="max_of", of="u", ok={"op": "<", "value": 0.0}), 1.0),
+    (dict(agg="min_of", of="u", ok={"op": ">", "value": 9.0}), math.inf),   # no run ok
+    (dict(agg="max_of", of="u", ok={"op": ">", "value": 9.0}), -math.inf),
+])
+def test_each_aggregate_of_the_selected_runs(chk, want):
+    assert checks.aggregate(AGG, dict(metric="m", **chk)) == want
+
+
+def test_a_float_axis_value_is_selected_within_rounding():
+    assert len(checks.select(AGG, {"u": 0.3})) == 1 and len(checks.select(AGG, {"u": [0.3, 2.0]})) == 2
+
+
+@pytest.mark.parametrize("measured, reference, op, tol, partly, want", [
+    (4.99, 5.0, "<", 0.0, None, "Agrees"), (5.0, 5.0, "<", 0.0, None, "Disagrees"),  # strict
+    (5.05, 5.0, "<", 0.1, None, "Agrees"), (5.25, 5.0, "<", 0.1, 0.3, "Partly"),
+    (5.01, 5.0, ">", 0.0, None, "Agrees"), (4.99, 5.0, ">", 0.0, None, "Disagrees"),
+    (6.0, 5.0, "~", 1.0, None, "Agrees"), (7.0, 5.0, "~", 1.0, 2.0, "Partly"),  # |d| == tol, == partly
+    (7.01, 5.0, "~", 1.0, 2.0, "Disagrees"),
+    (math.nan, 5.0, "~", 1.0, None, "Disagrees"), (5.0, math.nan, "<", 0.0, None, "Disagrees"),
+])
+def test_verdict_boundaries(measured, reference, op, tol, partly, want):
+    assert checks.verdict(measured, reference, op, tol, partly) == want
