@@ -42,6 +42,12 @@ def test_gradient_lands_within_one_grid_step_of_the_grids_unique_best(designed):
     assert max(c["grid_steps"]) < 1.0, c  # within the grid spacing in every size
     g = pd.read_parquet(designed / "grid.parquet")
     assert len(g) == 25 and s["grid_best"]["runs"] == 25 * 2
+    # the brute-force check's verdict and its run counts (12 steps land within a grid step of the
+    # bowl's centre, but the bowl is steep: the gap to the grid's best is far above 2 % here)
+    assert c["within_2pct"] == (c["gap_pct"] <= 2.0) == s["check_all_within_2pct"]
+    assert c["gap_pct"] == pytest.approx(
+        100 * (c["gradient_objective"] - c["grid_objective"]) / abs(c["grid_objective"]))
+    assert c["grid_runs"] == 50 and c["runs_ratio"] == pytest.approx(50 / c["gradient_runs"])
 
 
 def test_outputs_have_the_names_of_the_issue(designed):
