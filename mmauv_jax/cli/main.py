@@ -1,4 +1,4 @@
-"""The `mmauv` command: simulate, sweep, tune, design, report, and helpers (keys, merge).
+"""The `mmauv` command: simulate, sweep, tune, design, fit, report, and helpers (import, keys, merge).
 
 Every command takes an optional TOML config and `--set key=value` overrides; the config is
 validated before any compute, and a bad one exits with code 2 and a message naming the key.
