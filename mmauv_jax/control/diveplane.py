@@ -26,7 +26,8 @@ def phase(r_x, m_v, m_p, r_bg_z):
 
 
 def plane_authority(q_dp, r_dp_x):
-    """Pitch moment per rad of deflection, -r_bdp,x 1/2 rho U^2 A_dp C_dp, guarded near U_r = 0."""
+    """Pitch moment per rad of deflection, -r_bdp,x 1/2 rho U^2 A_dp C_dp (the plane moment
+    -r_bdp,x q delta of eq 2.101), guarded near U_r = 0."""
     k = -r_dp_x * q_dp
     return jnp.where(jnp.abs(k) < _EPS, jnp.where(k < 0, -_EPS, _EPS), k)
 

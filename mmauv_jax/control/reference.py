@@ -9,7 +9,7 @@ import jax.numpy as jnp
 
 
 def reference_step(x_d, v_d, a_d, r, omega, zeta, v_max, dt):
-    """One controller step of the reference model; returns (x_d, v_d, a_d) at t + dt."""
+    """One controller step of the reference model (eq 3.53-3.55); returns (x_d, v_d, a_d) at t + dt."""
     jerk = omega**3 * (r - x_d) - (2.0 * zeta + 1.0) * omega**2 * v_d - (2.0 * zeta + 1.0) * omega * a_d
     x_n = x_d + dt * v_d
     v_n = jnp.clip(v_d + dt * a_d, -v_max, v_max)

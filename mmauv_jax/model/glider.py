@@ -67,7 +67,8 @@ def lift_drag(gc: GliderConsts, U2, alpha, sb, cb):
 
 
 def vbd_buoyancy(gc: GliderConsts, vbd_cc):
-    """Net upward force of the buoyancy engine, g rho dV (N), from its volume change in cc."""
+    """Net upward force of the buoyancy engine, g rho dV (N, Archimedes: the weight of the
+    displaced volume), from its volume change in cc."""
     return gc.vbd_weight * vbd_cc
 
 
@@ -174,4 +175,6 @@ def steady_glide(values, battery_x, vbd_cc, tol=1e-13):
 
 
 def horizontal_speed(U, gamma_deg):
+    """The steady glide's horizontal speed U cos(gamma), m/s, gamma the glide angle (deg) below
+    the horizontal (Eriksen et al. 2001's flight model)."""
     return U * np.cos(np.radians(gamma_deg))
