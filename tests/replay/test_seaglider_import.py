@@ -25,6 +25,8 @@ def test_import_converts_to_si_and_keeps_the_log_as_metadata(tmp_path, capsys):
     assert np.allclose(df["z"], raw[:, 1] / 100.0) and df["z"].max() == pytest.approx(44.45)
     assert np.array_equal(df["battery_x_cm"], -raw[:, 5])  # pitchCtl < 0: battery forward, nose down
     assert np.array_equal(df["vbd_cc"], raw[:, 7]) and np.array_equal(df["theta_deg"], raw[:, 3])
+    assert np.array_equal(df["battery_roll_deg"], raw[:, 6]) and np.array_equal(df["phi_deg"], raw[:, 4])
+    assert np.array_equal(df["psi_deg"], raw[:, 2]) and np.array_equal(df["gc_phase"], raw[:, 8])
     # the surface position is forward and nose down; the climb's is aft and nose up
     assert df["battery_x_cm"].iloc[0] > 8.0 and df["theta_deg"].iloc[0] < -60.0
     assert df["battery_x_cm"].iloc[-1] < 0.0 and df["theta_deg"].iloc[-1] > 10.0
@@ -48,6 +50,12 @@ def test_glider_overrides_follow_the_log():
     over = sg.glider_overrides(meta)
     assert over["vehicle.m_v"] + over["vehicle.m_p"] == pytest.approx(51.682)
     assert over["vehicle.r_max"] == pytest.approx((2961 - 146) * 0.003125763 / 100.0)
+    hd = (over["vehicle.hd_a"], over["vehicle.hd_b"], over["vehicle.hd_c"])
+    assert hd == (0.003, 0.0099999998, 9.9999997e-06)  # $HD_A/B/C as logged
+    assert over["environment.rho_w"] == 1023.0  # $RHO 1.023 g/cc
+    # $VBD_MIN/MAX about $C_VBD = 2701 AD at $VBD_CNV = -0.2512 cc/AD: the most pumped is VBD_MIN
+    assert over["vehicle.vbd_min_cc"] == pytest.approx((3960 - 2701) * -0.25119999)
+    assert over["vehicle.vbd_max_cc"] == pytest.approx((465 - 2701) * -0.25119999)
     # the static pitch per cm of battery of the preset's moment balance equals $PITCH_GAIN (30 deg/cm)
     m_p, zg, e = over["vehicle.m_p"], over["vehicle.r_bg"][2], 0.01
     assert np.degrees(m_p / (over["vehicle.m_v"] * zg + m_p * e)) / 100.0 == pytest.approx(30.0)
@@ -67,6 +75,7 @@ GOOD = ["0.0 100 10 -20 0 -0.8 0 -150 6", "5.0 150 10 -20 0 -0.8 0 -150 6", "10.
     (lambda r: r[:2] + ["4.0 200 10 -20 0 -0.8 0 -150 6"], "line 6: column 'elaps_t' is not increasing"),
     (lambda r: r[:2] + ["10.0 200 10 -20 0 -0.8 0 -150"], "line 6: 8 values for 9 columns"),
     (lambda r: r[:1] + ["5.0 150 10 -20 0 -0.8 0 NaN 6"] + r[2:], "line 5: column 'vbdCC' is not finite"),
+    (lambda r: r[:1], "1 data row(s): a dive needs at least 2"),
 ])
 def test_bad_eng_rows_exit_2_naming_file_line_and_column(change, message, tmp_path, capsys):
     p = _eng(tmp_path, change(list(GOOD)))
