@@ -114,7 +114,9 @@ def read_replay_file(path: str | Path) -> ReplayFile:
         first_line = None
     elif p.suffix.lower() == ".csv":
         try:
-            df = pd.read_csv(p, comment="#", skip_blank_lines=True, dtype=str)
+            # cells as written: a blank or "nan" logged cell is a NaN sample (_numeric), not a
+            # pandas NA that the cell check would refuse
+            df = pd.read_csv(p, comment="#", skip_blank_lines=True, dtype=str, keep_default_na=False)
         except Exception as exc:  # noqa: BLE001
             raise ConfigError(f"{p}: not a readable CSV file ({exc})") from None
         first_line = _csv_first_data_line(p)
