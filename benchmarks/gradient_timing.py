@@ -5,6 +5,7 @@ print (of the best calls, then of the medians)."""
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -86,8 +87,6 @@ def pooled(results):
 
 def print_header() -> None:
     """The first line of every gradient benchmark's output: machine and CPU flags, commit, load."""
-    import os
-
     from throughput import commit, machine  # beside this script
 
     print(f"machine: {machine()}; commit {commit()}; load average {os.getloadavg()}", flush=True)

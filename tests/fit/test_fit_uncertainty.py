@@ -116,7 +116,6 @@ def test_sigma_is_the_scatter_of_the_estimates_over_noise_draws():
         x_hat = np.linalg.lstsq(J, noise[:, PITCH][sel], rcond=None)[0]  # truth 0: y = J x + noise
         resid = np.zeros(mask.shape)
         resid[:, PITCH][sel] = J @ x_hat - noise[:, PITCH][sel]
-        resid[:, PITCH] = np.where(sel, resid[:, PITCH], 0.0)
         est.append(x_hat)
         sig.append(uncertainty(prob, batch, x_hat, _eval(resid, mask), _layout(3, 2), w_norm)[0])
     ratio = np.std(est, axis=0) / np.mean(sig, axis=0)
